@@ -1,0 +1,248 @@
+"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (instanced quads).
+
+Per frame the CPU uploads only uniforms (and bone matrices when a rig is bound); the splats
+live on the GPU from `set_gaussians` on. See DESIGN §3 and the shaders in shaders/.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from drive_core.errors import DriveValueError
+from drive_core.gaussians import Gaussians
+from drive_core.render.camera import Camera
+from drive_core.render.gpu_sort import GpuRadixSort
+from drive_core.render.shader_loader import compute_shader, program
+
+PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
+PREPARE_GROUP = 128   # local_size_x of prepare.comp
+
+
+@dataclass(frozen=True)
+class FrameTimings:
+    """Milliseconds spent in each stage; measured only when `render(..., measure=True)`."""
+
+    prepare_ms: float = 0.0
+    sort_ms: float = 0.0
+    draw_ms: float = 0.0
+    visible: int = -1
+
+    @property
+    def total_ms(self) -> float:
+        return self.prepare_ms + self.sort_ms + self.draw_ms
+
+
+def pack_splats(g: Gaussians) -> np.ndarray:
+    """(N, 12) float32 rows [mean xyz, opacity, Σ00 Σ01 Σ02 Σ11, Σ12 Σ22 0 0] (prepare.comp's Splat)."""
+    cov = g.covariances()
+    out = np.zeros((len(g), 12), dtype=np.float32)
+    out[:, :3] = g.means
+    out[:, 3] = g.opacities
+    out[:, 4:8] = cov[:, [0, 0, 0, 1], [0, 1, 2, 1]]
+    out[:, 8:10] = cov[:, [1, 2], [2, 2]]
+    return out
+
+
+class SplatRenderer:
+    """Renders one `Gaussians` set into the currently bound framebuffer of `ctx`.
+
+    sort: "gpu" (compute radix sort) or "cpu" (read keys back, numpy argsort, upload order).
+    key_bits: depth key precision, 16 (2 radix passes; depth quantised over the set's depth
+        span in this view) or 32 (4 passes; exact float order).
+    """
+
+    def __init__(self, ctx: moderngl.Context, sort: str = "gpu", key_bits: int = 16):
+        if sort not in ("gpu", "cpu"):
+            raise DriveValueError(f"sort must be 'gpu' or 'cpu', got {sort!r}")
+        self.ctx = ctx
+        self.sort_mode = sort
+        self.key_bits = key_bits
+        self.count = 0
+        self.sh_coeffs = 0
+        self._prepare: moderngl.ComputeShader | None = None
+        self._draw = program(ctx, "splat_draw.glsl")
+        self._quad = ctx.vertex_array(self._draw, [])
+        self._sorter = GpuRadixSort(ctx, 1, key_bits)
+        self._command = ctx.buffer(reserve=16)
+        self._buffers: dict[str, moderngl.Buffer] = {}
+        self._bones = ctx.buffer(np.eye(4, dtype=np.float32).tobytes())
+        self._bone_count = 1
+        self._skinned = False
+        self._center = np.zeros(3)
+        self._radius = 0.0
+        self._pose_reach = 0.0  # how far bone matrices can move a splat beyond the rest bounds
+
+    # ------------------------------------------------------------------ data
+    def set_gaussians(self, g: Gaussians) -> None:
+        """Upload a set (done once; per-frame work reads it on the GPU). Drops any skin binding."""
+        if len(g) == 0:
+            raise DriveValueError("cannot render an empty Gaussian set")
+        n = len(g)
+        self._release_buffers()
+        if self._prepare is None or g.sh.shape[1] != self.sh_coeffs:
+            if self._prepare is not None:
+                self._prepare.release()
+            self.sh_coeffs = g.sh.shape[1]
+            self._prepare = compute_shader(self.ctx, "prepare.comp", {"SH_COEFFS": self.sh_coeffs, "KEY_BITS": self.key_bits})
+        self.count = n
+        self._buffers = {
+            "splats": self.ctx.buffer(pack_splats(g).tobytes()),
+            "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
+            "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
+            "keys": self.ctx.buffer(reserve=4 * n),
+            "values": self.ctx.buffer(reserve=4 * n),
+            "skin_index": self.ctx.buffer(reserve=16),
+            "skin_weight": self.ctx.buffer(reserve=16),
+        }
+        self._sorter.reserve(n)
+        self._skinned = False
+        lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
+        self._center = 0.5 * (lo + hi)
+        self._radius = 0.5 * float(np.linalg.norm(hi - lo)) + 3.0 * float(g.scales.max())
+
+    def set_skin(self, joint_index: np.ndarray, joint_weight: np.ndarray) -> None:
+        """Bind top-4 skinning: joint_index (N, 4) int, joint_weight (N, 4) float (rows sum to 1)."""
+        joint_index = np.ascontiguousarray(joint_index, dtype=np.int32)
+        joint_weight = np.ascontiguousarray(joint_weight, dtype=np.float32)
+        if joint_index.shape != (self.count, 4) or joint_weight.shape != (self.count, 4):
+            raise DriveValueError(f"skin arrays must be ({self.count}, 4), got {joint_index.shape} and {joint_weight.shape}")
+        if joint_index.min() < 0:
+            raise DriveValueError("skin joint indices must be >= 0")
+        for name, data in (("skin_index", joint_index), ("skin_weight", joint_weight)):
+            self._buffers[name].release()
+            self._buffers[name] = self.ctx.buffer(data.tobytes())
+        self._skinned = True
+        self._max_joint = int(joint_index.max())
+
+    def clear_skin(self) -> None:
+        self._skinned = False
+
+    def set_bone_matrices(self, matrices: np.ndarray) -> None:
+        """matrices: (B, 4, 4) skinning matrices (world_pose @ inverse_bind), column vectors."""
+        m = np.asarray(matrices, dtype=np.float32)
+        if m.ndim != 3 or m.shape[1:] != (4, 4):
+            raise DriveValueError(f"bone matrices must be (B, 4, 4), got {m.shape}")
+        data = np.ascontiguousarray(m.transpose(0, 2, 1)).tobytes()  # GLSL mat4 is column-major
+        moved = m[:, :3, :3].astype(np.float64) @ self._center + m[:, :3, 3] - self._center
+        self._pose_reach = float(np.linalg.norm(moved, axis=1).max()) + self._radius * (
+            float(np.linalg.norm(m[:, :3, :3], ord=2, axis=(1, 2)).max()) - 1.0)
+        if len(m) != self._bone_count:
+            self._bones.release()
+            self._bones = self.ctx.buffer(data)
+            self._bone_count = len(m)
+        else:
+            self._bones.write(data)
+
+    # ------------------------------------------------------------------ frame
+    def render(self, camera: Camera, measure: bool = False) -> FrameTimings:
+        """Draw the splats into the bound framebuffer (viewport = camera size). The caller clears it.
+
+        With `measure`, the GPU is synchronised after each stage to time it (slower)."""
+        if self.count == 0:
+            raise DriveValueError("no Gaussians set")
+        if self._skinned and self._max_joint >= self._bone_count:
+            raise DriveValueError(f"skin uses joint {self._max_joint} but only {self._bone_count} bone matrices are set")
+        t0 = self._clock(measure)
+        self._run_prepare(camera)
+        t1 = self._clock(measure)
+        visible = -1
+        if self.sort_mode == "gpu":
+            self._sorter.sort(self._buffers["keys"], self._buffers["values"], self._command)
+        else:
+            visible = self._sort_on_cpu()
+        t2 = self._clock(measure)
+        self._run_draw(camera)
+        t3 = self._clock(measure)
+        if measure and visible < 0:
+            visible = self.visible_count()
+        return FrameTimings(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), visible)
+
+    def visible_count(self) -> int:
+        """Splats that passed culling in the last frame (reads 4 bytes back)."""
+        return int(np.frombuffer(self._command.read(size=8), dtype=np.uint32)[1])
+
+    def prepared_arrays(self) -> dict[str, np.ndarray]:
+        """Read the last frame's prepare output back (tests and debugging).
+
+        Returns center (N, 2) px, depth (N,), radius (N,), conic (N, 3), opacity (N,),
+        color (N, 3), visible (N,) bool, and the sorted draw order (visible,) of splat indices."""
+        raw = np.frombuffer(self._buffers["prepared"].read(), dtype=np.float32).reshape(self.count, PREPARED_FLOATS)
+        visible = self.visible_count()
+        order = np.frombuffer(self._buffers["values"].read(size=4 * visible), dtype=np.uint32).copy()
+        mask = np.zeros(self.count, dtype=bool)
+        mask[order] = True
+        return {
+            "center": raw[:, 0:2].copy(), "depth": raw[:, 2].copy(), "radius": raw[:, 3].copy(),
+            "conic": raw[:, 4:7].copy(), "opacity": raw[:, 7].copy(), "color": raw[:, 8:11].copy(),
+            "visible": mask, "order": order,
+        }
+
+    def _clock(self, measure: bool) -> float:
+        if measure:
+            self.ctx.finish()
+        return time.perf_counter()
+
+    def _run_prepare(self, camera: Camera) -> None:
+        b = self._buffers
+        self._command.write(np.array([4, 0, 0, 0], dtype=np.uint32).tobytes())
+        for slot, name in enumerate(("splats", "sh", "prepared", "keys", "values")):
+            b[name].bind_to_storage_buffer(slot)
+        self._command.bind_to_storage_buffer(5)
+        self._bones.bind_to_storage_buffer(6)
+        b["skin_index"].bind_to_storage_buffer(7)
+        b["skin_weight"].bind_to_storage_buffer(8)
+        p = self._prepare
+        view = camera.view
+        # depth span of the (posed) set's bounding sphere in this view, for quantised keys
+        center_depth = -(view[2, :3] @ self._center + view[2, 3])
+        reach = self._radius + (max(self._pose_reach, 0.0) if self._skinned else 0.0)
+        uniforms = {
+            "u_count": self.count,
+            "u_view": tuple(view.T.astype(np.float32).ravel()),
+            "u_camera_pos": tuple(camera.position),
+            "u_focal": camera.focal,
+            "u_principal": camera.principal,
+            "u_viewport": (float(camera.width), float(camera.height)),
+            "u_tan_half_fov": camera.tan_half_fov,
+            "u_near": camera.near,
+            "u_key_depth_range": (center_depth - reach, center_depth + reach),
+            "u_use_lbs": self._skinned,
+        }
+        for name, value in uniforms.items():
+            if name in p:
+                p[name] = value
+        p.run(-(-self.count // PREPARE_GROUP))
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+
+    def _sort_on_cpu(self) -> int:
+        visible = self.visible_count()
+        keys = np.frombuffer(self._buffers["keys"].read(size=4 * visible), dtype=np.uint32)
+        values = np.frombuffer(self._buffers["values"].read(size=4 * visible), dtype=np.uint32)
+        self._buffers["values"].write(values[np.argsort(keys, kind="stable")].tobytes())
+        return visible
+
+    def _run_draw(self, camera: Camera) -> None:
+        self._buffers["prepared"].bind_to_storage_buffer(2)
+        self._buffers["values"].bind_to_storage_buffer(4)
+        self._draw["u_viewport"] = (float(camera.width), float(camera.height))
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+        self.ctx.enable_only(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        self._quad.render_indirect(self._command, mode=moderngl.TRIANGLE_STRIP, count=1)
+
+    # ------------------------------------------------------------------ cleanup
+    def _release_buffers(self) -> None:
+        for buf in self._buffers.values():
+            buf.release()
+        self._buffers = {}
+
+    def release(self) -> None:
+        self._release_buffers()
+        for obj in (self._prepare, self._draw, self._quad, self._command, self._bones):
+            if obj is not None:
+                obj.release()
+        self._sorter.release()

@@ -1,0 +1,116 @@
+#version 430
+// Stage 1: per splat, once per frame: optional LBS, view transform, EWA projection, SH colour,
+// culling and a depth key. Visible splats append (key, index) for the sort.
+// Defines: SH_COEFFS (1/4/9/16), KEY_BITS (16, 24 or 32). Numpy twin: drive_core/render/twin.py.
+
+layout(local_size_x = 128) in;
+
+#include "splat_layout.glsl"
+
+struct Splat {
+    vec4 mean_opacity;  // rest-pose mean, activated opacity
+    vec4 cov_a;         // Σ00 Σ01 Σ02 Σ11
+    vec4 cov_b;         // Σ12 Σ22 - -
+};
+
+layout(std430, binding = 0) readonly buffer Splats { Splat splats[]; };
+layout(std430, binding = 1) readonly buffer SH { float sh[]; };           // (N, SH_COEFFS, 3)
+layout(std430, binding = 2) writeonly buffer Prepared { PreparedSplat prepared[]; };
+layout(std430, binding = 3) writeonly buffer Keys { uint keys[]; };
+layout(std430, binding = 4) writeonly buffer Values { uint values[]; };
+DRAW_COMMAND_BUFFER(5);
+layout(std430, binding = 6) readonly buffer Bones { mat4 bones[]; };       // skinning matrices
+layout(std430, binding = 7) readonly buffer SkinIndex { ivec4 skin_index[]; };
+layout(std430, binding = 8) readonly buffer SkinWeight { vec4 skin_weight[]; };
+
+uniform uint u_count;
+uniform mat4 u_view;           // world -> view (camera looks down -Z, +Y up)
+uniform vec3 u_camera_pos;     // world
+uniform vec2 u_focal;          // fx, fy in pixels
+uniform vec2 u_principal;      // cx, cy in pixels (y down)
+uniform vec2 u_viewport;       // width, height in pixels
+uniform vec2 u_tan_half_fov;   // tan(fov_x / 2), tan(fov_y / 2)
+uniform float u_near;
+uniform vec2 u_key_depth_range;  // depths mapped onto the key range (KEY_BITS < 32)
+uniform bool u_use_lbs;
+
+vec3 sh_coeff(uint splat, uint k) {
+    uint base = (splat * uint(SH_COEFFS) + k) * 3u;
+    return vec3(sh[base], sh[base + 1u], sh[base + 2u]);
+}
+
+#include "sh.glsl"
+
+uint depth_key(float depth) {
+#if KEY_BITS == 32
+    return 0xFFFFFFFFu - floatBitsToUint(depth);  // positive floats order like their bits
+#else
+    float t = clamp((depth - u_key_depth_range.x) / (u_key_depth_range.y - u_key_depth_range.x), 0.0, 1.0);
+    const float key_max = float((1u << KEY_BITS) - 1u);
+    return uint((1.0 - t) * key_max + 0.5);  // far splats first: ascending keys = back to front
+#endif
+}
+
+void main() {
+    uint i = gl_GlobalInvocationID.x;
+    if (i >= u_count) return;
+    Splat s = splats[i];
+    vec3 mean = s.mean_opacity.xyz;
+    float opacity = s.mean_opacity.w;
+    mat3 cov = mat3(s.cov_a.x, s.cov_a.y, s.cov_a.z,
+                    s.cov_a.y, s.cov_a.w, s.cov_b.x,
+                    s.cov_a.z, s.cov_b.x, s.cov_b.y);
+    mat3 a3 = mat3(1.0);
+    if (u_use_lbs) {  // the LBS hook: A = Σ w_k M_k; identity when no rig is bound
+        ivec4 bi = skin_index[i];
+        vec4 bw = skin_weight[i];
+        mat4 a = bw.x * bones[bi.x] + bw.y * bones[bi.y] + bw.z * bones[bi.z] + bw.w * bones[bi.w];
+        a3 = mat3(a);
+        mean = (a * vec4(mean, 1.0)).xyz;
+        cov = a3 * cov * transpose(a3);
+    }
+
+    vec3 t = (u_view * vec4(mean, 1.0)).xyz;
+    float depth = -t.z;
+    if (depth < u_near || opacity < 1.0 / 255.0) return;
+
+    // EWA: Jacobian of the pinhole projection, with the usual 1.3x frustum clamp.
+    vec2 lim = 1.3 * u_tan_half_fov;
+    vec2 txy = clamp(t.xy / depth, -lim, lim) * depth;
+    mat3 j = mat3(u_focal.x / depth, 0.0, 0.0,
+                  0.0, -u_focal.y / depth, 0.0,
+                  u_focal.x * txy.x / (depth * depth), -u_focal.y * txy.y / (depth * depth), 0.0);
+    mat3 w = mat3(u_view);
+    mat3 tm = j * w;
+    mat3 cov2 = tm * cov * transpose(tm);
+    float ca = cov2[0][0] + 0.3, cb = cov2[1][0], cc = cov2[1][1] + 0.3;
+    float det = ca * cc - cb * cb;
+    if (!(det > 0.0)) return;
+    float mid = 0.5 * (ca + cc);
+    float disc = sqrt(max(mid * mid - det, 0.0));
+    float lambda_major = mid + disc, lambda_minor = max(mid - disc, 1e-12);
+    float radius = 3.0 * sqrt(lambda_major);
+
+    vec2 center = vec2(u_principal.x + u_focal.x * t.x / depth, u_principal.y - u_focal.y * t.y / depth);
+    if (center.x + radius < 0.0 || center.x - radius > u_viewport.x ||
+        center.y + radius < 0.0 || center.y - radius > u_viewport.y) return;
+
+    // Quad extent: where alpha falls below 1/255, at most 3 sigma, along each principal axis.
+    float k = min(3.0, sqrt(2.0 * log(255.0 * opacity)));
+    vec2 axis = abs(cb) > 1e-9 * (ca + cc) ? normalize(vec2(cb, lambda_major - ca))
+                                           : (ca >= cc ? vec2(1.0, 0.0) : vec2(0.0, 1.0));
+
+    vec3 dir = normalize(mean - u_camera_pos);
+    if (u_use_lbs) dir = normalize(transpose(a3) * dir);  // view direction in the rest frame
+
+    PreparedSplat p;
+    p.center_depth_radius = vec4(center, depth, radius);
+    p.conic_opacity = vec4(cc / det, -cb / det, ca / det, opacity);
+    p.color_minor = vec4(sh_color(i, dir), k * sqrt(lambda_minor));
+    p.major_axis = vec4(axis * k * sqrt(lambda_major), 0.0, 0.0);
+    prepared[i] = p;
+
+    uint slot = atomicAdd(instance_count, 1u);
+    keys[slot] = depth_key(depth);
+    values[slot] = i;
+}

@@ -1,0 +1,16 @@
+// Buffer layouts shared by the prepare, sort and draw stages. Python packs the same layout in
+// drive_core/render/splat_buffers.py.
+
+// A prepared (projected) splat: written by prepare.comp, read by splat_draw.glsl.
+struct PreparedSplat {
+    vec4 center_depth_radius;  // pixel centre (x right, y down), view depth, 3-sigma radius (px)
+    vec4 conic_opacity;        // inverse 2D covariance (a, b, c) as [[a, b], [b, c]], opacity
+    vec4 color_minor;          // rgb, extent of the quad along the minor axis (px)
+    vec4 major_axis;           // xy: major axis direction times its extent (px)
+};
+
+// Draw command for glDrawArraysIndirect; prepare.comp counts visible splats into instance_count.
+#define DRAW_COMMAND_BUFFER(binding_point) \
+    layout(std430, binding = binding_point) buffer DrawCommand { \
+        uint vertex_count; uint instance_count; uint first_vertex; uint base_instance; \
+    }
