@@ -80,20 +80,22 @@ def _expand(root: Path, name: str, source: ShaderSource, stack: tuple[str, ...])
     return out
 
 
-def compute_shader(ctx: moderngl.Context, name: str, defines: Mapping[str, object] | None = None) -> moderngl.ComputeShader:
+def compute_shader(ctx: moderngl.Context, name: str, defines: Mapping[str, object] | None = None,
+                   root: Path | None = None) -> moderngl.ComputeShader:
     """Compile a compute shader file; a driver error becomes a ShaderError naming file:line."""
-    source = load_source(name, defines)
+    source = load_source(name, defines, root)
     try:
         return ctx.compute_shader(source.text)
     except moderngl.Error as exc:
         raise ShaderError(f"{name} failed to compile:\n{source.explain(str(exc))}") from None
 
 
-def program(ctx: moderngl.Context, name: str, defines: Mapping[str, object] | None = None) -> moderngl.Program:
+def program(ctx: moderngl.Context, name: str, defines: Mapping[str, object] | None = None,
+            root: Path | None = None) -> moderngl.Program:
     """Compile a vertex+fragment program from one file with VERTEX_SHADER / FRAGMENT_SHADER stages."""
     base = dict(defines or {})
-    vertex = load_source(name, {**base, "VERTEX_SHADER": 1})
-    fragment = load_source(name, {**base, "FRAGMENT_SHADER": 1})
+    vertex = load_source(name, {**base, "VERTEX_SHADER": 1}, root)
+    fragment = load_source(name, {**base, "FRAGMENT_SHADER": 1}, root)
     try:
         return ctx.program(vertex_shader=vertex.text, fragment_shader=fragment.text)
     except moderngl.Error as exc:
