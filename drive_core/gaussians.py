@@ -130,6 +130,16 @@ class Gaussians:
             raise DriveValueError("bounds of an empty Gaussian set")
         return self.means.min(axis=0), self.means.max(axis=0)
 
+    def robust_bounds(self, min_opacity: float = 0.05, trim: float = 0.002) -> tuple[np.ndarray, np.ndarray]:
+        """(min (3,), max (3,)) of the means of splats at least `min_opacity` opaque, ignoring the
+        `trim` fraction at each end of each axis (floaters)."""
+        if len(self) == 0:
+            raise DriveValueError("bounds of an empty Gaussian set")
+        pts = self.means[self.opacities >= min_opacity]
+        if len(pts) < 4:
+            pts = self.means
+        return np.quantile(pts, trim, axis=0), np.quantile(pts, 1.0 - trim, axis=0)
+
     # ----------------------------------------------------------------- set operations
     def subset(self, index: np.ndarray | slice) -> "Gaussians":
         """The Gaussians selected by a boolean mask (N,), an index array or a slice."""
@@ -220,13 +230,7 @@ class Gaussians:
         """The similarity that puts the character in the canonical frame: feet at y=0,
         height 1, centred in x and z. Low-opacity splats and the `trim` fraction of outliers
         at each end of each axis (floaters) are ignored when measuring the bounds."""
-        if len(self) == 0:
-            raise DriveValueError("cannot frame an empty Gaussian set")
-        pts = self.means[self.opacities >= min_opacity]
-        if len(pts) < 4:
-            pts = self.means
-        lo = np.quantile(pts, trim, axis=0)
-        hi = np.quantile(pts, 1.0 - trim, axis=0)
+        lo, hi = self.robust_bounds(min_opacity, trim)
         height = float(hi[1] - lo[1])
         if not np.isfinite(height) or height <= 1e-9:
             raise DriveValueError("cannot frame a set with zero height")

@@ -1,0 +1,33 @@
+"""Fix the frame of files that are not +Y up (Z-up captures, COLMAP's -Y up, ...)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drive_core.errors import DriveValueError
+
+AXES = {"+X": (1, 0, 0), "-X": (-1, 0, 0), "+Y": (0, 1, 0), "-Y": (0, -1, 0), "+Z": (0, 0, 1), "-Z": (0, 0, -1)}
+
+
+def up_axis_matrix(up: str) -> np.ndarray:
+    """(4, 4) proper rotation taking the file's `up` axis ("+Z", "-Y", ...) onto +Y.
+
+    +Z up -> rotate -90° about X (the usual Blender/Z-up convention, front stays in front);
+    -Y up -> 180° about X; ±X up -> ∓90° about Z."""
+    up = up.strip().upper()
+    up = up if up[:1] in "+-" else "+" + up
+    if up not in AXES:
+        raise DriveValueError(f"unknown up axis {up!r}: use one of {', '.join(AXES)}")
+    m = np.eye(4)
+    src = np.array(AXES[up], dtype=np.float64)
+    dst = np.array([0.0, 1.0, 0.0])
+    if np.allclose(src, dst):
+        return m
+    if np.allclose(src, -dst):
+        m[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        return m
+    axis = np.cross(src, dst)  # 90° about this axis takes src to dst
+    x, y, z = axis
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    m[:3, :3] = np.eye(3) + k + k @ k
+    return m
