@@ -62,14 +62,12 @@ def _require(header: PlyHeader, name: str, props: tuple[str, ...], path):
 
 
 def _words(rows: np.ndarray, name: str, path) -> np.ndarray:
-    """(N,) uint32 bit patterns of an integer column (binary int/uint, or integral ASCII)."""
+    """(N,) uint32 bit patterns of a 32-bit integer column (binary, or integral ASCII values)."""
     col = rows[name]
     if col.dtype.kind == "f":
         if not (np.all(np.isfinite(col)) and np.all(col == np.floor(col))
                 and np.all(col >= -2.0**31) and np.all(col < 2.0**32)):
             raise DriveFormatError(path, f"{name}: values are not 32-bit integers")
-    elif col.dtype.itemsize != 4:
-        raise DriveFormatError(path, f"{name}: expected a 32-bit integer property, got {col.dtype}")
     return (col.astype(np.int64) & 0xFFFFFFFF).astype(np.uint32)
 
 
@@ -101,6 +99,9 @@ def decode_compressed_ply(data: bytes, header: PlyHeader, path) -> Gaussians:
     has_colors = any(p in chunk_el.names for p in CHUNK_COLORS)
     if has_colors:
         _require(header, "chunk", CHUNK_COLORS, path)
+    wrong = [p.name for p in vertex_el.properties if p.name in PACKED and p.type not in ("u4", "i4")]
+    if wrong:
+        raise DriveFormatError(path, f"{', '.join(wrong)}: expected 32-bit integer (uint) properties")
     n = vertex_el.count
     if n == 0:
         raise DriveFormatError(path, "no splats: the vertex element has 0 rows")

@@ -312,7 +312,8 @@ def decode_inria_ply(data: bytes, header: PlyHeader, path) -> Gaussians:
     rows = read_ply_elements(data, header, path)["vertex"]
     if vertex.count == 0:
         raise DriveFormatError(path, "no splats: the vertex element has 0 rows")
-    cols = {name: np.asarray(rows[name], dtype=np.float32) for name in names}
+    with np.errstate(over="ignore", invalid="ignore"):  # doubles beyond float32 become inf, caught below
+        cols = {name: np.asarray(rows[name], dtype=np.float32) for name in names}
     bad = [name for name in names if not np.all(np.isfinite(cols[name]))]
     if bad:
         raise DriveFormatError(path, f"NaN or infinite values in properties: {', '.join(bad)}")

@@ -1,0 +1,127 @@
+"""The side panels (File, View, Stats), the File menu, the status bar and the error popup.
+
+Each function draws inside the current imgui window and acts on a `Studio`
+(app/studio.py); none touches GL directly.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from imgui_bundle import imgui
+
+from app.state import AXES
+
+if TYPE_CHECKING:
+    from app.studio import Studio
+
+ERROR_POPUP = "Cannot open file"
+SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
+
+
+def file_menu(studio: "Studio") -> None:
+    """The "File" menu of the main menu bar."""
+    if not imgui.begin_menu("File"):
+        return
+    if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not studio.loader.busy):
+        studio.browse()
+    if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not studio.loader.busy):
+        studio.open(studio.demo_path)
+    imgui.end_menu()
+
+
+def file_panel(studio: "Studio") -> None:
+    """Typed-path open (works everywhere, headless too), native browse where available, load progress."""
+    if studio.focus_path_input:
+        imgui.set_keyboard_focus_here()
+        studio.focus_path_input = False
+    imgui.set_next_item_width(-imgui.calc_text_size("Path").x - imgui.get_style().item_inner_spacing.x)
+    entered, studio.typed_path = imgui.input_text("Path", studio.typed_path, imgui.InputTextFlags_.enter_returns_true)
+    imgui.begin_disabled(studio.loader.busy or not studio.typed_path.strip())
+    if imgui.button("Open") or entered:
+        studio.open(studio.typed_path.strip())
+    imgui.end_disabled()
+    if studio.native_dialog:
+        imgui.same_line()
+        imgui.begin_disabled(studio.loader.busy)
+        if imgui.button("Browse..."):
+            studio.browse()
+        imgui.end_disabled()
+    if studio.loader.busy:
+        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"Loading {studio.loader.path.name}...")
+    doc = studio.state.document
+    imgui.separator()
+    if doc is None:
+        imgui.text_disabled("No file open (type a path, drop a file, or File > Open)")
+        return
+    imgui.text_wrapped(str(doc.source))
+    imgui.text(f"{len(doc.gaussians):,} splats, SH degree {doc.gaussians.sh_degree}")
+
+
+def view_panel(studio: "Studio") -> None:
+    """Camera framing and the document's orientation (quarter turns about the world axes)."""
+    imgui.begin_disabled(studio.state.document is None)
+    if imgui.button("Frame (F)"):
+        studio.viewport.frame()
+    imgui.separator_text("Orientation")
+    for axis in AXES:
+        imgui.align_text_to_frame_padding()
+        imgui.text(axis)
+        for degrees in (-90, 90):
+            imgui.same_line()
+            if imgui.button(f"{degrees:+d}##{axis}"):
+                studio.rotate(axis, degrees)
+    if imgui.button("Reset orientation"):
+        studio.reset_orientation()
+    doc = studio.state.document
+    if doc is not None:
+        for row in doc.orientation[:3, :3]:
+            imgui.text_disabled("  ".join(f"{v:+.2f}" for v in row))
+    imgui.end_disabled()
+
+
+def stats_panel(studio: "Studio") -> None:
+    """Splat counts, frame rate and rolling-median stage timings; the sort-mode switch."""
+    studio.stats_drawn_frame = imgui.get_frame_count()
+    vp = studio.viewport
+    io = imgui.get_io()
+    doc = studio.state.document
+    imgui.text(f"Splats    {len(doc.gaussians) if doc else 0:,}")
+    visible = vp.timings.last_visible
+    imgui.text(f"Visible   {visible:,}" if visible >= 0 else "Visible   -")
+    imgui.text(f"FPS       {io.framerate:.1f}  ({1000.0 / max(io.framerate, 1e-6):.1f} ms)")
+    imgui.text(f"View      {vp.size[0]} x {vp.size[1]} px")
+    imgui.separator_text(f"Render, median of {len(vp.timings)} frames")
+    for label, field in (("Prepare", "prepare_ms"), ("Sort", "sort_ms"), ("Draw", "draw_ms"), ("Total", "total_ms")):
+        imgui.text(f"{label:<9} {vp.timings.median(field):7.2f} ms")
+    imgui.separator_text("Depth sort")
+    for label, mode in SORT_MODES:
+        if imgui.radio_button(label, vp.sort_mode == mode):
+            vp.sort_mode = mode
+        imgui.same_line()
+    imgui.new_line()
+
+
+def status_bar(studio: "Studio") -> None:
+    """One line: the load in progress, or the last message."""
+    if studio.loader.busy:
+        spinner = "|/-\\"[int(imgui.get_time() * 8) % 4]
+        imgui.text(f"{spinner} Loading {studio.loader.path}...")
+    else:
+        imgui.text(studio.state.status)
+
+
+def error_popup(studio: "Studio") -> None:
+    """A modal with the last load error; the current document stays open behind it."""
+    if studio.state.error is not None and not imgui.is_popup_open(ERROR_POPUP):
+        imgui.open_popup(ERROR_POPUP)
+    opened, _ = imgui.begin_popup_modal(ERROR_POPUP, None, imgui.WindowFlags_.always_auto_resize)
+    if not opened:
+        return
+    imgui.push_text_wrap_pos(imgui.get_font_size() * 40)
+    imgui.text_wrapped(studio.state.error or "")
+    imgui.pop_text_wrap_pos()
+    if imgui.button("OK") or imgui.is_key_pressed(imgui.Key.escape):
+        studio.state.clear_error()
+        imgui.close_current_popup()
+    imgui.end_popup()

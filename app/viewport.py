@@ -1,0 +1,174 @@
+"""The 3D view: splats rendered into an RGBA8 framebuffer texture shown in an imgui window,
+with an orbit camera driven by the mouse.
+
+Must be used on the thread that owns the GL context (imgui's main thread).
+"""
+
+from __future__ import annotations
+
+import statistics
+from collections import deque
+
+import moderngl
+import numpy as np
+from imgui_bundle import imgui
+
+from drive_core.gaussians import Gaussians
+from drive_core.render.camera import OrbitController
+from drive_core.render.splat_renderer import FrameTimings, SplatRenderer
+
+BACKGROUND = (0.11, 0.11, 0.13, 1.0)  # rgba, the view's clear colour
+TIMING_WINDOW = 60  # frames in the rolling medians
+
+
+class TimingHistory:
+    """Rolling medians of the last `TIMING_WINDOW` measured frames."""
+
+    def __init__(self):
+        self._frames: deque[FrameTimings] = deque(maxlen=TIMING_WINDOW)
+
+    def add(self, t: FrameTimings) -> None:
+        self._frames.append(t)
+
+    def clear(self) -> None:
+        self._frames.clear()
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def median(self, field: str) -> float:
+        """Median of one FrameTimings field ("prepare_ms", "sort_ms", "draw_ms", "total_ms")."""
+        if not self._frames:
+            return float("nan")
+        return statistics.median(getattr(t, field) for t in self._frames)
+
+    @property
+    def last_visible(self) -> int:
+        return self._frames[-1].visible if self._frames else -1
+
+
+class Viewport:
+    """Owns the renderer, the framebuffer it draws into and the camera.
+
+    size: (width, height) of the framebuffer in pixels (follows the window's content area).
+    """
+
+    def __init__(self, ctx: moderngl.Context, sort: str = "gpu"):
+        self.ctx = ctx
+        self.renderer = SplatRenderer(ctx, sort=sort)
+        self.controller = OrbitController(target=np.zeros(3))
+        self.timings = TimingHistory()
+        self.size = (0, 0)
+        self._texture: moderngl.Texture | None = None
+        self._fbo: moderngl.Framebuffer | None = None
+        self._bounds: tuple[np.ndarray, np.ndarray] | None = None
+        self._capture_requested = False
+        self.captured: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ data
+    @property
+    def has_splats(self) -> bool:
+        return self._bounds is not None
+
+    @property
+    def sort_mode(self) -> str:
+        return self.renderer.sort_mode
+
+    @sort_mode.setter
+    def sort_mode(self, mode: str) -> None:
+        self.renderer.sort_mode = mode
+        self.timings.clear()
+
+    def set_gaussians(self, g: Gaussians) -> None:
+        """Upload `g` (non-empty) and frame the camera on it."""
+        self.renderer.set_gaussians(g)
+        self._bounds = g.bounds()
+        self.timings.clear()
+        self.frame()
+
+    def frame(self) -> None:
+        """Point the camera at the splats' bounding box, from the front (+Z), whole in view."""
+        if self._bounds is not None:
+            self.controller = OrbitController.framing(*self._bounds, fov_y=self.controller.fov_y)
+
+    # ------------------------------------------------------------------ frame
+    def draw(self, measure: bool) -> None:
+        """Inside an imgui window: render at the content area's size, show it, handle the mouse.
+
+        measure: time the render stages (adds GPU syncs) into `timings`."""
+        avail = imgui.get_content_region_avail()
+        w_logical, h_logical = max(avail.x, 1.0), max(avail.y, 1.0)
+        scale = imgui.get_io().display_framebuffer_scale
+        self._resize(max(1, int(w_logical * scale.x)), max(1, int(h_logical * scale.y)))
+        self._render(measure)
+        origin = imgui.get_cursor_screen_pos()
+        imgui.invisible_button(
+            "##view", (w_logical, h_logical),
+            imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right
+            | imgui.ButtonFlags_.mouse_button_middle,
+        )
+        self._handle_mouse()
+        far = (origin.x + w_logical, origin.y + h_logical)
+        # GL textures start at the bottom row: flip v so the image shows upright
+        imgui.get_window_draw_list().add_image(imgui.ImTextureRef(self._texture.glo), origin, far, (0, 1), (1, 0))
+
+    def _resize(self, width: int, height: int) -> None:
+        if (width, height) == self.size:
+            return
+        self._release_target()
+        self._texture = self.ctx.texture((width, height), 4, dtype="f1")
+        self._fbo = self.ctx.framebuffer(color_attachments=[self._texture])
+        self.size = (width, height)
+
+    def _render(self, measure: bool) -> None:
+        """Draw into our framebuffer, then give imgui back the default one and its viewport."""
+        screen_viewport = self.ctx.viewport
+        self._fbo.use()
+        self.ctx.viewport = (0, 0, *self.size)
+        self._fbo.clear(*BACKGROUND)
+        if self.has_splats:
+            timings = self.renderer.render(self.controller.camera(*self.size), measure=measure)
+            if measure:
+                self.timings.add(timings)
+        if self._capture_requested:
+            self.captured = self.read_pixels()
+            self._capture_requested = False
+        self.ctx.screen.use()
+        self.ctx.viewport = screen_viewport
+
+    def _handle_mouse(self) -> None:
+        """Left-drag orbits; right-, middle- or shift+left-drag pans; the wheel zooms."""
+        io = imgui.get_io()
+        if imgui.is_item_active():
+            dx, dy = io.mouse_delta.x, io.mouse_delta.y
+            panning = imgui.is_mouse_down(imgui.MouseButton_.right) or imgui.is_mouse_down(imgui.MouseButton_.middle) \
+                or (imgui.is_mouse_down(imgui.MouseButton_.left) and io.key_shift)
+            if dx or dy:
+                if panning:
+                    self.controller.pan(dx, dy, max(int(imgui.get_item_rect_size().y), 1))
+                else:
+                    self.controller.orbit(dx, dy)
+        if imgui.is_item_hovered() and io.mouse_wheel:
+            self.controller.zoom(io.mouse_wheel)
+
+    # ------------------------------------------------------------------ read back
+    def request_capture(self) -> None:
+        """Read the next rendered frame back into `captured` (for tests and screenshots)."""
+        self._capture_requested = True
+
+    def read_pixels(self) -> np.ndarray:
+        """(H, W, 3) uint8 of the framebuffer, row 0 at the top."""
+        w, h = self.size
+        data = self._fbo.read(components=3, dtype="f1")
+        return np.frombuffer(data, dtype=np.uint8).reshape(h, w, 3)[::-1].copy()
+
+    # ------------------------------------------------------------------ cleanup
+    def _release_target(self) -> None:
+        if self._fbo is not None:
+            self._fbo.release()
+            self._texture.release()
+        self._fbo = self._texture = None
+
+    def release(self) -> None:
+        self._release_target()
+        self.renderer.release()
