@@ -1,4 +1,4 @@
-"""The side panels (File, View, Stats), the File menu, the status bar and the error popup.
+"""The side panels (File, View, Stats), the menu bar, the status bar and the error popup.
 
 Each function draws inside the current imgui window and acts on a `Studio`
 (app/studio.py); none touches GL directly.
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from imgui_bundle import imgui
+from imgui_bundle import hello_imgui, imgui
 
 from app.state import AXES
 
@@ -19,15 +19,18 @@ ERROR_POPUP = "Cannot open file"
 SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
 
 
-def file_menu(studio: "Studio") -> None:
-    """The "File" menu of the main menu bar."""
-    if not imgui.begin_menu("File"):
-        return
-    if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not studio.loader.busy):
-        studio.browse()
-    if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not studio.loader.busy):
-        studio.open(studio.demo_path)
-    imgui.end_menu()
+def main_menus(studio: "Studio") -> None:
+    """The main menu bar: "File", then HelloImGui's "View" (window visibility, themes)."""
+    if imgui.begin_menu("File"):
+        if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not studio.loader.busy):
+            studio.browse()
+        if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not studio.loader.busy):
+            studio.open(studio.demo_path)
+        imgui.separator()
+        if imgui.menu_item_simple("Quit"):
+            hello_imgui.get_runner_params().app_shall_exit = True
+        imgui.end_menu()
+    hello_imgui.show_view_menu(hello_imgui.get_runner_params())
 
 
 def file_panel(studio: "Studio") -> None:
@@ -70,9 +73,9 @@ def view_panel(studio: "Studio") -> None:
         for degrees in (-90, 90):
             imgui.same_line()
             if imgui.button(f"{degrees:+d}##{axis}"):
-                studio.rotate(axis, degrees)
+                studio.state.rotate(axis, degrees)
     if imgui.button("Reset orientation"):
-        studio.reset_orientation()
+        studio.state.reset_orientation()
     doc = studio.state.document
     if doc is not None:
         for row in doc.orientation[:3, :3]:

@@ -122,7 +122,8 @@ def _parts(scene) -> list[_Part]:
         if not isinstance(geom, trimesh.Trimesh) or len(geom.faces) == 0:
             continue
         m = np.asarray(transform, dtype=np.float64)
-        vertices = np.asarray(geom.vertices, dtype=np.float64) @ m[:3, :3].T + m[:3, 3]
+        with np.errstate(invalid="ignore", over="ignore"):  # non-finite results are rejected later
+            vertices = np.asarray(geom.vertices, dtype=np.float64) @ m[:3, :3].T + m[:3, 3]
         faces = np.asarray(geom.faces, dtype=np.int64).reshape(-1, 3)
         if np.linalg.det(m[:3, :3]) < 0:  # a mirroring node: keep the winding outward
             faces = faces[:, ::-1]

@@ -1,0 +1,54 @@
+# DRiVE Studio: set-up, demo and tests. `make demo` and `make test` are the README's two commands.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri xvfb xauth
+DEMO := assets/demo/demo_character.ply
+
+.PHONY: setup system-packages demo test test-all bench clean
+
+# Debian packages for headless GL (EGL + Mesa llvmpipe) and for window tests (Xvfb).
+system-packages:
+	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo -n "$$p "; done); \
+	if [ -n "$$missing" ]; then \
+	  if [ "$$(id -u)" = 0 ]; then \
+	    echo "Installing Debian packages: $$missing"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+	  else \
+	    echo "Missing Debian packages. Run:"; \
+	    echo "  sudo apt-get install -y $$missing"; \
+	    exit 1; \
+	  fi; \
+	fi
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e '.[test]'
+	touch $@
+
+setup: system-packages $(VENV)/.installed
+
+# The main job on the bundled demo: the viewer when there is a display, else a turntable video.
+demo: setup
+	@if [ -n "$${DISPLAY:-}" ] || [ -n "$${WAYLAND_DISPLAY:-}" ]; then \
+	  $(VENV)/bin/drive-studio $(DEMO); \
+	else \
+	  echo "No display: rendering a turntable of the demo character to out/demo_turntable.mp4"; \
+	  $(VENV)/bin/drive turntable $(DEMO) -o out/demo_turntable.mp4; \
+	fi
+
+# Fast, meaningful suite (GL tests on EGL, GUI tests under Xvfb); `make test-all` adds the slow ones.
+test: setup
+	$(PY) -m pytest -q
+
+test-all: setup
+	$(PY) -m pytest -q -m "slow or not slow"
+
+bench: setup
+	$(PY) bench/render.py
+
+clean:
+	rm -rf $(VENV) out build *.egg-info .pytest_cache

@@ -1,0 +1,131 @@
+"""`drive-studio [FILE]`: the viewer window (HelloImGui + moderngl).
+
+Headless smoke run / documentation screenshot:
+    xvfb-run -a -s "-screen 0 1280x720x24" .venv/bin/python -m app.main FILE --frames 30 --screenshot out.png
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from imgui_bundle import hello_imgui, imgui
+
+from app import panels
+from app.studio import Studio
+
+WINDOW_SIZE = (1280, 720)
+SIDE_PANEL_RATIO = 0.26  # of the window width
+
+
+def _dockable(label: str, space: str, gui, call_begin_end: bool = True) -> hello_imgui.DockableWindow:
+    w = hello_imgui.DockableWindow()
+    w.label, w.dock_space_name, w.gui_function, w.call_begin_end = label, space, gui, call_begin_end
+    return w
+
+
+def _split(initial: str, new: str, direction, ratio: float) -> hello_imgui.DockingSplit:
+    s = hello_imgui.DockingSplit()
+    s.initial_dock, s.new_dock, s.direction, s.ratio = initial, new, direction, ratio
+    return s
+
+
+def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SIZE, ini_disable: bool = False,
+                        idling: bool = True) -> hello_imgui.RunnerParams:
+    """HelloImGui parameters for `studio`: GLFW + an OpenGL 4.3 core context (moderngl's compute
+    shaders need it), a full-window dock space with the viewport and a side panel.
+
+    ini_disable: don't read or write the layout file (tests, screenshots).
+    idling: let HelloImGui lower the frame rate while nothing happens."""
+    rp = hello_imgui.RunnerParams()
+    rp.app_window_params.window_title = "DRiVE Studio"
+    rp.app_window_params.window_geometry.size = window_size
+    rp.platform_backend_type = hello_imgui.PlatformBackendType.glfw
+    rp.renderer_backend_type = hello_imgui.RendererBackendType.open_gl3
+    gl = hello_imgui.OpenGlOptions()
+    gl.major_version, gl.minor_version, gl.use_core_profile, gl.glsl_version = 4, 3, True, "430"
+    rp.renderer_backend_options.open_gl_options = gl
+    rp.fps_idling.enable_idling = idling
+    rp.ini_disable = ini_disable
+    rp.ini_folder_type = hello_imgui.IniFolderType.app_user_config_folder
+    rp.ini_filename = "drive-studio/drive-studio.ini"
+
+    rp.callbacks.post_init = studio.post_init
+    rp.callbacks.before_exit = studio.before_exit
+    rp.callbacks.pre_new_frame = studio.pre_new_frame
+    rp.callbacks.show_gui = studio.show_gui
+    rp.callbacks.show_menus = lambda: panels.main_menus(studio)
+    rp.callbacks.show_status = lambda: panels.status_bar(studio)
+
+    win = rp.imgui_window_params
+    win.default_imgui_window_type = hello_imgui.DefaultImGuiWindowType.provide_full_screen_dock_space
+    win.show_menu_bar = True
+    win.show_menu_app = False
+    win.show_menu_view = False  # panels.main_menus draws it after "File"
+    win.show_status_bar = True
+    rp.docking_params.docking_splits = [
+        _split("MainDockSpace", "SidePanel", imgui.Dir.left, SIDE_PANEL_RATIO),
+        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.42),
+        _split("SidePanel", "SidePanelMiddle", imgui.Dir.down, 0.62),
+    ]
+    rp.docking_params.dockable_windows = [
+        _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
+        _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
+        _dockable("View", "SidePanelMiddle", lambda: panels.view_panel(studio)),
+        _dockable("Stats", "SidePanelBottom", lambda: panels.stats_panel(studio)),
+    ]
+    return rp
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="drive-studio", description="View and rig 3D Gaussian Splatting characters.")
+    parser.add_argument("file", nargs="?", type=Path, help="splat file to open (.ply, .splat, or a mesh); "
+                        "default: the bundled demo character, if installed")
+    parser.add_argument("--sort", choices=("gpu", "cpu"), default="gpu", help="depth sort (default: gpu)")
+    parser.add_argument("--frames", type=int, metavar="N",
+                        help="quit after N frames once loading is done, printing the frame rate (no idling, no layout file)")
+    parser.add_argument("--screenshot", type=Path, metavar="PNG", help="with --frames: save the final window to PNG")
+    parser.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=WINDOW_SIZE, help="window size")
+    args = parser.parse_args(argv)
+    if args.screenshot is not None and args.frames is None:
+        args.frames = 30
+    if args.frames is not None and args.frames < 1:
+        parser.error("--frames must be at least 1")
+    return args
+
+
+def _report(studio: Studio) -> str:
+    """One line about a --frames run: frame rate and median stage timings."""
+    parts = []
+    if studio.settled_span is not None and studio.settled_frames > 1:
+        seconds = studio.settled_span[1] - studio.settled_span[0]
+        parts.append(f"{studio.settled_frames - 1} frames in {seconds:.2f} s = {(studio.settled_frames - 1) / seconds:.1f} fps")
+    doc = studio.state.document
+    parts.append(f"{len(doc.gaussians):,} splats" if doc else "no document")
+    if studio.last_timings is not None:
+        parts.append(", ".join(f"{k} {v:.1f} ms" for k, v in studio.last_timings.items()))
+    parts.append(f"status: {studio.state.status}")
+    return "; ".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames)
+    if studio.initial_path is None and studio.demo_path is not None:
+        studio.initial_path = studio.demo_path
+    smoke = args.frames is not None
+    hello_imgui.run(build_runner_params(studio, tuple(args.size), ini_disable=smoke, idling=not smoke))
+    if smoke:
+        print(_report(studio))
+    if args.screenshot is not None:
+        from PIL import Image
+
+        args.screenshot.parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(hello_imgui.final_app_window_screenshot()).save(args.screenshot)
+        print(f"screenshot: {args.screenshot}")
+    return 1 if studio.state.error is not None and smoke else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""The studio: wires AppState, the background loader and the viewport into HelloImGui callbacks.
+
+Life cycle (HelloImGui): `post_init` creates the moderngl context and GL resources,
+`pre_new_frame` collects finished loads, dropped files and dialog answers and uploads to the
+GPU, the dockable windows draw the viewport and panels, `before_exit` releases GL resources.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import moderngl
+from imgui_bundle import hello_imgui, imgui
+from imgui_bundle import portable_file_dialogs as pfd
+
+from app import panels
+from app.loader import BackgroundLoader
+from app.state import AppState
+from app.viewport import Viewport
+from drive_core.errors import DriveError
+from drive_core.io.mesh import MESH_EXTENSIONS
+from drive_core.resources import asset_path
+
+FILE_FILTERS = ["Splats and meshes", " ".join(sorted({"*.ply", "*.splat", *(f"*{e}" for e in MESH_EXTENSIONS)})),
+                "All files", "*"]
+LINUX_DIALOG_HELPERS = ("zenity", "matedialog", "qarma", "kdialog")  # what portable-file-dialogs runs
+
+
+def native_dialog_available() -> bool:
+    """portable-file-dialogs needs a helper program on Linux; Windows and macOS always have one."""
+    return sys.platform in ("win32", "darwin") or any(shutil.which(h) for h in LINUX_DIALOG_HELPERS)
+
+
+def bundled_demo() -> Path | None:
+    """The demo character shipped in assets/, or None when this install has none."""
+    try:
+        path = asset_path("demo", "demo_character.ply")
+    except DriveError:
+        return None
+    return path if path.is_file() else None
+
+
+class Studio:
+    """The running application.
+
+    initial_path: a file to open once the window is up (None: nothing).
+    sort: the renderer's initial depth sort, "gpu" or "cpu".
+    exit_after_frames: quit after this many frames drawn once loading has settled (smoke runs,
+        screenshots); None runs until the user quits.
+    """
+
+    def __init__(self, initial_path: Path | None = None, sort: str = "gpu", exit_after_frames: int | None = None):
+        self.state = AppState()
+        self.loader = BackgroundLoader()
+        self.viewport: Viewport | None = None
+        self.initial_path = initial_path
+        self.initial_sort = sort
+        self.demo_path = bundled_demo()
+        self.native_dialog = native_dialog_available()
+        self.typed_path = ""
+        self.focus_path_input = False
+        self.stats_drawn_frame = -1
+        self.exit_after_frames = exit_after_frames
+        self.settled_frames = 0
+        self.settled_span: tuple[float, float] | None = None  # perf_counter at the first and last settled frame
+        self.last_timings: dict[str, float] | None = None  # median stage ms at exit, when measured
+        self._uploaded_revision = 0
+        self._dropped: list[str] = []
+        self._dialog: pfd.open_file | None = None
+
+    # ------------------------------------------------------------------ actions
+    def open(self, path: str | os.PathLike) -> None:
+        """Start loading `path` in the background (ignored while another load runs)."""
+        if self.loader.start(path):
+            self.state.status = f"Loading {path}..."
+
+    def browse(self) -> None:
+        """The native open dialog where one exists, else focus the typed-path field."""
+        if self.native_dialog:
+            if self._dialog is None:
+                self._dialog = pfd.open_file("Open splats", str(Path.cwd()), FILE_FILTERS)
+        else:
+            self.focus_path_input = True
+
+    def on_drop(self, _window, paths: list[str]) -> None:
+        """GLFW drop callback (runs on the main thread inside event polling)."""
+        self._dropped.extend(paths)
+
+    # ------------------------------------------------------------------ HelloImGui callbacks
+    def post_init(self) -> None:
+        ctx = moderngl.create_context(require=430)
+        self.viewport = Viewport(ctx, sort=self.initial_sort)
+        self._install_drop_callback()
+        if self.initial_path is not None:
+            self.open(self.initial_path)
+
+    def before_exit(self) -> None:
+        self.loader.shutdown()
+        if self.viewport is not None:
+            if len(self.viewport.timings):
+                self.last_timings = {f: self.viewport.timings.median(f) for f in ("prepare_ms", "sort_ms", "draw_ms")}
+            self.viewport.release()
+            self.viewport = None
+
+    def pre_new_frame(self) -> None:
+        """Per-frame bookkeeping on the main thread, before any window draws."""
+        self._take_load_result()
+        if self._dropped and not self.loader.busy:
+            self.open(self._dropped.pop(0))
+        if self._dialog is not None and self._dialog.ready(0):
+            chosen, self._dialog = self._dialog.result(), None
+            if chosen:
+                self.open(chosen[0])
+        if self.state.revision != self._uploaded_revision:
+            self.viewport.set_gaussians(self.state.document.gaussians)
+            self._uploaded_revision = self.state.revision
+        self._count_settled_frame()
+
+    def show_gui(self) -> None:
+        """Drawn every frame outside the dockable windows: shortcuts and the error popup."""
+        io = imgui.get_io()
+        if not io.want_text_input and imgui.is_key_chord_pressed(imgui.Key.mod_ctrl | imgui.Key.o):
+            self.browse()
+        panels.error_popup(self)
+
+    def show_viewport(self) -> None:
+        """The "Viewport" dockable window (begin/end are ours so the image fills it edge to edge)."""
+        imgui.push_style_var(imgui.StyleVar_.window_padding, (0.0, 0.0))
+        visible = imgui.begin("Viewport", None, imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse)[0]
+        imgui.pop_style_var()
+        if visible:
+            measure = self.stats_drawn_frame >= imgui.get_frame_count() - 1
+            self.viewport.draw(measure)
+            if imgui.is_window_hovered() and not imgui.get_io().want_text_input and imgui.is_key_pressed(imgui.Key.f):
+                self.viewport.frame()
+            if self.loader.busy:
+                imgui.set_cursor_pos((8.0, 8.0))
+                imgui.text(f"Loading {self.loader.path.name}...")
+        imgui.end()
+
+    # ------------------------------------------------------------------ internals
+    def _take_load_result(self) -> None:
+        result = self.loader.poll()
+        if result is None:
+            return
+        if result.error is not None:
+            self.state.report_error(result.error)
+            return
+        try:
+            self.state.open_document(result.path, result.gaussians)
+        except DriveError as exc:
+            self.state.report_error(str(exc))
+            return
+        self.state.status += f" in {result.seconds:.2f} s"
+
+    def _install_drop_callback(self) -> None:
+        if hello_imgui.get_runner_params().platform_backend_type != hello_imgui.PlatformBackendType.glfw:
+            return
+        # imported here: imgui_bundle has by now pointed pyGLFW at its own libglfw, so the
+        # window pointer below belongs to the same GLFW instance
+        import glfw
+        from imgui_bundle import glfw_utils
+
+        glfw.set_drop_callback(glfw_utils.glfw_window_hello_imgui(), self.on_drop)
+
+    def _count_settled_frame(self) -> None:
+        """Count frames once nothing is loading, and quit after `exit_after_frames` of them."""
+        if self.exit_after_frames is None or self.loader.busy or self.state.revision != self._uploaded_revision:
+            return
+        now = time.perf_counter()
+        self.settled_span = (now, now) if self.settled_span is None else (self.settled_span[0], now)
+        self.settled_frames += 1
+        if self.settled_frames > self.exit_after_frames:
+            hello_imgui.get_runner_params().app_shall_exit = True

@@ -1,0 +1,110 @@
+"""Renderer benchmark: median frame time split into prepare / sort / draw while the camera orbits
+the demo figure sampled at 100k, 500k and 1M splats (1280x720), GPU radix sort vs CPU argsort
+(read-back + argsort + upload), and the GLSL prepare stage vs its numpy twin. Prints JSON.
+
+    .venv/bin/python bench/render.py [--frames 20] [--sizes 100000 500000 1000000] [--width 1280 --height 720]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+
+import numpy as np
+
+from drive_core.data.demo_character import build_demo_gaussians
+from drive_core.render import twin
+from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
+from drive_core.render.splat_renderer import SplatRenderer
+from drive_core.render.views import framed_camera
+
+
+def orbit_cameras(g, frames: int, width: int, height: int):
+    lo, hi = g.robust_bounds(trim=0.01)
+    return [framed_camera(lo, hi, 360.0 * i / frames, width, height) for i in range(frames)]
+
+
+def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> dict:
+    """Median stage times (synchronised per stage) and median unsynchronised frame time."""
+    cam0 = cameras[0]
+    renderer = SplatRenderer(ctx, sort=sort)
+    target = OffscreenTarget(ctx, cam0.width, cam0.height, float_color=float_color)
+    renderer.set_gaussians(g)
+    try:
+        target.begin()
+        renderer.render(cam0)  # warm-up: shader JIT, buffer allocation
+        ctx.finish()
+        stages = []
+        for cam in cameras:
+            target.begin()
+            stages.append(renderer.render(cam, measure=True))
+        frames = []
+        for cam in cameras:
+            t0 = time.perf_counter()
+            target.begin()
+            renderer.render(cam)
+            ctx.finish()
+            frames.append(1e3 * (time.perf_counter() - t0))
+    finally:
+        target.release()
+        renderer.release()
+    return {
+        "frame_ms": float(np.median(frames)),
+        "prepare_ms": float(np.median([s.prepare_ms for s in stages])),
+        "sort_ms": float(np.median([s.sort_ms for s in stages])),
+        "draw_ms": float(np.median([s.draw_ms for s in stages])),
+        "visible": int(np.median([s.visible for s in stages])),
+    }
+
+
+def time_numpy_prepare(g, camera, repeats: int = 3) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        twin.prepare(g, camera)
+        times.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(times))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100_000, 500_000, 1_000_000])
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=720)
+    args = parser.parse_args()
+
+    ctx = shared_headless_context()
+    result = {
+        "renderer": ctx.info["GL_RENDERER"],
+        "gl_version": ctx.info["GL_VERSION"],
+        "machine": platform.machine(),
+        "resolution": [args.width, args.height],
+        "frames": args.frames,
+        "scenes": [],
+    }
+    for n in args.sizes:
+        g = build_demo_gaussians(n_splats=n, seed=0)
+        cameras = orbit_cameras(g, args.frames, args.width, args.height)
+        gpu = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+        cpu = time_renderer(ctx, g, cameras, "cpu", float_color=False)
+        result["scenes"].append({
+            "splats": n,
+            "gpu_sort": gpu,
+            "cpu_sort": cpu,
+            "sort_speedup_gpu_vs_cpu": cpu["sort_ms"] / gpu["sort_ms"],
+            "numpy_prepare_ms": time_numpy_prepare(g, cameras[0]),
+        })
+        print(json.dumps(result["scenes"][-1]), flush=True)
+
+    # The comparison case of the foundation issue: 50k splats at 640x360.
+    g = build_demo_gaussians(n_splats=50_000, seed=0)
+    cameras = orbit_cameras(g, args.frames, 640, 360)
+    result["reference_case_50k_640x360"] = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
