@@ -90,7 +90,7 @@ def test_sh3_colour_depends_on_view_direction(gl_ctx):
     assert_close(b["color"][both], twin.prepare(g, other)["color"][both])
 
 
-@pytest.mark.parametrize("n,bits", [(1, 32), (777, 16), (50_000, 32), (123_457, 16), (200_000, 32)])
+@pytest.mark.parametrize("n,bits", [(1, 32), (777, 16), (5_000, 24), (50_000, 32), (123_457, 16), (200_000, 32)])
 def test_gpu_radix_sort_equals_stable_argsort(gl_ctx, n, bits):
     rng = np.random.default_rng(n)
     keys = rng.integers(0, 2**bits, size=n, dtype=np.uint64).astype(np.uint32)
@@ -193,3 +193,17 @@ def test_render_images_many_cameras_share_one_upload(gl_ctx):
     images = render_images(g, cams, ctx=gl_ctx)
     assert images[0].shape == (240, 320, 4) and images[1].shape == (48, 64, 4)
     assert images[0][..., 3].max() > 0.5
+
+
+def test_gpu_prefix_scan_equals_numpy_exclusive_cumsum(gl_ctx):
+    from drive_core.render.gpu_scan import GpuPrefixScan
+
+    scan = GpuPrefixScan(gl_ctx)
+    for n in (1, 255, 256, 257, 100_003):
+        data = np.random.default_rng(n).integers(0, 1000, size=n).astype(np.uint32)
+        buf = gl_ctx.buffer(data.tobytes())
+        scan.scan(buf, n)
+        out = np.frombuffer(buf.read(), dtype=np.uint32)
+        np.testing.assert_array_equal(out, np.cumsum(data) - data)
+        buf.release()
+    scan.release()

@@ -1,7 +1,7 @@
 """GPU radix sort of (key, value) uint32 pairs in compute shaders (shaders/radix_sort.comp).
 
-The element count is read on the GPU from a draw-command buffer (its second uint), so sorting
-the splats that the prepare pass found visible needs no read-back.
+The element count is read on the GPU from a draw-command-shaped buffer (its second uint), so
+sorting the splats that the prepare pass found visible needs no read-back.
 """
 
 from __future__ import annotations
@@ -10,27 +10,27 @@ import moderngl
 import numpy as np
 
 from drive_core.errors import DriveValueError
+from drive_core.render.gpu_scan import GpuPrefixScan, set_uniforms
 from drive_core.render.shader_loader import compute_shader
 
-GROUP = 64          # local_size_x of every stage
-STAGES = ("HISTOGRAM", "SCAN_BLOCKS", "SCAN_TOP", "SCAN_APPLY", "SCATTER")
+GROUP = 64  # local_size_x of radix_sort.comp
 
 
 class GpuRadixSort:
-    """Sorts `keys`/`values` buffers of up to `capacity` uint32s, ascending and stable.
-
-    After `sort()`, the sorted pairs are back in the buffers passed in (the pass count is even).
-    """
+    """Sorts `keys`/`values` buffers of up to `capacity` uint32s, ascending and stable, on the
+    low `key_bits` bits. After `sort()`, the sorted pairs are back in the buffers passed in."""
 
     def __init__(self, ctx: moderngl.Context, capacity: int, key_bits: int = 32,
-                 radix_bits: int = 8, tile: int = 1024, scan_block: int = 256):
-        if key_bits % (2 * radix_bits) or not 0 < key_bits <= 32:
-            raise DriveValueError(f"key_bits must be an even multiple of {radix_bits} up to 32, got {key_bits}")
+                 radix_bits: int = 8, tile: int = 1024):
+        if key_bits % radix_bits or not 0 < key_bits <= 32:
+            raise DriveValueError(f"key_bits must be a multiple of {radix_bits} up to 32, got {key_bits}")
         self.ctx = ctx
         self.key_bits = key_bits
-        self.radix_bits, self.tile, self.scan_block = radix_bits, tile, scan_block
-        defines = {"RADIX_BITS": radix_bits, "TILE": tile, "SCAN_BLOCK": scan_block}
-        self.programs = {stage: compute_shader(ctx, "radix_sort.comp", {stage: 1, **defines}) for stage in STAGES}
+        self.radix_bits, self.tile = radix_bits, tile
+        defines = {"RADIX_BITS": radix_bits, "TILE": tile}
+        self.histogram = compute_shader(ctx, "radix_sort.comp", {"HISTOGRAM": 1, **defines})
+        self.scatter = compute_shader(ctx, "radix_sort.comp", {"SCATTER": 1, **defines})
+        self.scan = GpuPrefixScan(ctx)
         self.capacity = 0
         self._buffers: list[moderngl.Buffer] = []
         self.reserve(capacity)
@@ -43,56 +43,53 @@ class GpuRadixSort:
             buf.release()
         self.capacity = capacity
         self.tiles = max(1, -(-capacity // self.tile))
-        self.blocks = max(1, -(-((1 << self.radix_bits) * self.tiles) // self.scan_block))
         self.hist = self.ctx.buffer(reserve=4 * (1 << self.radix_bits) * self.tiles)
-        self.block_sums = self.ctx.buffer(reserve=4 * self.blocks)
         self.keys_tmp = self.ctx.buffer(reserve=4 * capacity)
         self.values_tmp = self.ctx.buffer(reserve=4 * capacity)
-        self._buffers = [self.hist, self.block_sums, self.keys_tmp, self.values_tmp]
+        self._buffers = [self.hist, self.keys_tmp, self.values_tmp]
 
     def sort(self, keys: moderngl.Buffer, values: moderngl.Buffer, count_buffer: moderngl.Buffer) -> None:
-        """Sort the first `count` pairs, count being uint #1 of `count_buffer` (a draw command)."""
-        count_buffer.bind_to_storage_buffer(5)
-        self.hist.bind_to_storage_buffer(9)
-        self.block_sums.bind_to_storage_buffer(10)
-        tile_groups = -(-self.tiles // GROUP)
-        block_groups = -(-self.blocks // GROUP)
+        """Sort the first `count` pairs, count being uint #1 of `count_buffer`."""
+        groups = -(-self.tiles // GROUP)
         src, dst = (keys, values), (self.keys_tmp, self.values_tmp)
         barrier = moderngl.SHADER_STORAGE_BARRIER_BIT
-        for p in self.programs.values():
-            _set_uniforms(p, u_tiles=self.tiles, u_blocks=self.blocks)
+        hist_length = (1 << self.radix_bits) * self.tiles
         for shift in range(0, self.key_bits, self.radix_bits):
+            for program in (self.histogram, self.scatter):
+                set_uniforms(program, u_tiles=self.tiles, u_shift=shift)
+            count_buffer.bind_to_storage_buffer(5)
+            self.hist.bind_to_storage_buffer(9)
             src[0].bind_to_storage_buffer(11)
             src[1].bind_to_storage_buffer(12)
             dst[0].bind_to_storage_buffer(13)
             dst[1].bind_to_storage_buffer(14)
-            hist, scatter = self.programs["HISTOGRAM"], self.programs["SCATTER"]
-            _set_uniforms(hist, u_shift=shift)
-            _set_uniforms(scatter, u_shift=shift)
-            hist.run(tile_groups)
+            self.histogram.run(groups)
             self.ctx.memory_barrier(barrier)
-            self.programs["SCAN_BLOCKS"].run(block_groups)
-            self.ctx.memory_barrier(barrier)
-            self.programs["SCAN_TOP"].run(1)
-            self.ctx.memory_barrier(barrier)
-            self.programs["SCAN_APPLY"].run(block_groups)
-            self.ctx.memory_barrier(barrier)
-            scatter.run(tile_groups)
+            self.scan.scan(self.hist, hist_length)
+            count_buffer.bind_to_storage_buffer(5)
+            self.hist.bind_to_storage_buffer(9)
+            self.scatter.run(groups)
             self.ctx.memory_barrier(barrier)
             src, dst = dst, src
+        if src[0] is not keys:  # an odd number of passes left the result in the scratch buffers
+            self.ctx.copy_buffer(keys, src[0], size=min(keys.size, src[0].size))
+            self.ctx.copy_buffer(values, src[1], size=min(values.size, src[1].size))
+            self.ctx.memory_barrier(barrier)
 
     def release(self) -> None:
         for buf in self._buffers:
             buf.release()
-        for p in self.programs.values():
-            p.release()
+        self.histogram.release()
+        self.scatter.release()
+        self.scan.release()
 
 
-def _set_uniforms(program: moderngl.ComputeShader | moderngl.Program, **values) -> None:
-    """Set the uniforms a stage actually uses (the compiler drops unused ones)."""
-    for name, value in values.items():
-        if name in program:
-            program[name] = value
+def sort_pairs_on_cpu(keys: moderngl.Buffer, values: moderngl.Buffer, count: int) -> None:
+    """The CPU fallback: read `count` pairs back, numpy stable argsort, upload the sorted values
+    (the draw reads only the order; keys stay as they were)."""
+    k = np.frombuffer(keys.read(size=4 * count), dtype=np.uint32)
+    v = np.frombuffer(values.read(size=4 * count), dtype=np.uint32)
+    values.write(v[np.argsort(k, kind="stable")].tobytes())
 
 
 def sort_on_gpu(ctx: moderngl.Context, keys: np.ndarray, values: np.ndarray | None = None,

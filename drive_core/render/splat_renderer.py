@@ -15,7 +15,7 @@ import numpy as np
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
-from drive_core.render.gpu_sort import GpuRadixSort
+from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
 from drive_core.render.shader_loader import compute_shader, program
 
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
@@ -220,9 +220,7 @@ class SplatRenderer:
 
     def _sort_on_cpu(self) -> int:
         visible = self.visible_count()
-        keys = np.frombuffer(self._buffers["keys"].read(size=4 * visible), dtype=np.uint32)
-        values = np.frombuffer(self._buffers["values"].read(size=4 * visible), dtype=np.uint32)
-        self._buffers["values"].write(values[np.argsort(keys, kind="stable")].tobytes())
+        sort_pairs_on_cpu(self._buffers["keys"], self._buffers["values"], visible)
         return visible
 
     def _run_draw(self, camera: Camera) -> None:
