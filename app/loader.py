@@ -69,5 +69,6 @@ class BackgroundLoader:
         return future.result()
 
     def shutdown(self) -> None:
-        """Stop accepting work; a running read is left to finish on its own (not awaited)."""
+        """Stop accepting work without waiting; a read already running still finishes (Python
+        waits for it at interpreter exit)."""
         self._pool.shutdown(wait=False, cancel_futures=True)

@@ -66,7 +66,7 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     win.show_status_bar = True
     rp.docking_params.docking_splits = [
         _split("MainDockSpace", "SidePanel", imgui.Dir.left, SIDE_PANEL_RATIO),
-        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.42),
+        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.40),
         _split("SidePanel", "SidePanelMiddle", imgui.Dir.down, 0.62),
     ]
     rp.docking_params.dockable_windows = [
@@ -85,7 +85,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--sort", choices=("gpu", "cpu"), default="gpu", help="depth sort (default: gpu)")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="quit after N frames once loading is done, printing the frame rate (no idling, no layout file)")
-    parser.add_argument("--screenshot", type=Path, metavar="PNG", help="with --frames: save the final window to PNG")
+    parser.add_argument("--screenshot", type=Path, metavar="PNG", help="save the final window to PNG (implies --frames 30)")
     parser.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=WINDOW_SIZE, help="window size")
     args = parser.parse_args(argv)
     if args.screenshot is not None and args.frames is None:

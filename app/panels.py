@@ -40,9 +40,11 @@ def file_panel(studio: "Studio") -> None:
         studio.focus_path_input = False
     imgui.set_next_item_width(-imgui.calc_text_size("Path").x - imgui.get_style().item_inner_spacing.x)
     entered, studio.typed_path = imgui.input_text("Path", studio.typed_path, imgui.InputTextFlags_.enter_returns_true)
-    imgui.begin_disabled(studio.loader.busy or not studio.typed_path.strip())
-    if imgui.button("Open") or entered:
-        studio.open(studio.typed_path.strip())
+    typed = studio.typed_path.strip()
+    can_open = bool(typed) and not studio.loader.busy
+    imgui.begin_disabled(not can_open)
+    if (imgui.button("Open") or entered) and can_open:
+        studio.open(typed)
     imgui.end_disabled()
     if studio.native_dialog:
         imgui.same_line()
@@ -57,7 +59,8 @@ def file_panel(studio: "Studio") -> None:
     if doc is None:
         imgui.text_disabled("No file open (type a path, drop a file, or File > Open)")
         return
-    imgui.text_wrapped(str(doc.source))
+    imgui.text(doc.source.name)
+    imgui.set_item_tooltip(str(doc.source))
     imgui.text(f"{len(doc.gaussians):,} splats, SH degree {doc.gaussians.sh_degree}")
 
 
@@ -96,7 +99,7 @@ def stats_panel(studio: "Studio") -> None:
     imgui.text(f"View      {vp.size[0]} x {vp.size[1]} px")
     imgui.separator_text(f"Render, median of {len(vp.timings)} frames")
     for label, field in (("Prepare", "prepare_ms"), ("Sort", "sort_ms"), ("Draw", "draw_ms"), ("Total", "total_ms")):
-        imgui.text(f"{label:<9} {vp.timings.median(field):7.2f} ms")
+        imgui.text(f"{label:<9} {vp.timings.median(field):7.2f} ms" if len(vp.timings) else f"{label:<9}       - ms")
     imgui.separator_text("Depth sort")
     for label, mode in SORT_MODES:
         if imgui.radio_button(label, vp.sort_mode == mode):

@@ -84,6 +84,7 @@ class Studio:
             if self._dialog is None:
                 self._dialog = pfd.open_file("Open splats", str(Path.cwd()), FILE_FILTERS)
         else:
+            hello_imgui.get_runner_params().docking_params.focus_dockable_window("File")
             self.focus_path_input = True
 
     def on_drop(self, _window, paths: list[str]) -> None:

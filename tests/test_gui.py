@@ -1,0 +1,89 @@
+"""The studio window driven by imgui's test engine under Xvfb, one scenario per process
+(tests/gui_scenarios/). Screenshots land in test-artifacts/."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drive_core.gaussians import Gaussians
+from drive_core.io import save_gaussians
+
+pytestmark = pytest.mark.gui
+
+REPO = Path(__file__).resolve().parents[1]
+ARTIFACTS = REPO / "test-artifacts"
+SCENARIOS = REPO / "tests" / "gui_scenarios"
+SPLAT_COLOR = np.array([1.0, 0.55, 0.1])  # orange, far from the viewport's dark grey
+BACKGROUND_RGB = np.array([0.11, 0.11, 0.13]) * 255  # app.viewport.BACKGROUND
+
+
+def orange_blob(n: int = 3000, seed: int = 0) -> Gaussians:
+    """Opaque orange splats filling an upright ellipsoid about the origin."""
+    rng = np.random.default_rng(seed)
+    p = rng.normal(size=(n, 3))
+    p *= (rng.uniform(0.0, 1.0, size=(n, 1)) ** (1 / 3)) / np.linalg.norm(p, axis=1, keepdims=True)
+    p[:, 1] *= 1.6
+    return Gaussians.from_activated(
+        p, np.full((n, 3), 0.06), np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)), np.full(n, 0.95),
+        colors=np.tile(SPLAT_COLOR, (n, 1)),
+    )
+
+
+def run_scenario(name: str, *args: str, timeout: float = 90.0) -> subprocess.CompletedProcess:
+    xvfb = shutil.which("xvfb-run")
+    if xvfb is None:
+        pytest.skip("xvfb-run is not on PATH (apt-get install xvfb xauth)")
+    cmd = [xvfb, "-a", "-s", "-screen 0 1280x720x24", sys.executable, str(SCENARIOS / f"{name}.py"), *args]
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
+    assert proc.returncode == 0, f"scenario {name} failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+    return proc
+
+
+def test_open_typed_path_renders_and_keeps_document_on_error(tmp_path):
+    good, bad = tmp_path / "blob.ply", tmp_path / "broken.ply"
+    save_gaussians(good, orange_blob())
+    bad.write_bytes(b"ply\nthis is not a PLY header\n")
+    out = ARTIFACTS / "gui"
+    for stale in ("open_file.json", "open_file_viewport.png", "open_file_window.png"):
+        (out / stale).unlink(missing_ok=True)
+
+    run_scenario("open_file", str(good), str(bad), str(out))
+    report = json.loads((out / "open_file.json").read_text())
+
+    # (a) File > Open... focused the typed-path field, and the typed path was opened with every splat
+    assert report["typed_after_menu"] == str(good)
+    assert report["source"] == str(good)
+    assert report["splats"] == 3000
+    # (b) the viewport shows the splats: many non-background pixels, and the splats' colour
+    from PIL import Image
+
+    pixels = np.asarray(Image.open(out / "open_file_viewport.png")).astype(np.float64)
+    h, w = report["viewport_size"]
+    assert pixels.shape == (h, w, 3) and h > 100 and w > 100
+    off_background = np.abs(pixels - BACKGROUND_RGB).max(axis=2) > 30
+    assert off_background.mean() > 0.05, f"only {off_background.mean():.1%} of the view differs from the background"
+    near_splat = np.abs(pixels - SPLAT_COLOR * 255).max(axis=2) < 40
+    assert near_splat.mean() > 0.02, f"the splat colour covers only {near_splat.mean():.1%} of the view"
+    assert (out / "open_file_window.png").stat().st_size > 10_000
+    # orientation button: +90° about X, kept as the document's cumulative matrix
+    np.testing.assert_allclose(report["orientation_after_x90"],
+                               [[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], atol=1e-6)
+    # mouse over the viewport: left drag orbits, the wheel zooms, right drag pans, F re-frames
+    assert report["yaw_change"] < -0.1
+    assert 0.5 < report["zoom_ratio"] < 0.95
+    assert report["pan_shift"] > 0.01
+    assert report["after_frame_key"] == pytest.approx({"yaw": 0.0, "distance_ratio": 1.0, "target_shift": 0.0}, abs=1e-9)
+    # a broken file: error popup shown, dismissed, and the good document is still open
+    assert "broken.ply" in report["error"]
+    assert report["popup_shown"]
+    assert report["error_after_ok"] is None
+    assert report["source_after_error"] == str(good) and report["splats_after_error"] == 3000
