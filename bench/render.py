@@ -1,6 +1,12 @@
-"""Renderer benchmark: median frame time split into prepare / sort / draw while the camera orbits
-the demo figure sampled at 100k, 500k and 1M splats (1280x720), GPU radix sort vs CPU argsort
-(read-back + argsort + upload), and the GLSL prepare stage vs its numpy twin. Prints JSON.
+"""Renderer benchmark. Prints JSON:
+
+* median frame time split into prepare / sort / draw while the camera orbits the demo figure
+  sampled at 100k, 500k and 1M splats (1280x720);
+* GPU radix sort vs CPU argsort (read-back + argsort + upload) in the same frames;
+* the GLSL prepare stage vs its numpy twin;
+* ours vs the baseline method of common Python OpenGL viewers (bench/baseline_viewer.py) on the
+  same splats and cameras at 640x360: the 50k-splat demo figure and, when ../shared/data is
+  present, the real donut capture.
 
     .venv/bin/python bench/render.py [--frames 20] [--sizes 100000 500000 1000000] [--width 1280 --height 720]
 """
@@ -12,9 +18,13 @@ import json
 import platform
 import time
 
+from pathlib import Path
+
 import numpy as np
 
+from baseline_viewer import BaselineViewer
 from drive_core.data.demo_character import build_demo_gaussians
+from drive_core.io import load_gaussians
 from drive_core.render import twin
 from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
 from drive_core.render.splat_renderer import SplatRenderer
@@ -59,6 +69,55 @@ def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> dict:
     }
 
 
+def time_baseline(ctx, g, cameras) -> tuple[float, np.ndarray]:
+    """Median frame time of the baseline viewer (CPU sort + per-vertex work + draw), and its
+    image from the first camera."""
+    cam0 = cameras[0]
+    viewer = BaselineViewer(ctx, g)
+    target = OffscreenTarget(ctx, cam0.width, cam0.height, float_color=False)
+    try:
+        target.begin()
+        viewer.render(cam0)
+        image = target.read()
+        frames = []
+        for cam in cameras:
+            t0 = time.perf_counter()
+            target.begin()
+            viewer.render(cam)
+            ctx.finish()
+            frames.append(1e3 * (time.perf_counter() - t0))
+    finally:
+        target.release()
+        viewer.release()
+    return float(np.median(frames)), image
+
+
+def our_image(ctx, g, camera) -> np.ndarray:
+    renderer = SplatRenderer(ctx)
+    target = OffscreenTarget(ctx, camera.width, camera.height, float_color=False)
+    try:
+        renderer.set_gaussians(g)
+        target.begin()
+        renderer.render(camera)
+        return target.read()
+    finally:
+        target.release()
+        renderer.release()
+
+
+def compare_with_baseline(ctx, name: str, g, frames: int) -> dict:
+    cameras = orbit_cameras(g, frames, 640, 360)
+    ours = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+    baseline_ms, baseline_image = time_baseline(ctx, g, cameras)
+    diff = np.abs(our_image(ctx, g, cameras[0])[..., :3] - baseline_image[..., :3])
+    return {
+        "scene": name, "splats": len(g), "resolution": [640, 360],
+        "ours_frame_ms": ours["frame_ms"], "baseline_frame_ms": baseline_ms,
+        "speedup": baseline_ms / ours["frame_ms"],
+        "image_mean_abs_diff": float(diff.mean()),
+    }
+
+
 def time_numpy_prepare(g, camera, repeats: int = 3) -> float:
     times = []
     for _ in range(repeats):
@@ -99,10 +158,11 @@ def main() -> None:
         })
         print(json.dumps(result["scenes"][-1]), flush=True)
 
-    # The comparison case of the foundation issue: 50k splats at 640x360.
-    g = build_demo_gaussians(n_splats=50_000, seed=0)
-    cameras = orbit_cameras(g, args.frames, 640, 360)
-    result["reference_case_50k_640x360"] = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+    comparisons = [("demo figure", build_demo_gaussians(n_splats=50_000, seed=0))]
+    donut = Path(__file__).resolve().parents[2] / "shared" / "data" / "splats" / "gshairlod_donut_fused.ply"
+    if donut.exists():
+        comparisons.append((donut.name, load_gaussians(donut)))
+    result["vs_baseline_viewer"] = [compare_with_baseline(ctx, name, g, args.frames) for name, g in comparisons]
     print(json.dumps(result, indent=2))
 
 

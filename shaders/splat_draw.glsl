@@ -1,11 +1,14 @@
 #version 430
-// Stage 3: one instanced quad per sorted, prepared splat; premultiplied back-to-front blending.
+// Stage 3: one instanced quad per sorted, prepared splat (gather_sorted.comp put them in draw
+// order); premultiplied back-to-front blending.
 // Define VERTEX_SHADER or FRAGMENT_SHADER.
 
 #ifdef VERTEX_SHADER
-#include "splat_layout.glsl"
-layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
-layout(std430, binding = 4) readonly buffer Order { uint order[]; };  // sorted splat indices
+// One PreparedSplat (shaders/splat_layout.glsl) per instance, already in draw order.
+in vec4 a_center_depth_radius;
+in vec4 a_conic_opacity;
+in vec4 a_color_minor;
+in vec4 a_major_axis;
 
 uniform vec2 u_viewport;
 
@@ -14,15 +17,14 @@ flat out vec3 v_conic;
 flat out vec4 v_color;      // rgb, opacity
 
 void main() {
-    PreparedSplat p = prepared[order[gl_InstanceID]];
     vec2 corner = vec2(float(gl_VertexID & 1), float(gl_VertexID >> 1)) * 2.0 - 1.0;
-    vec2 major = p.major_axis.xy;
-    vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
+    vec2 major = a_major_axis.xy;
+    vec2 minor = normalize(vec2(-major.y, major.x)) * a_color_minor.w;
     v_offset = corner.x * major + corner.y * minor;
-    vec2 pixel = p.center_depth_radius.xy + v_offset;
+    vec2 pixel = a_center_depth_radius.xy + v_offset;
     gl_Position = vec4(2.0 * pixel.x / u_viewport.x - 1.0, 1.0 - 2.0 * pixel.y / u_viewport.y, 0.0, 1.0);
-    v_conic = p.conic_opacity.xyz;
-    v_color = vec4(p.color_minor.rgb, p.conic_opacity.w);
+    v_conic = a_conic_opacity.xyz;
+    v_color = vec4(a_color_minor.rgb, a_conic_opacity.w);
 }
 #endif
 

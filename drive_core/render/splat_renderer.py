@@ -65,7 +65,8 @@ class SplatRenderer:
         self.sh_coeffs = 0
         self._prepare: moderngl.ComputeShader | None = None
         self._draw = program(ctx, "splat_draw.glsl")
-        self._quad = ctx.vertex_array(self._draw, [])
+        self._gather = compute_shader(ctx, "gather_sorted.comp")
+        self._quad: moderngl.VertexArray | None = None
         self._sorter = GpuRadixSort(ctx, 1, key_bits)
         self._command = ctx.buffer(reserve=16)
         self._buffers: dict[str, moderngl.Buffer] = {}
@@ -93,12 +94,17 @@ class SplatRenderer:
             "splats": self.ctx.buffer(pack_splats(g).tobytes()),
             "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
             "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
+            "sorted": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
             "keys": self.ctx.buffer(reserve=4 * n),
             "values": self.ctx.buffer(reserve=4 * n),
             "skin_index": self.ctx.buffer(reserve=16),
             "skin_weight": self.ctx.buffer(reserve=16),
         }
         self._sorter.reserve(n)
+        if self._quad is not None:
+            self._quad.release()
+        attributes = ("a_center_depth_radius", "a_conic_opacity", "a_color_minor", "a_major_axis")
+        self._quad = self.ctx.vertex_array(self._draw, [(self._buffers["sorted"], "4f 4f 4f 4f /i", *attributes)])
         self._skinned = False
         lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
         self._center = 0.5 * (lo + hi)
@@ -226,8 +232,11 @@ class SplatRenderer:
     def _run_draw(self, camera: Camera) -> None:
         self._buffers["prepared"].bind_to_storage_buffer(2)
         self._buffers["values"].bind_to_storage_buffer(4)
+        self._command.bind_to_storage_buffer(5)
+        self._buffers["sorted"].bind_to_storage_buffer(6)
+        self._gather.run(-(-self.count // PREPARE_GROUP))
         self._draw["u_viewport"] = (float(camera.width), float(camera.height))
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+        self.ctx.memory_barrier(moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         self._quad.render_indirect(self._command, mode=moderngl.TRIANGLE_STRIP, count=1)
@@ -240,7 +249,7 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._quad, self._command, self._bones):
+        for obj in (self._prepare, self._draw, self._gather, self._quad, self._command, self._bones):
             if obj is not None:
                 obj.release()
         self._sorter.release()
