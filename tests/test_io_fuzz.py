@@ -19,9 +19,9 @@ from drive_core.io import load_gaussians, mesh_to_gaussians, read_compressed_ply
 from test_io_mesh import textured_quad
 from test_io_ply import random_gaussians
 
-FAST = settings(max_examples=150, deadline=None, database=None,
+FAST = settings(max_examples=500, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-SLOW = settings(max_examples=40, deadline=None, database=None,
+SLOW = settings(max_examples=150, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 
@@ -153,7 +153,7 @@ def test_random_bytes_mesh(folder, data, ext):
 
 # ----------------------------------------------------------------------------- mutated files
 @pytest.mark.parametrize("name", sorted(SEEDS))
-@settings(max_examples=120, deadline=None, database=None,
+@settings(max_examples=400, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_mutated_ply(folder, name, data):
@@ -163,6 +163,17 @@ def test_mutated_ply(folder, name, data):
     check(read_compressed_ply, folder / f"mutant_{name}", mutant)
 
 
+@pytest.mark.parametrize("name", ["le.ply", "be.ply", "compressed.ply"])
+@settings(max_examples=300, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_valid_header_random_body(folder, name, data):
+    """Random values of the right size (NaN, inf, huge, denormal) behind a valid header."""
+    head, body = SEEDS[name].split(b"end_header\n", 1)
+    noise = data.draw(st.binary(min_size=len(body), max_size=len(body)))
+    check(load_gaussians, folder / f"noise_{name}", head + b"end_header\n" + noise)
+
+
 @FAST
 @given(data=st.data())
 def test_mutated_splat(folder, data):
@@ -170,7 +181,7 @@ def test_mutated_splat(folder, data):
 
 
 @pytest.mark.parametrize("name", sorted(MESH_SEEDS))
-@settings(max_examples=25, deadline=None, database=None,
+@settings(max_examples=100, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_mutated_mesh(folder, name, data):

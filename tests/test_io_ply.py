@@ -212,6 +212,8 @@ def test_save_rejects_empty_or_non_finite(tmp_path):
         write_ply(tmp_path / "x.ply", g.replace(extras={"x": np.zeros(3)}))
     with pytest.raises(DriveValueError):
         write_ply(tmp_path / "s.ply", g.replace(extras={"has space": np.zeros(3)}))
+    with pytest.raises(DriveValueError):
+        write_ply(tmp_path / "r.ply", g.replace(extras={"f_rest_50": np.zeros(3)}))
 
 
 # ----------------------------------------------------------------------------- bad input
@@ -234,6 +236,14 @@ def test_absurd_count_is_rejected_before_allocating(tmp_path):
     assert "1000000000000" in msg
     msg = bad(tmp_path, ply_bytes([("float", p) for p in MINIMAL], minimal_rows(4), "ascii", count=10**12))
     assert "truncated" in msg
+
+
+def test_absurd_list_element_count_is_rejected_quickly(tmp_path):
+    faces = b"element face 1000000000000\nproperty list uchar int vertex_indices\n"
+    assert "truncated" in bad(tmp_path, ply_bytes([("float", p) for p in MINIMAL], minimal_rows(4),
+                                                  extra_header=faces.decode(), tail=b"\x03" + bytes(12)))
+    assert "truncated" in bad(tmp_path, ply_bytes([("float", p) for p in MINIMAL], minimal_rows(4), "ascii",
+                                                  extra_header=faces.decode(), tail=b"3 0 1 2\n"))
 
 
 def test_missing_properties_are_named(tmp_path):

@@ -120,7 +120,8 @@ def decode_compressed_ply(data: bytes, header: PlyHeader, path) -> Gaussians:
 
     chunks = rows["chunk"]
     names = CHUNK_BOUNDS + (CHUNK_COLORS if has_colors else ())
-    table = np.stack([np.asarray(chunks[p], dtype=np.float64) for p in names], axis=1)
+    with np.errstate(invalid="ignore"):  # signalling NaNs warn when cast; they are rejected next
+        table = np.stack([np.asarray(chunks[p], dtype=np.float64) for p in names], axis=1)
     if not np.all(np.isfinite(table)):
         raise DriveFormatError(path, "NaN or infinite values in the chunk bounds")
     per_splat = table[np.arange(n) // CHUNK_SIZE]  # (N, 12 or 18)
@@ -148,8 +149,7 @@ def decode_compressed_ply(data: bytes, header: PlyHeader, path) -> Gaussians:
     sh = np.concatenate([((rgb - 0.5) / SH_C0)[:, None, :], sh_rest], axis=1)
     means = unpack111011(pos_w, 0)
     log_scales = unpack111011(scale_w, 6)
-    if not (np.all(np.isfinite(means.astype(np.float32))) and np.all(np.isfinite(log_scales.astype(np.float32)))
-            and np.all(np.isfinite(sh.astype(np.float32)))):
+    if any(np.abs(a).max() >= np.finfo(np.float32).max for a in (means, log_scales, sh)):
         raise DriveFormatError(path, "decoded values overflow float32 (absurd chunk bounds)")
     return Gaussians(
         means=means,

@@ -8,22 +8,16 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.errors import DriveError
+from drive_core.io.atomic import atomic_output
 
 
 def save_image(path: str | os.PathLike, pixels: np.ndarray) -> None:
-    """pixels: (H, W, 3|4) uint8 -> PNG/JPEG chosen by the suffix."""
+    """pixels: (H, W, 3|4) uint8 -> PNG or JPEG, chosen by the suffix."""
     from PIL import Image
 
     path = Path(path)
-    if path.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+    formats = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG"}
+    if path.suffix.lower() not in formats:
         raise DriveError(f"{path}: image output must be .png or .jpg")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        Image.fromarray(np.ascontiguousarray(pixels)).save(tmp, format="PNG" if path.suffix.lower() == ".png" else "JPEG")
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise DriveError(f"{path}: cannot write image: {exc}") from None
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    with atomic_output(path, suffix=path.suffix) as tmp:
+        Image.fromarray(np.ascontiguousarray(pixels)).save(tmp, format=formats[path.suffix.lower()])

@@ -66,7 +66,7 @@ class _Part:
 
 
 def _load_scene(source, path):
-    import trimesh
+    import trimesh  # imported here and in _parts: it takes ~0.8 s, and splat files never need it
 
     if isinstance(source, trimesh.Scene):
         return source
@@ -182,11 +182,14 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
         raise DriveFormatError(path, "face indices outside the vertex list")
 
     tri = vertices[faces]  # (F, 3, 3)
-    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(cross, axis=1)
-    cumulative = np.cumsum(area)
+    with np.errstate(over="ignore", invalid="ignore"):  # huge coordinates: caught just below
+        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        area = 0.5 * np.linalg.norm(cross, axis=1)
+        cumulative = np.cumsum(area)
     total = float(cumulative[-1])
-    if not np.isfinite(total) or total <= 0.0:
+    if not np.isfinite(total):
+        raise DriveFormatError(path, "the surface area overflows (coordinates too large)")
+    if total <= 0.0:
         raise DriveFormatError(path, "the mesh has zero surface area")
 
     rng = np.random.default_rng(seed)

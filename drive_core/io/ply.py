@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -24,6 +23,7 @@ from numpy.lib import recfunctions
 
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
+from drive_core.io.atomic import write_atomic
 
 #: PLY scalar type names -> numpy type codes (without byte order).
 PLY_TYPES = {
@@ -120,7 +120,7 @@ def read_ply_header(data: bytes, path: str | os.PathLike | None) -> PlyHeader:
                 raise DriveFormatError(path, f"unsupported PLY version {words[2]!r}")
             fmt = words[1]
         elif key == "element":
-            if len(words) != 3 or not words[2].isdigit():
+            if len(words) != 3 or not re.fullmatch(r"[0-9]+", words[2]):
                 raise DriveFormatError(path, f"header line {lineno}: malformed element line {raw.strip()!r}")
             if any(words[1] == e[0] for e in elements):
                 raise DriveFormatError(path, f"header line {lineno}: element {words[1]!r} declared twice")
@@ -185,43 +185,49 @@ def read_ply_elements(data: bytes, header: PlyHeader, path) -> dict[str, np.ndar
     return out
 
 
+def _nbytes(code: str) -> int:
+    """Size of a numpy type code such as 'f4'."""
+    return int(code[1:])
+
+
 def _skip_binary_lists(data: bytes, offset: int, el: PlyElement, order: str, path) -> int:
     """Offset just past element `el`, whose rows hold list properties."""
-    def truncated():
-        return DriveFormatError(path, f"truncated: element {el.name!r} (list data) ends past the end of file")
+    byteorder = "little" if order == "<" else "big"
 
-    def lengths_at(pos: int) -> list[int] | None:
+    def row_at(pos: int) -> tuple[int, list[int]]:
+        """(end offset, list lengths) of the row starting at `pos`."""
         lengths = []
         for p in el.properties:
             if p.count_type is None:
-                pos += int(p.type[1])
+                pos += _nbytes(p.type)
                 continue
-            csize = int(p.count_type[1])
+            csize = _nbytes(p.count_type)
             if pos + csize > len(data):
-                return None
-            n = int.from_bytes(data[pos:pos + csize], "little" if order == "<" else "big",
-                               signed=p.count_type[0] == "i")
+                raise DriveFormatError(path, f"truncated: element {el.name!r} (list data) ends past the end of file")
+            n = int.from_bytes(data[pos:pos + csize], byteorder, signed=p.count_type[0] == "i")
             if n < 0:
                 raise DriveFormatError(path, f"element {el.name!r}: negative list length {n}")
             lengths.append(n)
-            pos += csize + n * int(p.type[1])
-        return lengths
+            pos += csize + n * _nbytes(p.type)
+        return pos, lengths
 
+    smallest_row = sum(_nbytes(p.type if p.count_type is None else p.count_type) for p in el.properties)
+    if offset + el.count * smallest_row > len(data):
+        raise DriveFormatError(path, f"truncated: element {el.name!r} declares {el.count} rows of at least "
+                               f"{smallest_row} bytes but only {len(data) - offset} bytes remain")
     if el.count == 0:
         return offset
-    first = lengths_at(offset)
-    if first is None:
-        raise truncated()
+    end, first = row_at(offset)
+    row = end - offset
     # Fast path: every row has the first row's list lengths (triangle meshes, fixed strips).
-    fields, pos, it = [], 0, iter(first)
-    for i, p in enumerate(el.properties):
-        if p.count_type is not None:
-            fields.append((f"c{i}", order + p.count_type, pos))
-            pos += int(p.count_type[1]) + next(it) * int(p.type[1])
-        else:
-            pos += int(p.type[1])
-    row = pos
     if offset + el.count * row <= len(data):
+        fields, pos, it = [], 0, iter(first)
+        for i, p in enumerate(el.properties):
+            if p.count_type is not None:
+                fields.append((f"c{i}", order + p.count_type, pos))
+                pos += _nbytes(p.count_type) + next(it) * _nbytes(p.type)
+            else:
+                pos += _nbytes(p.type)
         counts = np.frombuffer(data, np.dtype({
             "names": [f[0] for f in fields], "formats": [f[1] for f in fields],
             "offsets": [f[2] for f in fields], "itemsize": row,
@@ -230,14 +236,9 @@ def _skip_binary_lists(data: bytes, offset: int, el: PlyElement, order: str, pat
             return offset + el.count * row
     # Slow path: walk row by row (bounded by the file size: each row has at least one count).
     for _ in range(el.count):
-        lengths = lengths_at(offset)
-        if lengths is None:
-            raise truncated()
-        it = iter(lengths)
-        for p in el.properties:
-            offset += int(p.type[1]) if p.count_type is None else int(p.count_type[1]) + next(it) * int(p.type[1])
-        if offset > len(data):
-            raise truncated()
+        offset = row_at(offset)[0]
+    if offset > len(data):
+        raise DriveFormatError(path, f"truncated: element {el.name!r} (list data) ends past the end of file")
     return offset
 
 
@@ -254,11 +255,11 @@ def _read_ascii(data: bytes, header: PlyHeader, path) -> dict[str, np.ndarray | 
 
     for el in header.elements:
         k = len(el.properties)
+        need = el.count * k  # exact without lists, a lower bound with them
+        if pos + need > len(tokens):
+            raise DriveFormatError(path, f"truncated: element {el.name!r} declares {el.count} rows "
+                                   f"(at least {need} values) but only {len(tokens) - pos} values remain")
         if not el.has_lists:
-            need = el.count * k
-            if pos + need > len(tokens):
-                raise DriveFormatError(path, f"truncated: element {el.name!r} declares {el.count} rows "
-                                       f"({need} values) but only {len(tokens) - pos} values remain")
             if k:
                 vals = numbers(pos, pos + need, el.name).reshape(el.count, k)
                 dtype = np.dtype([(p.name, "f8") for p in el.properties])
@@ -274,10 +275,9 @@ def _read_ascii(data: bytes, header: PlyHeader, path) -> dict[str, np.ndarray | 
                 if p.count_type is None:
                     pos += 1
                     continue
-                n = numbers(pos, pos + 1, el.name)[0]
-                if not (np.isfinite(n) and n >= 0 and n == int(n)):
+                if not tokens[pos].isdigit():
                     raise DriveFormatError(path, f"element {el.name!r}: bad list length {tokens[pos]!r}")
-                pos += 1 + int(n)
+                pos += 1 + int(tokens[pos])
             if pos > len(tokens):
                 raise DriveFormatError(path, f"truncated: element {el.name!r} ends past the end of file")
         out[el.name] = None
@@ -356,9 +356,9 @@ def inria_columns(g: Gaussians) -> list[tuple[str, np.ndarray]]:
     cols += [("opacity", g.opacity_logits)]
     cols += [(f"scale_{i}", g.log_scales[:, i]) for i in range(3)]
     cols += [(f"rot_{i}", g.quats[:, i]) for i in range(4)]
-    taken = {name for name, _ in cols} | {f"f_rest_{i}" for i in range(45)}
+    taken = {name for name, _ in cols}
     for name, value in extras.items():
-        if name in taken or not re.fullmatch(r"[!-~]+", name):
+        if name in taken or _REST.match(name) or not re.fullmatch(r"[!-~]+", name):
             raise DriveValueError(f"extras name {name!r} cannot be written as a PLY property")
         cols.append((name, value))
     return cols
@@ -372,22 +372,3 @@ def write_ply(path: str | os.PathLike, g: Gaussians) -> None:
     head += [f"property float {name}" for name, _ in cols] + ["end_header", ""]
     body = np.stack([v for _, v in cols], axis=1).astype("<f4")
     write_atomic(path, ["\n".join(head).encode("ascii"), body.tobytes()])
-
-
-def write_atomic(path: str | os.PathLike, payloads: Iterable[bytes]) -> None:
-    """Write the concatenated `payloads` to a temporary file beside `path`, then rename it over
-    `path`, so readers never see a half-written file. OS errors propagate."""
-    target = Path(path)
-    mode = target.stat().st_mode & 0o777 if target.exists() else 0o644
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            for chunk in payloads:
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, mode)
-        os.replace(tmp, target)
-    except BaseException:
-        os.unlink(tmp)
-        raise

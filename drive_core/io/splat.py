@@ -14,7 +14,8 @@ import numpy as np
 
 from drive_core.errors import DriveFormatError
 from drive_core.gaussians import Gaussians
-from drive_core.io.ply import check_writable, read_file_bytes, write_atomic
+from drive_core.io.atomic import write_atomic
+from drive_core.io.ply import check_writable, read_file_bytes
 from drive_core.sh import SH_C0
 
 SPLAT_DTYPE = np.dtype([("position", "<f4", (3,)), ("scale", "<f4", (3,)),
@@ -37,8 +38,9 @@ def read_splat(path: str | os.PathLike) -> Gaussians:
     if len(data) % SPLAT_DTYPE.itemsize:
         raise DriveFormatError(path, f"size {len(data)} bytes is not a multiple of 32 (truncated or not a .splat file)")
     rows = np.frombuffer(data, SPLAT_DTYPE)
-    pos = rows["position"].astype(np.float32)
-    scale = rows["scale"].astype(np.float64)
+    with np.errstate(invalid="ignore"):  # signalling NaNs warn when cast; they are rejected next
+        pos = rows["position"].astype(np.float32)
+        scale = rows["scale"].astype(np.float64)
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(scale))):
         raise DriveFormatError(path, "NaN or infinite positions or scales")
     if np.any(scale < 0):
@@ -58,7 +60,7 @@ def write_splat(path: str | os.PathLike, g: Gaussians) -> None:
     check_writable(g)
     rows = np.zeros(len(g), dtype=SPLAT_DTYPE)
     rows["position"] = g.means
-    rows["scale"] = np.exp(g.log_scales.astype(np.float64))
+    rows["scale"] = np.minimum(np.exp(g.log_scales.astype(np.float64)), np.finfo(np.float32).max)
     rgb = np.clip(0.5 + SH_C0 * g.sh[:, 0, :].astype(np.float64), 0.0, 1.0)
     rows["rgba"][:, :3] = np.round(rgb * 255.0)
     rows["rgba"][:, 3] = np.round(g.opacities.astype(np.float64) * 255.0)

@@ -9,6 +9,7 @@ from typing import Iterable
 import numpy as np
 
 from drive_core.errors import DriveError
+from drive_core.io.atomic import atomic_output
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 24.0, quality: int = 8) -> int:
@@ -21,35 +22,29 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     path = Path(path)
     if path.suffix.lower() != ".mp4":
         raise DriveError(f"{path}: only .mp4 video output is supported")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.partial.mp4")
-    writer = None
     count = 0
-    try:
-        for frame in frames:
-            frame = np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
-            h, w = frame.shape[:2]
-            frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
-            if writer is None:
-                writer = imageio_ffmpeg.write_frames(
-                    str(tmp), (frame.shape[1], frame.shape[0]), fps=fps, codec="libx264",
-                    pix_fmt_out="yuv420p", quality=quality, macro_block_size=1, ffmpeg_log_level="error",
-                )
-                writer.send(None)
-            writer.send(frame)
-            count += 1
-        if writer is None:
-            raise DriveError(f"{path}: no frames to write")
-        writer.close()
+    with atomic_output(path, suffix=".mp4") as tmp:
         writer = None
-        os.replace(tmp, path)
-    except (OSError, RuntimeError, BrokenPipeError) as exc:
-        raise DriveError(f"{path}: video encoding failed: {exc}") from None
-    finally:
-        if writer is not None:
-            writer.close()
-        if tmp.exists():
-            tmp.unlink()
+        try:
+            for frame in frames:
+                frame = np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
+                h, w = frame.shape[:2]
+                frame = np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+                if writer is None:
+                    writer = imageio_ffmpeg.write_frames(
+                        str(tmp), (frame.shape[1], frame.shape[0]), fps=fps, codec="libx264",
+                        pix_fmt_out="yuv420p", quality=quality, macro_block_size=1, ffmpeg_log_level="error",
+                    )
+                    writer.send(None)
+                writer.send(frame)
+                count += 1
+            if writer is None:
+                raise DriveError(f"{path}: no frames to write")
+        except (RuntimeError, BrokenPipeError) as exc:
+            raise DriveError(f"{path}: video encoding failed: {exc}") from None
+        finally:
+            if writer is not None:
+                writer.close()
     return count
 
 

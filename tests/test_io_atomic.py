@@ -1,0 +1,38 @@
+import numpy as np
+import pytest
+
+from drive_core.errors import DriveError
+from drive_core.io.atomic import write_atomic
+from drive_core.io.image import save_image
+from drive_core.io.video import write_video
+
+
+def test_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
+    target = tmp_path / "data.bin"
+    target.write_bytes(b"old")
+
+    def payloads():
+        yield b"new-partial"
+        raise RuntimeError("interrupted")
+
+    with pytest.raises(RuntimeError):
+        write_atomic(target, payloads())
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["data.bin"]
+
+
+def test_unwritable_destination_is_a_drive_error_naming_the_file(tmp_path):
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("x")
+    with pytest.raises(DriveError, match="not_a_dir"):
+        save_image(blocker / "out.png", np.zeros((4, 4, 3), np.uint8))
+
+
+def test_interrupted_video_leaves_no_file(tmp_path):
+    def frames():
+        yield np.zeros((16, 16, 3), np.uint8)
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_video(tmp_path / "clip.mp4", frames())
+    assert list(tmp_path.iterdir()) == []
