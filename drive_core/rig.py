@@ -1,0 +1,205 @@
+"""Rig = Skeleton + sparse top-4 skin weights, and the rig file format (DESIGN §4).
+
+`NAME.rig.json` holds the joints; `NAME.rig.npz` (named by the JSON's "skin") holds
+points (N, 3) float32, joint_index (N, 4) int32 and joint_weight (N, 4) float32.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drive_core.errors import DriveFormatError, DriveValueError
+from drive_core.io.atomic import atomic_output, write_atomic
+from drive_core.skeleton import GROUPS, Skeleton
+
+FORMAT = "drive-rig"
+VERSION = 1
+WEIGHT_SUM_TOLERANCE = 1e-3
+
+
+@dataclass(frozen=True)
+class SkinWeights:
+    """points: (N, 3) float32 skinned elements (Gaussian means or mesh vertices, in file order).
+    joint_index: (N, 4) int32 joints per point; joint_weight: (N, 4) float32, rows sum to 1,
+    unused slots weight 0."""
+
+    points: np.ndarray
+    joint_index: np.ndarray
+    joint_weight: np.ndarray
+
+    def __post_init__(self):
+        points = np.asarray(self.points, dtype=np.float32)
+        index = np.asarray(self.joint_index)
+        weight = np.asarray(self.joint_weight, dtype=np.float32)
+        n = points.shape[0] if points.ndim == 2 else -1
+        if points.shape != (n, 3) or index.shape != (n, 4) or weight.shape != (n, 4):
+            raise DriveValueError(
+                f"skin arrays must be points (N, 3), joint_index (N, 4), joint_weight (N, 4); got "
+                f"{points.shape}, {index.shape}, {weight.shape}")
+        if n and not np.issubdtype(index.dtype, np.integer):
+            raise DriveValueError("skin joint_index must be integers")
+        if not (np.all(np.isfinite(points)) and np.all(np.isfinite(weight))):
+            raise DriveValueError("skin points or weights contain NaN or infinity")
+        if n and (weight.min() < 0 or index.min() < 0):
+            raise DriveValueError("skin weights and joint indices must be non-negative")
+        sums = weight.sum(axis=1)
+        bad = np.flatnonzero(np.abs(sums - 1.0) > WEIGHT_SUM_TOLERANCE)
+        if len(bad):
+            raise DriveValueError(f"skin weights of point {bad[0]} sum to {sums[bad[0]]:.4f}, not 1 ({len(bad)} such rows)")
+        object.__setattr__(self, "points", points)
+        object.__setattr__(self, "joint_index", index.astype(np.int32))
+        object.__setattr__(self, "joint_weight", weight)
+
+    def __len__(self) -> int:
+        return int(self.points.shape[0])
+
+    @staticmethod
+    def from_dense(points: np.ndarray, weights: np.ndarray) -> "SkinWeights":
+        """Keep the 4 largest of each row of dense weights (N, J) and renormalise."""
+        w = np.asarray(weights, dtype=np.float64)
+        if w.ndim != 2 or w.shape[0] != len(points):
+            raise DriveValueError(f"dense weights must be (N, J) with N = {len(points)}, got {w.shape}")
+        k = min(4, w.shape[1])
+        top = np.argsort(-w, axis=1, kind="stable")[:, :k]
+        vals = np.take_along_axis(w, top, axis=1)
+        sums = vals.sum(axis=1, keepdims=True)
+        if np.any(sums <= 0):
+            raise DriveValueError("some points have no positive weight")
+        index = np.zeros((len(w), 4), dtype=np.int32)
+        weight = np.zeros((len(w), 4), dtype=np.float32)
+        index[:, :k], weight[:, :k] = top, vals / sums
+        return SkinWeights(points, index, weight)
+
+    def dense(self, joints: int) -> np.ndarray:
+        """(N, joints) float32 dense weight matrix."""
+        out = np.zeros((len(self), joints), dtype=np.float32)
+        np.add.at(out, (np.repeat(np.arange(len(self)), 4), self.joint_index.ravel()), self.joint_weight.ravel())
+        return out
+
+
+@dataclass(frozen=True)
+class Rig:
+    """A skeleton with optional skinning. source: the file the rig belongs to (informational)."""
+
+    skeleton: Skeleton
+    skin: SkinWeights | None = None
+    source: str = ""
+
+    def __post_init__(self):
+        if self.skin is not None and len(self.skin) and self.skin.joint_index.max() >= len(self.skeleton):
+            raise DriveValueError(
+                f"skin refers to joint {self.skin.joint_index.max()} but the skeleton has {len(self.skeleton)} joints")
+
+
+def _skin_path(json_path: Path) -> Path:
+    name = json_path.name
+    stem = name[: -len(".rig.json")] if name.endswith(".rig.json") else json_path.stem
+    return json_path.with_name(f"{stem}.rig.npz")
+
+
+def write_rig(path: str | os.PathLike, rig: Rig) -> None:
+    """Write `path` (NAME.rig.json) and, with skinning, NAME.rig.npz beside it; both atomic."""
+    path = Path(path)
+    sk = rig.skeleton
+    doc = {
+        "format": FORMAT, "version": VERSION, "source": rig.source, "units": "m", "up": "+Y",
+        "joints": [
+            {"name": n, "parent": int(p), "position": [round(float(v), 6) for v in pos], "group": g}
+            for n, p, pos, g in zip(sk.names, sk.parents, sk.positions, sk.groups)
+        ],
+    }
+    if rig.skin is not None:
+        skin_path = _skin_path(path)
+        doc["skin"] = skin_path.name
+        with atomic_output(skin_path, suffix=".npz") as tmp:
+            np.savez_compressed(tmp, points=rig.skin.points, joint_index=rig.skin.joint_index,
+                                joint_weight=rig.skin.joint_weight)
+    write_atomic(path, [json.dumps(doc, indent=1).encode("utf-8")])
+
+
+def read_rig(path: str | os.PathLike) -> Rig:
+    """Read a rig file; any problem raises DriveFormatError naming the file."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise DriveFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DriveFormatError(path, f"not valid JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise DriveFormatError(path, f'not a rig file (expected "format": "{FORMAT}")')
+    if doc.get("version") != VERSION:
+        raise DriveFormatError(path, f"unsupported rig version {doc.get('version')!r} (this reader knows {VERSION})")
+    joints = doc.get("joints")
+    if not isinstance(joints, list):
+        raise DriveFormatError(path, '"joints" must be a list')
+    names, parents, positions, groups = [], [], [], []
+    for i, j in enumerate(joints):
+        if not isinstance(j, dict):
+            raise DriveFormatError(path, f"joint {i} is not an object")
+        name, parent, pos, group = j.get("name"), j.get("parent"), j.get("position"), j.get("group", "body")
+        if not isinstance(name, str) or not name:
+            raise DriveFormatError(path, f"joint {i} has no name")
+        if not isinstance(parent, int) or isinstance(parent, bool):
+            raise DriveFormatError(path, f"joint {i} ({name}): parent must be an integer index")
+        if (not isinstance(pos, list) or len(pos) != 3
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in pos)):
+            raise DriveFormatError(path, f"joint {i} ({name}): position must be three numbers")
+        if group not in GROUPS:
+            raise DriveFormatError(path, f"joint {i} ({name}): group {group!r} is not one of {', '.join(GROUPS)}")
+        if parent >= len(joints):
+            raise DriveFormatError(path, f"joint {i} ({name}): parent {parent} is out of range")
+        names.append(name), parents.append(parent), positions.append(pos), groups.append(group)
+    _check_hierarchy(path, names, parents)
+    try:
+        skeleton = Skeleton(tuple(names), np.array(parents, dtype=np.int32),
+                            np.array(positions, dtype=np.float64).reshape(-1, 3), tuple(groups))
+    except DriveValueError as exc:
+        raise DriveFormatError(path, str(exc)) from None
+    skin = None
+    if doc.get("skin") is not None:
+        skin = _read_skin(path, doc["skin"])
+    try:
+        return Rig(skeleton, skin, str(doc.get("source", "")))
+    except DriveValueError as exc:
+        raise DriveFormatError(path, str(exc)) from None
+
+
+def _check_hierarchy(path: Path, names: list[str], parents: list[int]) -> None:
+    """Name the exact problem: a cycle, or a parent listed after its child."""
+    for i, p in enumerate(parents):
+        if p < -1:
+            raise DriveFormatError(path, f"joint {i} ({names[i]}): parent {p} is invalid")
+        if p >= i:
+            seen, j = set(), i
+            while j >= 0 and j not in seen:
+                seen.add(j)
+                j = parents[j]
+            if j >= 0:
+                raise DriveFormatError(path, f"joint hierarchy has a cycle through joint {j} ({names[j]})")
+            raise DriveFormatError(path, f"joint {i} ({names[i]}) comes before its parent {p} ({names[p]})")
+
+
+def _read_skin(path: Path, name) -> SkinWeights:
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
+        raise DriveFormatError(path, '"skin" must be a file name beside the rig file')
+    skin_path = path.with_name(name)
+    try:
+        with np.load(skin_path, allow_pickle=False) as data:
+            arrays = {key: data[key] for key in ("points", "joint_index", "joint_weight")}
+    except FileNotFoundError:
+        raise DriveFormatError(skin_path, "skin file named by the rig is missing") from None
+    except KeyError as exc:
+        raise DriveFormatError(skin_path, f"skin file lacks the array {exc}") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise DriveFormatError(skin_path, f"not a readable .npz skin file: {exc}") from None
+    try:
+        return SkinWeights(**arrays)
+    except DriveValueError as exc:
+        raise DriveFormatError(skin_path, str(exc)) from None
