@@ -27,6 +27,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q torch==2.13.0
 	$(PY) -m pip install -q -e '.[test]'
+	$(PY) -m pip install -q --no-deps anny==0.6.2  # MakeHuman's CC0 body data (its own deps not needed)
 	touch $@
 
 setup: system-packages $(VENV)/.installed

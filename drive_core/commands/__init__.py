@@ -1,0 +1,6 @@
+"""Sub-commands of `drive`. Each module has `register(subparsers)` adding its commands, whose
+handlers take the parsed args and return an exit status."""
+
+from drive_core.commands import render
+
+COMMAND_MODULES = (render,)
