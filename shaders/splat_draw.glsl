@@ -1,14 +1,13 @@
 #version 430
-// Stage 3: one instanced quad per sorted, prepared splat (gather_sorted.comp put them in draw
-// order); premultiplied back-to-front blending.
+// Stage 3: one quad (4 vertices, 6 indices) per sorted, prepared splat, in a single indexed draw
+// (gather_sorted.comp put the splats in draw order and wrote the index count); premultiplied
+// back-to-front blending. One big draw instead of instancing: CPU rasterisers (llvmpipe) pay a
+// fixed cost per instance that this avoids.
 // Define VERTEX_SHADER or FRAGMENT_SHADER.
 
 #ifdef VERTEX_SHADER
-// One PreparedSplat (shaders/splat_layout.glsl) per instance, already in draw order.
-in vec4 a_center_depth_radius;
-in vec4 a_conic_opacity;
-in vec4 a_color_minor;
-in vec4 a_major_axis;
+#include "splat_layout.glsl"
+layout(std430, binding = 6) readonly buffer Sorted { PreparedSplat sorted_splats[]; };  // draw order
 
 uniform vec2 u_viewport;
 
@@ -17,14 +16,16 @@ flat out vec3 v_conic;
 flat out vec4 v_color;      // rgb, opacity
 
 void main() {
-    vec2 corner = vec2(float(gl_VertexID & 1), float(gl_VertexID >> 1)) * 2.0 - 1.0;
-    vec2 major = a_major_axis.xy;
-    vec2 minor = normalize(vec2(-major.y, major.x)) * a_color_minor.w;
+    PreparedSplat p = sorted_splats[gl_VertexID >> 2];
+    int c = gl_VertexID & 3;
+    vec2 corner = vec2(float(c & 1), float(c >> 1)) * 2.0 - 1.0;
+    vec2 major = p.major_axis.xy;
+    vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
     v_offset = corner.x * major + corner.y * minor;
-    vec2 pixel = a_center_depth_radius.xy + v_offset;
+    vec2 pixel = p.center_depth_radius.xy + v_offset;
     gl_Position = vec4(2.0 * pixel.x / u_viewport.x - 1.0, 1.0 - 2.0 * pixel.y / u_viewport.y, 0.0, 1.0);
-    v_conic = a_conic_opacity.xyz;
-    v_color = vec4(a_color_minor.rgb, a_conic_opacity.w);
+    v_conic = p.conic_opacity.xyz;
+    v_color = vec4(p.color_minor.rgb, p.conic_opacity.w);
 }
 #endif
 

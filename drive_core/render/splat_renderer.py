@@ -66,7 +66,8 @@ class SplatRenderer:
         self._prepare: moderngl.ComputeShader | None = None
         self._draw = program(ctx, "splat_draw.glsl")
         self._gather = compute_shader(ctx, "gather_sorted.comp")
-        self._quad: moderngl.VertexArray | None = None
+        self._quads: moderngl.VertexArray | None = None
+        self._elements_command = ctx.buffer(reserve=20)
         self._sorter = GpuRadixSort(ctx, 1, key_bits)
         self._command = ctx.buffer(reserve=16)
         self._buffers: dict[str, moderngl.Buffer] = {}
@@ -101,10 +102,12 @@ class SplatRenderer:
             "skin_weight": self.ctx.buffer(reserve=16),
         }
         self._sorter.reserve(n)
-        if self._quad is not None:
-            self._quad.release()
-        attributes = ("a_center_depth_radius", "a_conic_opacity", "a_color_minor", "a_major_axis")
-        self._quad = self.ctx.vertex_array(self._draw, [(self._buffers["sorted"], "4f 4f 4f 4f /i", *attributes)])
+        quad = np.array([0, 1, 2, 2, 1, 3], dtype=np.uint32)
+        indices = quad[None, :] + 4 * np.arange(n, dtype=np.uint32)[:, None]  # (N, 6): two triangles a splat
+        self._buffers["indices"] = self.ctx.buffer(indices.tobytes())
+        if self._quads is not None:
+            self._quads.release()
+        self._quads = self.ctx.vertex_array(self._draw, [], index_buffer=self._buffers["indices"], index_element_size=4)
         self._skinned = False
         lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
         self._center = 0.5 * (lo + hi)
@@ -160,6 +163,7 @@ class SplatRenderer:
             self._sorter.sort(self._buffers["keys"], self._buffers["values"], self._command)
         else:
             visible = self._sort_on_cpu()
+        self._gather_sorted()
         t2 = self._clock(measure)
         self._run_draw(camera)
         t3 = self._clock(measure)
@@ -229,17 +233,22 @@ class SplatRenderer:
         sort_pairs_on_cpu(self._buffers["keys"], self._buffers["values"], visible)
         return visible
 
-    def _run_draw(self, camera: Camera) -> None:
+    def _gather_sorted(self) -> None:
+        """Copy the prepared splats into draw order and write the draw's element count."""
         self._buffers["prepared"].bind_to_storage_buffer(2)
         self._buffers["values"].bind_to_storage_buffer(4)
         self._command.bind_to_storage_buffer(5)
         self._buffers["sorted"].bind_to_storage_buffer(6)
-        self._gather.run(-(-self.count // PREPARE_GROUP))
+        self._elements_command.bind_to_storage_buffer(7)
+        self._gather.run(max(1, -(-self.count // PREPARE_GROUP)))
+
+    def _run_draw(self, camera: Camera) -> None:
+        self._buffers["sorted"].bind_to_storage_buffer(6)
         self._draw["u_viewport"] = (float(camera.width), float(camera.height))
-        self.ctx.memory_barrier(moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        self._quad.render_indirect(self._command, mode=moderngl.TRIANGLE_STRIP, count=1)
+        self._quads.render_indirect(self._elements_command, mode=moderngl.TRIANGLES, count=1)
 
     # ------------------------------------------------------------------ cleanup
     def _release_buffers(self) -> None:
@@ -249,7 +258,7 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._gather, self._quad, self._command, self._bones):
+        for obj in (self._prepare, self._draw, self._gather, self._quads, self._command, self._elements_command, self._bones):
             if obj is not None:
                 obj.release()
         self._sorter.release()
