@@ -1,0 +1,84 @@
+"""`drive dataset build | show | export`: training data for the rigger."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def cmd_build(args) -> int:
+    from drive_core.data.dataset import BuildSpec, build
+
+    spec = BuildSpec(out=Path(args.out), source="synthetic" if args.synthetic is not None else str(args.source),
+                     count=args.synthetic or 0, seed=args.seed, splats=args.splats, view_size=args.view_size,
+                     points=args.points)
+    manifest = build(spec, workers=args.workers)
+    counts = {s: sum(1 for x in manifest["samples"] if x["split"] == s) for s in ("train", "val", "test")}
+    built = sum(1 for x in manifest["samples"] if (Path(args.out) / x["file"]).exists())
+    print(f"{args.out}: {built} of {len(manifest['samples'])} samples built "
+          f"(train {counts['train']}, val {counts['val']}, test {counts['test']})")
+    return 0 if built == len(manifest["samples"]) else 1
+
+
+def cmd_show(args) -> int:
+    from drive_core.data.dataset import sample_path
+    from drive_core.data.sample import VIEW_NAMES, read_sample
+    from drive_core.io.image import save_image
+    from drive_core.render.overlay import draw_skeleton
+    from drive_core.render.views import canonical_cameras
+
+    sample = read_sample(sample_path(args.dir, args.index))
+    size = sample.views.shape[1]
+    cams = canonical_cameras(size, size)
+    panels = [draw_skeleton(sample.views[VIEW_NAMES.index(name)], cams[name], sample.skeleton)
+              for name in ("front", "left")]
+    save_image(args.output, np.concatenate(panels, axis=1))
+    groups = {g: sample.skeleton.groups.count(g) for g in ("body", "hair", "cloth", "accessory")}
+    print(f"wrote {args.output}: sample {args.index}, {len(sample.gaussians):,} splats, joints {groups}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from drive_core.data.dataset import sample_path
+    from drive_core.data.sample import read_sample
+    from drive_core.io import save_gaussians
+    from drive_core.rig import Rig, write_rig
+
+    sample = read_sample(sample_path(args.dir, args.index))
+    gaussians, rig = sample.rig_in_file_units()
+    ply = Path(f"{args.out}.ply")
+    save_gaussians(ply, gaussians)
+    write_rig(Path(f"{args.out}.rig.json"), Rig(rig.skeleton, rig.skin, source=ply.name))
+    print(f"wrote {ply} and {args.out}.rig.json (+ .rig.npz): {len(gaussians):,} splats, {len(rig.skeleton)} joints")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("dataset", help="build and inspect training datasets")
+    dsub = p.add_subparsers(dest="dataset_command", required=True)
+
+    b = dsub.add_parser("build", help="build (or resume) a dataset of rigged characters")
+    what = b.add_mutually_exclusive_group(required=True)
+    what.add_argument("--synthetic", type=int, metavar="N", help="N procedural characters")
+    what.add_argument("--from", dest="source", metavar="DIR", help="a folder of rigged .glb/.gltf/.vrm files")
+    b.add_argument("--out", required=True, metavar="DIR")
+    b.add_argument("--workers", type=int, default=2)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--splats", type=int, default=20_000, help="Gaussians per character (default 20000)")
+    b.add_argument("--view-size", type=int, default=128, help="canonical view resolution (default 128)")
+    b.add_argument("--points", type=int, default=2048, help="farthest-point samples stored (default 2048)")
+    b.set_defaults(func=cmd_build)
+
+    s = dsub.add_parser("show", help="a sample's front and side views with its skeleton")
+    s.add_argument("dir")
+    s.add_argument("--index", type=int, required=True)
+    s.add_argument("-o", "--output", required=True)
+    s.set_defaults(func=cmd_show)
+
+    e = dsub.add_parser("export", help="a sample as PREFIX.ply + PREFIX.rig.json (+ .npz)")
+    e.add_argument("dir")
+    e.add_argument("--index", type=int, required=True)
+    e.add_argument("--out", required=True, metavar="PREFIX")
+    e.set_defaults(func=cmd_export)

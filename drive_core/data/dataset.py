@@ -1,0 +1,179 @@
+"""Build, resume and read datasets of rigged characters (the rigger's training data).
+
+Layout of a dataset folder:
+
+    manifest.json          {"format": "drive-dataset", "version": 1, "source": ..., "seed": ...,
+                            "view_size": ..., "points": ..., "splats": ...,
+                            "samples": [{"index", "file", "split", "origin"}, ...]}
+    samples/000123.npz     one character each (drive_core/data/sample.py documents the arrays)
+
+The split is deterministic: a seeded permutation of the indices gives the first
+round(N·test_fraction) to "test", the next round(N·val_fraction) to "val", the rest to "train".
+Sample files are written atomically, so an interrupted build resumes by skipping the files that
+exist; the manifest is written before any sample, and a build with other parameters into the
+same folder is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from drive_core.errors import DriveError, DriveFormatError
+from drive_core.io.atomic import write_atomic
+from drive_core.progress import Progress
+
+FORMAT = "drive-dataset"
+VERSION = 1
+RIGGED_EXTENSIONS = (".glb", ".gltf", ".vrm")
+
+
+@dataclass(frozen=True)
+class BuildSpec:
+    """What to build. source: "synthetic" (count characters) or a folder of rigged files."""
+
+    out: Path
+    source: str = "synthetic"
+    count: int = 0
+    seed: int = 0
+    splats: int = 20_000
+    view_size: int = 128
+    points: int = 2048
+    val_fraction: float = 1 / 12
+    test_fraction: float = 1 / 12
+
+    def parameters(self) -> dict:
+        return {"format": FORMAT, "version": VERSION, "source": self.source, "seed": self.seed,
+                "splats": self.splats, "view_size": self.view_size, "points": self.points,
+                "val_fraction": self.val_fraction, "test_fraction": self.test_fraction}
+
+
+def character_seed(seed: int, index: int) -> int:
+    """The seed of character `index` in a synthetic build with `seed` (independent streams)."""
+    return int(np.random.SeedSequence([seed, index]).generate_state(1)[0])
+
+
+def assign_splits(count: int, seed: int, val_fraction: float, test_fraction: float) -> list[str]:
+    order = np.random.default_rng(np.random.SeedSequence([seed, 0x5EED])).permutation(count)
+    n_test, n_val = round(count * test_fraction), round(count * val_fraction)
+    split = np.full(count, "train", dtype=object)
+    split[order[:n_test]] = "test"
+    split[order[n_test:n_test + n_val]] = "val"
+    return [str(s) for s in split]
+
+
+def plan(spec: BuildSpec) -> list[dict]:
+    """The manifest's sample list for `spec`."""
+    if spec.source == "synthetic":
+        origins = [f"synthetic:{character_seed(spec.seed, i)}" for i in range(spec.count)]
+    else:
+        folder = Path(spec.source)
+        if not folder.is_dir():
+            raise DriveError(f"{folder}: not a folder of rigged files")
+        files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in RIGGED_EXTENSIONS)
+        if not files:
+            raise DriveError(f"{folder}: no .glb, .gltf or .vrm files")
+        origins = [f"file:{p.resolve()}" for p in files]
+    splits = assign_splits(len(origins), spec.seed, spec.val_fraction, spec.test_fraction)
+    return [{"index": i, "file": f"samples/{i:06d}.npz", "split": s, "origin": o}
+            for i, (o, s) in enumerate(zip(origins, splits))]
+
+
+def make_character(origin: str, splats: int):
+    """The CharacterSample an origin string names ("synthetic:SEED" or "file:PATH")."""
+    kind, _, value = origin.partition(":")
+    if kind == "synthetic":
+        from drive_core.data.synthetic import synthetic_sample
+
+        return synthetic_sample(int(value), splats)
+    if kind == "file":
+        from drive_core.data.rigged_sample import character_from_rigged_file
+
+        return character_from_rigged_file(value, splats)
+    raise DriveError(f"unknown sample origin {origin!r}")
+
+
+def _build_one(job: tuple[str, str, int, int, int]) -> tuple[str, str | None]:
+    """Worker: build and write one sample. Returns (file, error message or None)."""
+    from drive_core.data.sample import encode_sample, write_sample
+
+    path, origin, splats, view_size, points = job
+    try:
+        write_sample(path, encode_sample(make_character(origin, splats), view_size, points))
+    except DriveError as exc:
+        return path, f"{origin}: {exc}"
+    return path, None
+
+
+def _worker_init() -> None:
+    os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe: one thread per worker process
+
+
+def build(spec: BuildSpec, workers: int = 2, log: Callable[[str], None] = print) -> dict:
+    """Build (or resume) the dataset; returns the manifest. Failed samples are reported (and
+    have no file), so a rerun retries them."""
+    out = Path(spec.out)
+    manifest_path = out / "manifest.json"
+    samples = plan(spec)
+    manifest = {**spec.parameters(), "samples": samples}
+    if manifest_path.exists():
+        old = read_manifest(out)
+        if {k: old.get(k) for k in spec.parameters()} != spec.parameters() or old["samples"] != samples:
+            raise DriveError(f"{out}: holds a dataset built with other parameters; use another --out")
+    else:
+        (out / "samples").mkdir(parents=True, exist_ok=True)
+        write_atomic(manifest_path, [json.dumps(manifest, indent=1).encode()])
+    pending = [s for s in samples if not (out / s["file"]).exists()]
+    if len(pending) < len(samples):
+        log(f"resuming: {len(samples) - len(pending)} of {len(samples)} samples already built")
+    jobs = [(str(out / s["file"]), s["origin"], spec.splats, spec.view_size, spec.points) for s in pending]
+    failures = []
+    with Progress(len(jobs), "Building dataset") as bar:
+        if workers <= 1:
+            results = map(_build_one, jobs)
+            for _, error in results:
+                if error:
+                    failures.append(error)
+                bar.advance()
+        else:
+            os.environ.setdefault("OMP_NUM_THREADS", "1")
+            os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+            with multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init) as pool:
+                for _, error in pool.imap_unordered(_build_one, jobs):
+                    if error:
+                        failures.append(error)
+                    bar.advance()
+    for error in failures:
+        log(f"failed: {error}")
+    return manifest
+
+
+def read_manifest(folder: str | os.PathLike) -> dict:
+    path = Path(folder) / "manifest.json"
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DriveFormatError(path, "no dataset manifest here") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DriveFormatError(path, f"unreadable manifest: {exc}") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or not isinstance(manifest.get("samples"), list):
+        raise DriveFormatError(path, "not a drive dataset manifest")
+    return manifest
+
+
+def sample_path(folder: str | os.PathLike, index: int) -> Path:
+    """File of sample `index`; raises DriveError when out of range or not built yet."""
+    manifest = read_manifest(folder)
+    samples = manifest["samples"]
+    if not 0 <= index < len(samples):
+        raise DriveError(f"{folder}: index {index} out of range (0..{len(samples) - 1})")
+    path = Path(folder) / samples[index]["file"]
+    if not path.exists():
+        raise DriveError(f"{path}: sample {index} has not been built yet (rerun `drive dataset build`)")
+    return path

@@ -1,0 +1,93 @@
+"""Dataset build / resume / split / show / export, with a small stand-in character."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from drive_core.cli import main
+from drive_core.data import dataset
+from drive_core.data.demo_character import build_demo_gaussians
+from drive_core.data.sample import CharacterSample, read_sample
+from drive_core.errors import DriveError
+from drive_core.io import load_gaussians
+from drive_core.rig import SkinWeights, read_rig
+from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, Skeleton
+
+pytestmark = pytest.mark.gl
+
+
+def stand_in(origin: str, splats: int) -> CharacterSample:
+    """The demo figure with a crude body skeleton and nearest-joint weights."""
+    seed = int(origin.split(":")[1]) % 1000
+    g = build_demo_gaussians(n_splats=3000, seed=seed)
+    rng = np.random.default_rng(seed)
+    joints = np.column_stack([rng.uniform(-0.2, 0.2, 25), np.linspace(0.1, 1.5, 25), np.zeros(25)])
+    sk = Skeleton(BODY_JOINTS, np.array(BODY_PARENTS), joints, ("body",) * 25)
+    d = np.linalg.norm(g.means[:, None] - joints[None], axis=2)
+    skin = SkinWeights.from_dense(g.means, np.exp(-d / 0.05))
+    return CharacterSample(g, sk, skin, {"source": origin})
+
+
+@pytest.fixture
+def fake_characters(monkeypatch):
+    monkeypatch.setattr(dataset, "make_character", stand_in)
+
+
+def test_split_is_deterministic_and_exact():
+    a = dataset.assign_splits(2400, 7, 1 / 12, 1 / 12)
+    assert a == dataset.assign_splits(2400, 7, 1 / 12, 1 / 12)
+    assert (a.count("train"), a.count("val"), a.count("test")) == (2000, 200, 200)
+    assert a != dataset.assign_splits(2400, 8, 1 / 12, 1 / 12)
+
+
+def test_build_resume_show_and_export(fake_characters, tmp_path, capsys):
+    out = tmp_path / "ds"
+    spec = dataset.BuildSpec(out=out, count=4, seed=3, view_size=64, points=256)
+    manifest = dataset.build(spec, workers=1, log=lambda m: None)
+    files = sorted((out / "samples").iterdir())
+    assert len(files) == 4 and len(manifest["samples"]) == 4
+    sample = read_sample(files[0])
+    assert sample.views.shape == (4, 64, 64, 3) and sample.views.max() > 100
+    assert len(sample.fps_index) == 256 and len(set(sample.fps_index.tolist())) == 256
+    lo, hi = sample.gaussians.robust_bounds()
+    assert abs(lo[1]) < 0.05 and abs(hi[1] - 1) < 0.05  # canonical frame
+    np.testing.assert_allclose(sample.skin.joint_weight.sum(axis=1), 1, atol=1e-3)
+
+    # resume: delete one sample, rebuild, only that one is made again
+    mtimes = {f.name: f.stat().st_mtime_ns for f in files}
+    files[2].unlink()
+    logs = []
+    dataset.build(spec, workers=1, log=logs.append)
+    assert any("3 of 4" in m for m in logs)
+    assert files[2].exists() and files[0].stat().st_mtime_ns == mtimes[files[0].name]
+    # the same build parameters are required to resume
+    with pytest.raises(DriveError, match="other parameters"):
+        dataset.build(dataset.BuildSpec(out=out, count=4, seed=4, view_size=64, points=256), workers=1)
+
+    assert main(["dataset", "show", str(out), "--index", "1", "-o", str(tmp_path / "p.png")]) == 0
+    preview = np.asarray(Image.open(tmp_path / "p.png"))
+    assert preview.shape == (64, 128, 3)
+    assert (np.abs(preview.astype(int) - [255, 220, 40]).sum(axis=2) < 30).sum() > 10  # body joints drawn
+
+    assert main(["dataset", "export", str(out), "--index", "1", "--out", str(tmp_path / "char")]) == 0
+    g = load_gaussians(tmp_path / "char.ply")
+    rig = read_rig(tmp_path / "char.rig.json")
+    original = stand_in(manifest["samples"][1]["origin"], 0)
+    np.testing.assert_allclose(g.means, original.gaussians.means, atol=1e-4)  # back in file units
+    np.testing.assert_allclose(rig.skeleton.positions, original.skeleton.positions, atol=1e-4)
+    assert len(rig.skin) == len(g)
+
+
+def test_show_reports_unbuilt_and_out_of_range_samples(fake_characters, tmp_path, capsys):
+    out = tmp_path / "ds"
+    dataset.build(dataset.BuildSpec(out=out, count=2, view_size=32, points=64), workers=1, log=lambda m: None)
+    assert main(["dataset", "show", str(out), "--index", "5", "-o", str(tmp_path / "x.png")]) == 2
+    assert "out of range" in capsys.readouterr().err
+    (out / "samples" / "000001.npz").unlink()
+    assert main(["dataset", "export", str(out), "--index", "1", "--out", str(tmp_path / "c")]) == 2
+    assert "not been built" in capsys.readouterr().err
+    json.loads((out / "manifest.json").read_text())
