@@ -1,6 +1,7 @@
 """Sub-commands of `drive`. Each module has `register(subparsers)` adding its commands, whose
 handlers take the parsed args and return an exit status."""
 
+from drive_core.commands import dataset
 from drive_core.commands import render
 
-COMMAND_MODULES = (render,)
+COMMAND_MODULES = (render, dataset)
