@@ -1,0 +1,147 @@
+"""`drive eval PRED REF`: score predicted rigs against reference rigs (drive_core.metrics).
+
+PRED and REF are two rig files (NAME.rig.json) or two folders of them, paired by file name;
+files found on one side only are reported. The table has one row per pair and their mean
+(over the pairs where a figure is defined), body and all-joint columns and the skinning
+columns; --json also writes every figure (the "secondary" subset included) and the mean:
+{"pred", "ref", "tolerance", "pairs": [{"name", "pred", "ref", **evaluate_rigs(...)}],
+"mean": mean_scores(...), "missing_in_pred": [file names], "missing_in_ref": [file names]},
+with null where a figure is undefined (NaN).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+from drive_core.errors import DriveError, DriveFormatError
+from drive_core.io.atomic import write_atomic
+from drive_core.metrics import JOINT_TOLERANCE, SUBSETS, evaluate_rigs
+from drive_core.rig import read_rig
+
+RIG_SUFFIX = ".rig.json"
+#: (header, key, scale) of each skeleton column, per subset shown.
+SKELETON_COLUMNS = (("IoU", "iou", 100), ("P", "precision", 100), ("R", "recall", 100),
+                    ("J2J", "cd_j2j", 100), ("J2B", "cd_j2b", 100), ("B2B", "cd_b2b", 100))
+SKIN_COLUMNS = (("P", "precision", 100), ("R", "recall", 100), ("L1", "l1", 1))
+TABLE_SUBSETS = ("body", "all")
+WIDTH = 7
+
+
+def _stem(path: Path) -> str:
+    return path.name[: -len(RIG_SUFFIX)] if path.name.endswith(RIG_SUFFIX) else path.stem
+
+
+def find_pairs(pred: Path, ref: Path) -> tuple[list[tuple[str, Path, Path]], list[str], list[str]]:
+    """(name, pred file, ref file) pairs, then the file names missing in PRED and in REF."""
+    for path in (pred, ref):
+        if not path.exists():
+            raise DriveFormatError(path, "no such file or folder")
+    if pred.is_dir() != ref.is_dir():
+        raise DriveError(f"{pred} and {ref}: give two rig files or two folders of rig files")
+    if not pred.is_dir():
+        return [(_stem(pred), pred, ref)], [], []
+    preds = {f.name: f for f in pred.glob(f"*{RIG_SUFFIX}")}
+    refs = {f.name: f for f in ref.glob(f"*{RIG_SUFFIX}")}
+    common = sorted(preds.keys() & refs.keys())
+    if not common:
+        raise DriveError(f"{pred} and {ref} have no rig files (*{RIG_SUFFIX}) of the same name "
+                         f"({len(preds)} and {len(refs)} rig files)")
+    pairs = [(_stem(preds[name]), preds[name], refs[name]) for name in common]
+    return pairs, sorted(refs.keys() - preds.keys()), sorted(preds.keys() - refs.keys())
+
+
+def _mean(values) -> float:
+    defined = [v for v in values if not math.isnan(v)]
+    return math.fsum(defined) / len(defined) if defined else math.nan
+
+
+def mean_scores(results: list[dict]) -> dict:
+    """Mean of every float figure over the pairs where it is defined: {subset: {key: mean}},
+    "skin": {key: mean} over the pairs with skin, "pairs" and "skin_pairs" counts."""
+    out: dict = {"pairs": len(results)}
+    for subset in SUBSETS:
+        keys = [k for k, v in results[0][subset].items() if isinstance(v, float)]
+        out[subset] = {k: _mean(r[subset][k] for r in results) for k in keys}
+    skinned = [r["skin"] for r in results if r["skin"] is not None]
+    out["skin"] = {k: _mean(s[k] for s in skinned) for _, k, _ in SKIN_COLUMNS}
+    out["skin_pairs"] = len(skinned)
+    return out
+
+
+def _cell(value: float, scale: float) -> str:
+    return f"{'-' if math.isnan(value) else f'{scale * value:.2f}':>{WIDTH}}"
+
+
+def format_table(rows: list[tuple[str, dict]]) -> list[str]:
+    """Lines of the table: rows are (label, {subset: {key: value}, "skin": {key: value} or None})."""
+    name_width = max(4, *(len(label) for label, _ in rows))
+    group = len(SKELETON_COLUMNS) * WIDTH
+
+    def title(text: str, width: int) -> str:
+        return f"{' ' + text + ' ':-^{width - 1}} "
+
+    head = " " * (name_width + 1) + "".join(title(s, group) for s in TABLE_SUBSETS) + title(
+        "skin", len(SKIN_COLUMNS) * WIDTH)
+    columns = f"{'name':<{name_width}} " + "".join(
+        f"{h:>{WIDTH}}" for _ in TABLE_SUBSETS for h, _, _ in SKELETON_COLUMNS) + "".join(
+        f"{h:>{WIDTH}}" for h, _, _ in SKIN_COLUMNS)
+    lines = [head.rstrip(), columns]
+    for label, scores in rows:
+        skin = scores["skin"] or {}
+        cells = [_cell(scores[s][k], scale) for s in TABLE_SUBSETS for _, k, scale in SKELETON_COLUMNS]
+        cells += [_cell(skin.get(k, math.nan), scale) for _, k, scale in SKIN_COLUMNS]
+        lines.append(f"{label:<{name_width}} " + "".join(cells))
+    return lines
+
+
+def _json_ready(value):
+    """`value` with NaN turned into None, so the JSON is strict."""
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def cmd_eval(args) -> int:
+    pred, ref = Path(args.pred), Path(args.ref)
+    pairs, missing_pred, missing_ref = find_pairs(pred, ref)
+    results = []
+    for name, pred_file, ref_file in pairs:
+        scores = evaluate_rigs(read_rig(pred_file), read_rig(ref_file), tolerance=args.tolerance, height=args.height)
+        results.append({"name": name, "pred": str(pred_file), "ref": str(ref_file), **scores})
+    mean = mean_scores(results)
+    print(f"{len(results)} pair(s), tolerance {args.tolerance:g} of the height. IoU, P(recision), R(ecall) in %; "
+          "CD-J2J/J2B/B2B in % of the character height; skin L1 per point (0 to 2)")
+    for line in format_table([(r["name"], r) for r in results] + [("mean", mean)]):
+        print(line)
+    for r in results:
+        if r["skin_note"]:
+            print(f"{r['name']}: {r['skin_note']}")
+    for side, names in ((pred, missing_pred), (ref, missing_ref)):
+        if names:
+            print(f"missing in {side} ({len(names)}): {', '.join(names)}")
+    if args.json:
+        doc = {"pred": str(pred), "ref": str(ref), "tolerance": args.tolerance, "pairs": results, "mean": mean,
+               "missing_in_pred": missing_pred, "missing_in_ref": missing_ref}
+        write_atomic(args.json, [json.dumps(_json_ready(doc), indent=1, allow_nan=False).encode("utf-8")])
+        print(f"wrote {args.json}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="score predicted rigs against reference rigs (skeleton and skinning metrics)")
+    p.add_argument("pred", help="predicted rig file (NAME.rig.json) or a folder of them")
+    p.add_argument("ref", help="reference rig file or folder; folders pair files by name")
+    p.add_argument("--tolerance", type=float, default=JOINT_TOLERANCE,
+                   help=f"joint matching tolerance as a fraction of the height (default {JOINT_TOLERANCE})")
+    p.add_argument("--height", type=float, default=None,
+                   help="character height in file units (default: the reference's +Y extent, "
+                        "of its skin points, else of its joints)")
+    p.add_argument("--json", metavar="OUT.json", help="also write every figure to this JSON file")
+    p.set_defaults(func=cmd_eval)
