@@ -95,6 +95,7 @@ class Studio:
     def post_init(self) -> None:
         ctx = moderngl.create_context(require=430)
         self.viewport = Viewport(ctx, sort=self.initial_sort)
+        self.viewport.always_render = self.exit_after_frames is not None  # frame-rate runs time the renderer
         self._install_drop_callback()
         if self.initial_path is not None:
             self.open(self.initial_path)

@@ -7,6 +7,7 @@ Must be used on the thread that owns the GL context (imgui's main thread).
 from __future__ import annotations
 
 import statistics
+import time
 from collections import deque
 
 import moderngl
@@ -19,6 +20,8 @@ from drive_core.render.splat_renderer import FrameTimings, SplatRenderer
 
 BACKGROUND = (0.11, 0.11, 0.13, 1.0)  # rgba, the view's clear colour
 TIMING_WINDOW = 60  # frames in the rolling medians
+MOTION_SCALE = 0.5  # resolution factor while the camera moves (a quarter of the pixels to fill)
+SETTLE_SECONDS = 0.25  # after the last camera change, render at full resolution again
 
 
 class TimingHistory:
@@ -64,6 +67,11 @@ class Viewport:
         self._bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._capture_requested = False
         self.captured: np.ndarray | None = None
+        self._rendered_key: tuple | None = None  # what the texture shows; unchanged -> no re-render
+        self._last_motion = -1e9
+        self.motion_scale = MOTION_SCALE
+        self.always_render = False  # re-render every frame even when nothing changed (frame-rate runs)
+        self.frames_rendered = 0
 
     # ------------------------------------------------------------------ data
     @property
@@ -84,6 +92,7 @@ class Viewport:
         self.renderer.set_gaussians(g)
         self._bounds = g.bounds()
         self.timings.clear()
+        self._rendered_key = None
         self.frame()
 
     def frame(self) -> None:
@@ -93,21 +102,28 @@ class Viewport:
 
     # ------------------------------------------------------------------ frame
     def draw(self, measure: bool) -> None:
-        """Inside an imgui window: render at the content area's size, show it, handle the mouse.
+        """Inside an imgui window: handle the mouse, render at the content area's size when the
+        view changed (at `motion_scale` of it while the camera moves), and show the image.
 
         measure: time the render stages (adds GPU syncs) into `timings`."""
         avail = imgui.get_content_region_avail()
         w_logical, h_logical = max(avail.x, 1.0), max(avail.y, 1.0)
-        scale = imgui.get_io().display_framebuffer_scale
-        self._resize(max(1, int(w_logical * scale.x)), max(1, int(h_logical * scale.y)))
-        self._render(measure)
         origin = imgui.get_cursor_screen_pos()
         imgui.invisible_button(
             "##view", (w_logical, h_logical),
             imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right
             | imgui.ButtonFlags_.mouse_button_middle,
         )
-        self._handle_mouse()
+        if self._handle_mouse():
+            self._last_motion = time.perf_counter()
+        moving = time.perf_counter() - self._last_motion < SETTLE_SECONDS
+        scale = imgui.get_io().display_framebuffer_scale
+        factor = self.motion_scale if moving else 1.0
+        self._resize(max(1, int(w_logical * scale.x * factor)), max(1, int(h_logical * scale.y * factor)))
+        key = (self.size, self.controller.camera(*self.size).view.tobytes(), self.renderer.sort_mode)
+        if key != self._rendered_key or self._capture_requested or self.always_render:
+            self._render(measure)
+            self._rendered_key = key
         far = (origin.x + w_logical, origin.y + h_logical)
         # GL textures start at the bottom row: flip v so the image shows upright
         imgui.get_window_draw_list().add_image(imgui.ImTextureRef(self._texture.glo), origin, far, (0, 1), (1, 0))
@@ -128,6 +144,7 @@ class Viewport:
         self._fbo.clear(*BACKGROUND)
         if self.has_splats:
             timings = self.renderer.render(self.controller.camera(*self.size), measure=measure)
+            self.frames_rendered += 1
             if measure:
                 self.timings.add(timings)
         if self._capture_requested:
@@ -136,20 +153,25 @@ class Viewport:
         self.ctx.screen.use()
         self.ctx.viewport = screen_viewport
 
-    def _handle_mouse(self) -> None:
-        """Left-drag orbits; right-, middle- or shift+left-drag pans; the wheel zooms."""
+    def _handle_mouse(self) -> bool:
+        """Left-drag orbits; right-, middle- or shift+left-drag pans; the wheel zooms.
+        Returns whether the camera moved."""
         io = imgui.get_io()
+        moved = False
         if imgui.is_item_active():
             dx, dy = io.mouse_delta.x, io.mouse_delta.y
             panning = imgui.is_mouse_down(imgui.MouseButton_.right) or imgui.is_mouse_down(imgui.MouseButton_.middle) \
                 or (imgui.is_mouse_down(imgui.MouseButton_.left) and io.key_shift)
             if dx or dy:
+                moved = True
                 if panning:
                     self.controller.pan(dx, dy, max(int(imgui.get_item_rect_size().y), 1))
                 else:
                     self.controller.orbit(dx, dy)
         if imgui.is_item_hovered() and io.mouse_wheel:
+            moved = True
             self.controller.zoom(io.mouse_wheel)
+        return moved
 
     # ------------------------------------------------------------------ read back
     def request_capture(self) -> None:

@@ -78,7 +78,11 @@ def test_open_typed_path_renders_and_keeps_document_on_error(tmp_path):
     np.testing.assert_allclose(report["orientation_after_x90"],
                                [[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], atol=1e-6)
     # mouse over the viewport: left drag orbits, the wheel zooms, right drag pans, F re-frames
+    assert report["renders_while_idle"] == 0  # a still view is not re-rendered
     assert report["yaw_change"] < -0.1
+    moving, full = report["size_while_moving_vs_full"]
+    assert moving[0] == pytest.approx(full[0] / 2, abs=1) and moving[1] == pytest.approx(full[1] / 2, abs=1)
+    assert report["size_after_settling"] == full
     assert 0.5 < report["zoom_ratio"] < 0.95
     assert report["pan_shift"] > 0.01
     assert report["after_frame_key"] == pytest.approx({"yaw": 0.0, "distance_ratio": 1.0, "target_shift": 0.0}, abs=1e-9)

@@ -78,11 +78,17 @@ def main(good: Path, bad: Path, out: Path) -> None:
         ctx.yield_(2)
         report["orientation_after_x90"] = studio.state.document.orientation.round(6).tolist()
 
+        full_size = studio.viewport.size
+        rendered = studio.viewport.frames_rendered
+        ctx.yield_(10)
+        report["renders_while_idle"] = studio.viewport.frames_rendered - rendered
+
         cam = studio.viewport.controller
         start = dict(yaw=cam.yaw, distance=cam.distance, target=cam.target.copy())
         ctx.mouse_move("//Viewport/##view")
         ctx.mouse_drag_with_delta((60.0, 0.0))
         report["yaw_change"] = studio.viewport.controller.yaw - start["yaw"]
+        report["size_while_moving_vs_full"] = [list(studio.viewport.size), list(full_size)]
         ctx.mouse_wheel_y(2.0)
         ctx.yield_()
         report["zoom_ratio"] = studio.viewport.controller.distance / start["distance"]
@@ -90,6 +96,9 @@ def main(good: Path, bad: Path, out: Path) -> None:
         report["pan_shift"] = float(np.linalg.norm(studio.viewport.controller.target - start["target"]))
         ctx.key_press(imgui.Key.f)
         ctx.yield_()
+        time.sleep(0.3)  # past SETTLE_SECONDS: the next frame is full resolution again
+        ctx.yield_(2)
+        report["size_after_settling"] = list(studio.viewport.size)
         framed = studio.viewport.controller
         report["after_frame_key"] = dict(yaw=framed.yaw, distance_ratio=framed.distance / start["distance"],
                                          target_shift=float(np.linalg.norm(framed.target - start["target"])))
