@@ -91,3 +91,23 @@ def test_show_reports_unbuilt_and_out_of_range_samples(fake_characters, tmp_path
     assert main(["dataset", "export", str(out), "--index", "1", "--out", str(tmp_path / "c")]) == 2
     assert "not been built" in capsys.readouterr().err
     json.loads((out / "manifest.json").read_text())
+
+
+def test_build_from_real_rigged_files(tmp_path):
+    from tests.conftest import shared_file
+
+    folder = shared_file("rigged")
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("khronos_CesiumMan.glb", "godotvrm_Godette_vrm_v4.vrm"):
+        (src / name).symlink_to(folder / name)
+    out = tmp_path / "ds"
+    dataset.build(dataset.BuildSpec(out=out, source=str(src), splats=4000, view_size=64, points=256),
+                  workers=1, log=lambda m: None)
+    manifest = dataset.read_manifest(out)
+    origins = [s["origin"] for s in manifest["samples"]]
+    assert origins[0].endswith("godotvrm_Godette_vrm_v4.vrm") and origins[1].endswith("khronos_CesiumMan.glb")
+    godette = read_sample(out / manifest["samples"][0]["file"])
+    assert len(godette.skeleton) == 68 and godette.skeleton.groups.count("hair") == 14
+    assert godette.views[0].max() > 50  # the front view shows the character
+    np.testing.assert_allclose(godette.skin.joint_weight.sum(axis=1), 1, atol=1e-3)

@@ -3,6 +3,7 @@ handlers take the parsed args and return an exit status."""
 
 from drive_core.commands import dataset
 from drive_core.commands import eval as eval_command
+from drive_core.commands import importer
 from drive_core.commands import render
 
-COMMAND_MODULES = (render, eval_command, dataset)
+COMMAND_MODULES = (render, eval_command, dataset, importer)

@@ -93,9 +93,11 @@ def make_character(origin: str, splats: int):
 
         return synthetic_sample(int(value), splats)
     if kind == "file":
-        from drive_core.data.rigged_sample import character_from_rigged_file
+        from drive_core.data.rigged_sample import rigged_sample
+        from drive_core.data.sample import CharacterSample
 
-        return character_from_rigged_file(value, splats)
+        s = rigged_sample(value, splats, seed=0)
+        return CharacterSample(s.gaussians, s.skeleton, s.skin, {"source": s.source})
     raise DriveError(f"unknown sample origin {origin!r}")
 
 
