@@ -71,7 +71,7 @@ def test_build_resume_show_and_export(fake_characters, tmp_path, capsys):
     assert main(["dataset", "show", str(out), "--index", "1", "-o", str(tmp_path / "p.png")]) == 0
     preview = np.asarray(Image.open(tmp_path / "p.png"))
     assert preview.shape == (64, 128, 3)
-    assert (np.abs(preview.astype(int) - [255, 220, 40]).sum(axis=2) < 30).sum() > 10  # body joints drawn
+    assert (np.abs(preview.astype(int) - [40, 120, 255]).sum(axis=2) < 30).sum() > 10  # body joints drawn
 
     assert main(["dataset", "export", str(out), "--index", "1", "--out", str(tmp_path / "char")]) == 0
     g = load_gaussians(tmp_path / "char.ply")

@@ -8,7 +8,7 @@ from drive_core.render.camera import Camera
 from drive_core.skeleton import Skeleton
 
 #: RGB per joint group.
-GROUP_COLORS = {"body": (255, 220, 40), "hair": (80, 200, 255), "cloth": (255, 90, 200), "accessory": (120, 255, 120)}
+GROUP_COLORS = {"body": (40, 120, 255), "hair": (230, 30, 160), "cloth": (20, 170, 60), "accessory": (255, 140, 0)}
 
 
 def draw_skeleton(image: np.ndarray, camera: Camera, skeleton: Skeleton, joint_radius: float = 2.5) -> np.ndarray:
