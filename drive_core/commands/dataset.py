@@ -32,7 +32,7 @@ def cmd_show(args) -> int:
     sample = read_sample(sample_path(args.dir, args.index))
     size = sample.views.shape[1]
     cams = canonical_cameras(size, size)
-    panels = [draw_skeleton(sample.views[VIEW_NAMES.index(name)], cams[name], sample.skeleton)
+    panels = [draw_skeleton(sample.views[VIEW_NAMES.index(name)], cams[name], sample.skeleton, max(1.5, size / 160))
               for name in ("front", "left")]
     save_image(args.output, np.concatenate(panels, axis=1))
     groups = {g: sample.skeleton.groups.count(g) for g in ("body", "hair", "cloth", "accessory")}
