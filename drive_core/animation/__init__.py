@@ -1,0 +1,1 @@
+"""Motion: skeletal animation clips, forward kinematics, retargeting and secondary motion."""
