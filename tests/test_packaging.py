@@ -19,8 +19,9 @@ def test_installed_wheel_finds_shaders_and_assets(tmp_path):
     subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True)
     out = subprocess.run(
         [str(py), "-c", "from drive_core.resources import shader_dir, asset_path;"
-         "print(shader_dir()); print((shader_dir() / 'prepare.comp').is_file(), asset_path('demo', 'demo_character.ply').is_file())"],
+         "print(shader_dir()); print((shader_dir() / 'prepare.comp').is_file(), asset_path('demo', 'demo_character.ply').is_file(),"
+         " asset_path('motions', 'walk.bvh').is_file())"],
         check=True, capture_output=True, text=True, cwd=tmp_path,
     ).stdout.split()
     assert str(tmp_path / "env") in out[0]
-    assert out[1:] == ["True", "True"]
+    assert out[1:] == ["True", "True", "True"]
