@@ -1,9 +1,10 @@
 """Sub-commands of `drive`. Each module has `register(subparsers)` adding its commands, whose
 handlers take the parsed args and return an exit status."""
 
+from drive_core.commands import animate, export
 from drive_core.commands import dataset
 from drive_core.commands import eval as eval_command
 from drive_core.commands import importer
 from drive_core.commands import render
 
-COMMAND_MODULES = (render, eval_command, dataset, importer)
+COMMAND_MODULES = (render, eval_command, dataset, importer, animate, export)

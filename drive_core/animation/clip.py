@@ -1,0 +1,108 @@
+"""A rigged character and a clip for it, as the animate and export commands load them.
+
+`load_character` reads the Gaussians and their rig (turned to +Y up together) and checks the rig
+skins exactly those splats; `clip_for_rig` reads a BVH, retargets it onto the rig's skeleton, runs
+the spring bones when `drive_core.animation.springs` is installed, and resamples it.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from drive_core.animation.motion import Motion
+from drive_core.errors import DriveError, DriveFormatError, DriveValueError
+from drive_core.gaussians import Gaussians
+from drive_core.rig import Rig, SkinWeights, read_rig
+from drive_core.skeleton import Skeleton
+
+log = logging.getLogger(__name__)
+
+#: Why there is no automatic rig yet (one line, shown by the CLI).
+NO_RIGGER = ("rigging is not available yet (`drive rig` lands with the rigger issue): "
+             "pass --rig NAME.rig.json")
+
+
+@dataclass(frozen=True)
+class Character:
+    """gaussians: N splats, +Y up. skeleton: the rig's joints in the same frame. skin: top-4
+    weights whose points (N, 3) are the splats' means, in the same frame."""
+
+    gaussians: Gaussians
+    skeleton: Skeleton
+    skin: SkinWeights
+
+
+def require_rig(rig_path: str | os.PathLike | None) -> Rig:
+    """Read the rig named by --rig; without one, raise the one-line "no rigger yet" error."""
+    if rig_path is None:
+        raise DriveError(NO_RIGGER)
+    return read_rig(rig_path)
+
+
+def skin_for(rig: Rig, rig_path: str | os.PathLike, count: int, what: str) -> SkinWeights:
+    """The rig's skin, checked to cover `count` elements (`what`: "splats", "mesh vertices")."""
+    if rig.skin is None:
+        raise DriveFormatError(rig_path, "the rig has no skin weights (a skeleton-only rig cannot be posed)")
+    if len(rig.skin) != count:
+        raise DriveFormatError(rig_path, f"the rig skins {len(rig.skin):,} points but the input has {count:,} {what}")
+    return rig.skin
+
+
+def is_mesh_file(path: str | os.PathLike) -> bool:
+    """Whether `path` is a mesh rather than splats: a mesh extension, or a PLY with faces and no
+    splat properties."""
+    from drive_core.io.mesh import MESH_EXTENSIONS
+    from drive_core.io.ply import read_file_bytes, read_ply_header
+
+    ext = os.path.splitext(os.fspath(path))[1].lower()
+    if ext != ".ply":
+        return ext in MESH_EXTENSIONS
+    header = read_ply_header(read_file_bytes(path), path)
+    vertex = header.element("vertex")
+    names = vertex.names if vertex is not None else []
+    return header.element("face") is not None and "f_dc_0" not in names and "scale_0" not in names
+
+
+def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, up: str = "+Y") -> Character:
+    """Gaussians from `input_path` and their rig from `rig_path`, both turned from the file's `up`
+    axis to +Y up."""
+    from drive_core.io import load_gaussians
+    from drive_core.orientation import up_axis_matrix
+
+    rig = require_rig(rig_path)
+    if is_mesh_file(input_path):
+        raise DriveFormatError(input_path, "is a mesh: posing needs the rigged splat file (`drive export glb` "
+                                           "takes a rigged mesh)")
+    g = load_gaussians(input_path)
+    skin = skin_for(rig, rig_path, len(g), "splats")
+    skeleton = rig.skeleton
+    if up != "+Y":
+        m = up_axis_matrix(up)
+        g, skeleton = g.transformed(m), skeleton.transformed(m)
+        skin = SkinWeights(skin.points.astype(np.float64) @ m[:3, :3].T + m[:3, 3], skin.joint_index, skin.joint_weight)
+    return Character(g, skeleton, skin)
+
+
+def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | None = None,
+                 in_place: bool = False) -> Motion:
+    """The BVH at `bvh_path` retargeted onto `skeleton` (+Y up), with spring bones when available,
+    resampled to `fps` (None: the clip's own rate). A Motion over the skeleton's joints."""
+    from drive_core.animation.retarget import retarget
+    from drive_core.io.bvh import read_bvh
+
+    source = read_bvh(bvh_path)
+    try:
+        motion = retarget(source, skeleton, in_place=in_place).motion
+    except DriveValueError as exc:
+        raise DriveFormatError(bvh_path, f"cannot retarget onto the rig: {exc}") from None
+    try:
+        from drive_core.animation.springs import simulate
+    except ImportError:
+        log.info("drive_core.animation.springs is not available: hair and cloth joints follow their parents")
+    else:
+        motion = simulate(motion, skeleton)
+    return motion if fps is None else motion.resampled(fps)

@@ -1,0 +1,65 @@
+"""`drive export glb|bvh|ply-sequence`: a rigged character and its motion for other tools."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def cmd_glb(args) -> int:
+    from drive_core.io.rig_export import export_glb
+
+    info = export_glb(args.file, args.rig, args.output, motion_path=args.motion, up=args.up)
+    clip = f", animation of {info['frames']} frames" if info["frames"] else ""
+    print(f"wrote {args.output} ({info['count']:,} {info['kind']} skinned to {info['joints']} joints{clip})")
+    return 0
+
+
+def cmd_bvh(args) -> int:
+    from drive_core.io.rig_export import export_bvh
+
+    frames = export_bvh(args.rig, args.motion, args.output, fps=args.fps, in_place=args.in_place)
+    print(f"wrote {args.output} ({frames} frames retargeted onto {args.rig})")
+    return 0
+
+
+def cmd_ply_sequence(args) -> int:
+    from drive_core.io.rig_export import export_ply_sequence
+
+    frames = export_ply_sequence(args.file, args.rig, args.motion, args.out, fps=args.fps, up=args.up,
+                                 in_place=args.in_place)
+    print(f"wrote {frames} posed PLY files to {args.out}")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="export a rigged character (GLB), a retargeted motion (BVH) or posed PLY frames")
+    kinds = p.add_subparsers(dest="kind", required=True)
+
+    def rigged(q, motion_required: bool):
+        q.add_argument("--rig", help="NAME.rig.json with skin weights")
+        q.add_argument("--motion", required=motion_required, help="BVH clip, retargeted onto the rig")
+
+    def clip_options(q):
+        q.add_argument("--fps", type=float, help="resample the clip to this rate (default: the clip's own)")
+        q.add_argument("--in-place", action="store_true", help="keep the hips at their rest x/z")
+
+    q = kinds.add_parser("glb", help="rigged GLB: splats (KHR_gaussian_splatting) or the mesh, skin, animation")
+    q.add_argument("file", help="3DGS .ply/.splat, or a mesh (.obj .glb .ply ...) whose vertices the rig skins")
+    rigged(q, motion_required=False)
+    q.add_argument("-o", "--output", required=True)
+    q.add_argument("--up", default="+Y", help="the file's up axis (default Y)")
+    q.set_defaults(func=cmd_glb)
+
+    q = kinds.add_parser("bvh", help="the motion retargeted onto the rig's skeleton, as BVH")
+    rigged(q, motion_required=True)
+    q.add_argument("-o", "--output", required=True)
+    clip_options(q)
+    q.set_defaults(func=cmd_bvh)
+
+    q = kinds.add_parser("ply-sequence", help="one posed 3DGS PLY per frame: OUT/frame_0000.ply ...")
+    q.add_argument("file", help="3DGS .ply, .splat or compressed .ply")
+    rigged(q, motion_required=True)
+    q.add_argument("--out", required=True, metavar="DIR")
+    q.add_argument("--up", default="+Y", help="the file's up axis (default Y)")
+    clip_options(q)
+    q.set_defaults(func=cmd_ply_sequence)

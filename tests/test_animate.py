@@ -1,0 +1,143 @@
+"""`drive animate`: MP4 / PNG output, posing through the GPU LBS hook, camera modes, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rigged_fixtures import WALK, write_rigged_character
+
+from drive_core.animation.animate import animation_frames, camera_path, hips_path
+from drive_core.animation.clip import NO_RIGGER, clip_for_rig, load_character
+from drive_core.animation.pose import skeleton_motion
+from drive_core.cli import main
+from drive_core.io.bvh import read_bvh
+
+
+@pytest.fixture(scope="module")
+def rigged(tmp_path_factory):
+    return write_rigged_character(tmp_path_factory.mktemp("rigged"))
+
+
+def _args(rigged, *extra):
+    return ["animate", str(rigged.splats), "--rig", str(rigged.splat_rig), "--motion", str(WALK), *extra]
+
+
+def _foreground(frame: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels brighter than the black background."""
+    return frame.astype(np.int32).sum(axis=-1) > 30
+
+
+@pytest.mark.gl
+def test_mp4_has_the_clip_frames_at_the_size_and_moves(rigged, tmp_path, gl_ctx):
+    from drive_core.io.video import read_video_frames
+
+    out = tmp_path / "walk.mp4"
+    assert main(_args(rigged, "-o", str(out), "--size", "160", "120", "--fps", "12", "--camera", "orbit")) == 0
+    frames = read_video_frames(out)
+    source = read_bvh(WALK)
+    assert len(frames) == source.resampled(12).frame_count
+    assert abs(len(frames) - source.duration * 12) <= 1
+    assert frames[0].shape == (120, 160, 3)
+    assert all(_foreground(f).mean() > 0.01 for f in frames)
+    assert np.abs(frames[0].astype(np.int32) - frames[len(frames) // 2]).mean() > 1.0
+
+
+@pytest.mark.gl
+def test_frames_option_writes_a_png_sequence(rigged, tmp_path, gl_ctx):
+    from PIL import Image
+
+    folder = tmp_path / "frames"
+    assert main(_args(rigged, "--frames", str(folder), "--size", "64", "48", "--fps", "6")) == 0
+    names = sorted(p.name for p in folder.iterdir())
+    assert names == [f"frame_{i:04d}.png" for i in range(read_bvh(WALK).resampled(6).frame_count)]
+    assert np.asarray(Image.open(folder / names[-1])).shape == (48, 64, 3)
+
+
+@pytest.mark.gl
+def test_mid_walk_legs_differ_from_the_rest_pose(rigged, gl_ctx):
+    character = load_character(rigged.splats, rigged.splat_rig)
+    walk = clip_for_rig(character.skeleton, WALK, fps=10, in_place=True)
+    rest = skeleton_motion(character.skeleton)
+    # in place, the follow camera of every one-frame clip sits where the rest pose is framed
+    still, stride, other = (next(animation_frames(character, m, "follow", (128, 128), progress=False))
+                            for m in (rest, walk.subclip(2, 3), walk.subclip(5, 6)))
+    rows = np.flatnonzero(_foreground(still).any(axis=1))
+    top, bottom = rows[0], rows[-1]
+    legs = slice(top + int(0.65 * (bottom - top)), bottom + 1)
+    head = slice(top, top + int(0.12 * (bottom - top)))  # above the T-pose arms
+
+    def changed(a, b):
+        return np.abs(a.astype(np.int32) - b).sum(axis=-1) > 60
+
+    assert changed(stride, still)[legs].mean() > 0.05
+    assert changed(stride, other)[legs].mean() > 0.02  # the legs swing between phases of the stride ...
+    assert changed(stride, other)[legs].mean() > 3 * changed(stride, other)[head].mean()  # ... the head hardly
+
+
+@pytest.mark.gl
+def test_follow_camera_keeps_the_walker_centred(rigged, gl_ctx):
+    character = load_character(rigged.splats, rigged.splat_rig)
+    walk = clip_for_rig(character.skeleton, WALK, fps=8)
+    assert np.ptp(hips_path(walk)[:, 2]) > 0.5  # the clip really travels
+    for frame in animation_frames(character, walk, "follow", (96, 96), progress=False):
+        xs = np.nonzero(_foreground(frame))[1]
+        assert abs(xs.mean() - 47.5) < 0.08 * 96
+
+
+def test_follow_camera_moves_with_the_hips_and_orbit_turns(rigged):
+    character = load_character(rigged.splats, rigged.splat_rig)
+    walk = clip_for_rig(character.skeleton, WALK, fps=10)
+    path = hips_path(walk)
+    lo, hi = character.gaussians.robust_bounds(trim=0.01)
+    eyes = {mode: np.array([np.linalg.inv(c.view)[:3, 3] for c in camera_path(lo, hi, path, mode, 10.0, 64, 64)])
+            for mode in ("follow", "front", "orbit")}
+    np.testing.assert_allclose(eyes["follow"][:, [0, 2]] - path[:, [0, 2]],
+                               np.broadcast_to(eyes["follow"][0, [0, 2]] - path[0, [0, 2]], (len(path), 2)), atol=1e-6)
+    np.testing.assert_allclose(eyes["front"], np.broadcast_to(eyes["front"][0], eyes["front"].shape), atol=1e-9)
+    assert np.linalg.norm(eyes["orbit"][-1] - eyes["orbit"][0]) > 0.1
+
+
+def _one_line_error(capsys, argv) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("drive: error: ")
+    return err
+
+
+def test_missing_rig_is_one_line(rigged, tmp_path, capsys):
+    err = _one_line_error(capsys, ["animate", str(rigged.splats), "--motion", str(WALK), "-o", str(tmp_path / "a.mp4")])
+    assert NO_RIGGER in err and "drive rig" in err
+
+
+def test_rig_of_another_splat_count_is_one_line(rigged, tmp_path, capsys):
+    from drive_core.io import load_gaussians, save_gaussians
+
+    fewer = tmp_path / "fewer.ply"
+    save_gaussians(fewer, load_gaussians(rigged.splats).subset(slice(0, 1500)))
+    err = _one_line_error(capsys, ["animate", str(fewer), "--rig", str(rigged.splat_rig), "--motion", str(WALK),
+                                   "-o", str(tmp_path / "a.mp4")])
+    assert "2,000" in err and "1,500" in err and not (tmp_path / "a.mp4").exists()
+
+
+def test_bad_bvh_is_one_line(rigged, tmp_path, capsys):
+    bad = tmp_path / "bad.bvh"
+    bad.write_text("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0\n")
+    err = _one_line_error(capsys, _args(rigged, "-o", str(tmp_path / "a.mp4"))[:5] + [str(bad), "-o",
+                                                                                       str(tmp_path / "a.mp4")])
+    assert "bad.bvh" in err
+
+
+def test_mesh_input_is_one_line(rigged, tmp_path, capsys):
+    err = _one_line_error(capsys, ["animate", str(rigged.mesh), "--rig", str(rigged.mesh_rig), "--motion", str(WALK),
+                                   "-o", str(tmp_path / "a.mp4")])
+    assert "is a mesh" in err
+
+
+def test_up_axis_turns_splats_and_rig_together(rigged):
+    from drive_core.orientation import up_axis_matrix
+
+    turned = load_character(rigged.splats, rigged.splat_rig, up="+Z")
+    m = up_axis_matrix("+Z")[:3, :3]
+    np.testing.assert_allclose(turned.gaussians.means, rigged.character.gaussians.means @ m.T, atol=1e-5)
+    np.testing.assert_allclose(turned.skin.points, turned.gaussians.means, atol=1e-5)
+    np.testing.assert_allclose(turned.skeleton.positions, rigged.character.skeleton.positions @ m.T, atol=1e-5)
