@@ -105,7 +105,7 @@ def test_splat_glb_skin_attributes_and_animation(rigged, splat_glb):
     dense = _dense(accessor(attrs["JOINTS_0"]), accessor(attrs["WEIGHTS_0"]), len(skeleton))
     np.testing.assert_allclose(dense, rig.skin.dense(len(skeleton)), atol=1e-6)
 
-    motion = clip_for_rig(skeleton, WALK)
+    motion = clip_for_rig(skeleton, WALK, points=rig.skin.points)
     animation = gltf.animations[0]
     assert len(animation.channels) == len(skeleton) + 1
     times = gltf.accessors[animation.samplers[0].input]
@@ -182,10 +182,11 @@ def test_bvh_export_reads_back_with_the_rig_joints(rigged, tmp_path):
     out = tmp_path / "walk_rig.bvh"
     assert main(["export", "bvh", "--rig", str(rigged.splat_rig), "--motion", str(WALK), "-o", str(out)]) == 0
     back = read_bvh(out)
-    skeleton = read_rig(rigged.splat_rig).skeleton
+    rig = read_rig(rigged.splat_rig)
+    skeleton = rig.skeleton
     assert sorted(back.joint_names) == sorted(skeleton.names)
     assert back.frame_count == read_bvh(WALK).frame_count
-    motion = clip_for_rig(skeleton, WALK)
+    motion = clip_for_rig(skeleton, WALK, points=rig.skin.points)
     order = [skeleton.names.index(n) for n in back.joint_names]
     np.testing.assert_allclose(back.global_positions(), motion.global_positions()[:, order], atol=1e-4)
 
@@ -199,7 +200,7 @@ def test_ply_sequence_frames_are_the_lbs_posed_means(rigged, tmp_path):
     assert main(["export", "ply-sequence", str(rigged.splats), "--rig", str(rigged.splat_rig), "--motion", str(WALK),
                  "--out", str(out), "--fps", "5"]) == 0
     rig = read_rig(rigged.splat_rig)
-    motion = clip_for_rig(rig.skeleton, WALK, fps=5)
+    motion = clip_for_rig(rig.skeleton, WALK, fps=5, points=rig.skin.points)
     names = sorted(p.name for p in out.iterdir())
     assert names == [f"frame_{i:04d}.ply" for i in range(motion.frame_count)]
     bones = skinning_matrices(motion, rig.skeleton)

@@ -2,12 +2,11 @@
 
 `load_character` reads the Gaussians and their rig (turned to +Y up together) and checks the rig
 skins exactly those splats; `clip_for_rig` reads a BVH, retargets it onto the rig's skeleton, runs
-the spring bones when `drive_core.animation.springs` is installed, and resamples it.
+the spring bones (colliders fitted to the skinned points), and resamples it.
 """
 
 from __future__ import annotations
 
-import logging
 import os
 from dataclasses import dataclass
 
@@ -19,7 +18,6 @@ from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights, read_rig
 from drive_core.skeleton import Skeleton
 
-log = logging.getLogger(__name__)
 
 #: Why there is no automatic rig yet (one line, shown by the CLI).
 NO_RIGGER = ("rigging is not available yet (`drive rig` lands with the rigger issue): "
@@ -88,10 +86,14 @@ def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | 
 
 
 def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | None = None,
-                 in_place: bool = False) -> Motion:
-    """The BVH at `bvh_path` retargeted onto `skeleton` (+Y up), with spring bones when available,
-    resampled to `fps` (None: the clip's own rate). A Motion over the skeleton's joints."""
+                 in_place: bool = False, points: np.ndarray | None = None) -> Motion:
+    """The BVH at `bvh_path` retargeted onto `skeleton` (+Y up), with spring bones for the hair
+    and cloth joints, resampled to `fps` (None: the clip's own rate). A Motion over the
+    skeleton's joints. points: (N, 3) the rig's skinned points at rest, to fit the body
+    colliders' radii to the character (default: radii from its height)."""
+    from drive_core.animation.colliders import body_colliders
     from drive_core.animation.retarget import retarget
+    from drive_core.animation.springs import simulate
     from drive_core.io.bvh import read_bvh
 
     source = read_bvh(bvh_path)
@@ -99,10 +101,5 @@ def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | N
         motion = retarget(source, skeleton, in_place=in_place).motion
     except DriveValueError as exc:
         raise DriveFormatError(bvh_path, f"cannot retarget onto the rig: {exc}") from None
-    try:
-        from drive_core.animation.springs import simulate
-    except ImportError:
-        log.info("drive_core.animation.springs is not available: hair and cloth joints follow their parents")
-    else:
-        motion = simulate(motion, skeleton)
+    motion = simulate(motion, skeleton, colliders=body_colliders(skeleton, points))
     return motion if fps is None else motion.resampled(fps)

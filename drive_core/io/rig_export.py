@@ -44,7 +44,7 @@ def export_glb(input_path: str | os.PathLike, rig_path: str | os.PathLike | None
         character = load_character(input_path, rig_path, up)
         skeleton, skin = character.skeleton, character.skin
         gaussians, mesh, kind, count = character.gaussians, None, "splats", len(character.gaussians)
-    motion = clip_for_rig(skeleton, motion_path) if motion_path is not None else None
+    motion = clip_for_rig(skeleton, motion_path, points=skin.points) if motion_path is not None else None
     write_rigged_glb(output, skeleton, skin, gaussians=gaussians, mesh=mesh, motion=motion)
     return {"kind": kind, "count": count, "joints": len(skeleton), "frames": motion.frame_count if motion else 0}
 
@@ -55,7 +55,9 @@ def export_bvh(rig_path: str | os.PathLike | None, motion_path: str | os.PathLik
     BVH. Returns the frame count."""
     from drive_core.io.bvh import write_bvh
 
-    motion = clip_for_rig(require_rig(rig_path).skeleton, motion_path, fps=fps, in_place=in_place)
+    rig = require_rig(rig_path)
+    points = rig.skin.points if rig.skin is not None else None
+    motion = clip_for_rig(rig.skeleton, motion_path, fps=fps, in_place=in_place, points=points)
     write_bvh(output, motion)
     return motion.frame_count
 
@@ -71,7 +73,7 @@ def export_ply_sequence(input_path: str | os.PathLike, rig_path: str | os.PathLi
     from drive_core.progress import Progress
 
     character = load_character(input_path, rig_path, up)
-    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place)
+    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place, points=character.skin.points)
     bones = skinning_matrices(motion, character.skeleton)
     out_dir = Path(out_dir)
     with Progress(len(bones), "Posing frames", enabled=progress) as bar:
