@@ -50,6 +50,7 @@ test-all: setup
 
 bench: setup
 	$(PY) bench/render.py
+	$(PY) bench/animate.py
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
