@@ -107,7 +107,7 @@ void main() {
     p.center_depth_radius = vec4(center, depth, radius);
     p.conic_opacity = vec4(cc / det, -cb / det, ca / det, opacity);
     p.color_minor = vec4(sh_color(i, dir), k * sqrt(lambda_minor));
-    p.major_axis = vec4(axis * k * sqrt(lambda_major), 0.0, 0.0);
+    p.major_axis = vec4(axis * k * sqrt(lambda_major), k, 0.0);
     prepared[i] = p;
 
     uint slot = atomicAdd(instance_count, 1u);

@@ -11,8 +11,7 @@ layout(std430, binding = 6) readonly buffer Sorted { PreparedSplat sorted_splats
 
 uniform vec2 u_viewport;
 
-out vec2 v_offset;          // pixel offset from the splat centre
-flat out vec3 v_conic;
+out vec2 v_axes;            // offset from the centre in standard deviations along the principal axes
 flat out vec4 v_color;      // rgb, opacity
 
 void main() {
@@ -21,23 +20,23 @@ void main() {
     vec2 corner = vec2(float(c & 1), float(c >> 1)) * 2.0 - 1.0;
     vec2 major = p.major_axis.xy;
     vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
-    v_offset = corner.x * major + corner.y * minor;
-    vec2 pixel = p.center_depth_radius.xy + v_offset;
+    vec2 offset = corner.x * major + corner.y * minor;
+    vec2 pixel = p.center_depth_radius.xy + offset;
     gl_Position = vec4(2.0 * pixel.x / u_viewport.x - 1.0, 1.0 - 2.0 * pixel.y / u_viewport.y, 0.0, 1.0);
-    v_conic = p.conic_opacity.xyz;
+    // The quad spans k standard deviations along each principal axis of the 2D covariance, where
+    // the conic is diagonal: dᵀ C d = |(u/σ_major, v/σ_minor)|² (k from prepare.comp).
+    v_axes = corner * p.major_axis.z;
     v_color = vec4(p.color_minor.rgb, p.conic_opacity.w);
 }
 #endif
 
 #ifdef FRAGMENT_SHADER
-in vec2 v_offset;
-flat in vec3 v_conic;
+in vec2 v_axes;
 flat in vec4 v_color;
 out vec4 frag_color;
 
 void main() {
-    vec2 d = v_offset;
-    float power = -0.5 * (v_conic.x * d.x * d.x + v_conic.z * d.y * d.y) - v_conic.y * d.x * d.y;
+    float power = -0.5 * dot(v_axes, v_axes);
     float alpha = min(0.99, v_color.a * exp(power));
     if (alpha < 1.0 / 255.0) discard;
     frag_color = vec4(v_color.rgb * alpha, alpha);

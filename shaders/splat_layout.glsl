@@ -6,7 +6,7 @@ struct PreparedSplat {
     vec4 center_depth_radius;  // pixel centre (x right, y down), view depth, 3-sigma radius (px)
     vec4 conic_opacity;        // inverse 2D covariance (a, b, c) as [[a, b], [b, c]], opacity
     vec4 color_minor;          // rgb, extent of the quad along the minor axis (px)
-    vec4 major_axis;           // xy: major axis direction times its extent (px)
+    vec4 major_axis;           // xy: major axis direction times its extent (px), z: extent in σ
 };
 
 // Draw command for glDrawArraysIndirect; prepare.comp counts visible splats into instance_count.
