@@ -1,4 +1,4 @@
-"""`drive-studio [FILE]`: the viewer window (HelloImGui + moderngl).
+"""`drive-studio [FILE] [--rig R.rig.json]`: the viewer window (HelloImGui + moderngl).
 
 Headless smoke run / documentation screenshot:
     xvfb-run -a -s "-screen 0 1280x720x24" .venv/bin/python -m app.main FILE --frames 30 --screenshot out.png
@@ -17,6 +17,7 @@ from app.studio import Studio
 
 WINDOW_SIZE = (1280, 720)
 SIDE_PANEL_RATIO = 0.26  # of the window width
+MOTION_PANEL_RATIO = 0.30  # of what the side panel leaves
 
 
 def _dockable(label: str, space: str, gui, call_begin_end: bool = True) -> hello_imgui.DockableWindow:
@@ -68,12 +69,14 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
         _split("MainDockSpace", "SidePanel", imgui.Dir.left, SIDE_PANEL_RATIO),
         _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.40),
         _split("SidePanel", "SidePanelMiddle", imgui.Dir.down, 0.62),
+        _split("MainDockSpace", "MotionPanel", imgui.Dir.right, MOTION_PANEL_RATIO),
     ]
     rp.docking_params.dockable_windows = [
         _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
         _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
         _dockable("View", "SidePanelMiddle", lambda: panels.view_panel(studio)),
         _dockable("Stats", "SidePanelBottom", lambda: panels.stats_panel(studio)),
+        _dockable("Motion", "MotionPanel", lambda: panels.motion_panel(studio)),
     ]
     return rp
 
@@ -82,6 +85,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="drive-studio", description="View and rig 3D Gaussian Splatting characters.")
     parser.add_argument("file", nargs="?", type=Path, help="splat file to open (.ply, .splat, or a mesh); "
                         "default: the bundled demo character, if installed")
+    parser.add_argument("--rig", type=Path, metavar="R.rig.json", help="rig skinning FILE's splats (enables the Motion panel)")
     parser.add_argument("--sort", choices=("gpu", "cpu"), default="gpu", help="depth sort (default: gpu)")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="quit after N frames once loading is done, printing the frame rate (no idling, no layout file)")
@@ -111,7 +115,7 @@ def _report(studio: Studio) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames)
+    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig)
     if studio.initial_path is None and studio.demo_path is not None:
         studio.initial_path = studio.demo_path
     smoke = args.frames is not None

@@ -1,4 +1,4 @@
-"""The side panels (File, View, Stats), the menu bar, the status bar and the error popup.
+"""The side panels (File, View, Stats, Motion), the menu bar, the status bar and the error popup.
 
 Each function draws inside the current imgui window and acts on a `Studio`
 (app/studio.py); none touches GL directly.
@@ -6,10 +6,12 @@ Each function draws inside the current imgui window and acts on a `Studio`
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from imgui_bundle import hello_imgui, imgui
 
+from app.playback import SPEED_RANGE
 from app.state import AXES
 
 if TYPE_CHECKING:
@@ -62,6 +64,79 @@ def file_panel(studio: "Studio") -> None:
     imgui.text(doc.source.name)
     imgui.set_item_tooltip(str(doc.source))
     imgui.text(f"{len(doc.gaussians):,} splats, SH degree {doc.gaussians.sh_degree}")
+    rig_row(studio)
+
+
+def _path_row(label: str, value: str, button: str, enabled: bool) -> tuple[str, bool]:
+    """A typed path with a button under it; returns (text, whether the button or Enter fired)."""
+    imgui.set_next_item_width(-imgui.calc_text_size(label).x - imgui.get_style().item_inner_spacing.x)
+    entered, value = imgui.input_text(label, value, imgui.InputTextFlags_.enter_returns_true)
+    ok = enabled and bool(value.strip())
+    imgui.begin_disabled(not ok)
+    fired = (imgui.button(button) or entered) and ok
+    imgui.end_disabled()
+    return value, fired
+
+
+def rig_row(studio: "Studio") -> None:
+    """Typed rig path + "Load rig", and what the loaded rig holds."""
+    imgui.separator_text("Rig")
+    studio.typed_rig, fired = _path_row("Rig", studio.typed_rig, "Load rig", not studio.baker.busy)
+    if fired:
+        studio.load_rig(studio.typed_rig.strip())
+    rig = studio.state.rig
+    if rig is None:
+        imgui.text_disabled("No rig (NAME.rig.json skinning these splats)")
+    else:
+        imgui.text(f"{studio.state.rig_path.name}: {len(rig.skeleton)} joints")
+        imgui.set_item_tooltip(str(studio.state.rig_path))
+
+
+def motion_panel(studio: "Studio") -> None:
+    """Clip list (bundled + typed BVH), play/pause, frame scrub, loop, speed, reset to rest."""
+    if studio.state.rig is None:
+        imgui.text_disabled("Load a rig (File panel) to play motions")
+        return
+    pb = studio.playback
+    busy = studio.baker.busy
+    imgui.separator_text("Clips")
+    imgui.begin_disabled(busy)
+    current = pb.clip.path if pb.clip is not None else None
+    for path in studio.clips:
+        if imgui.selectable(path.stem, current == path)[0]:
+            studio.bake(path)
+    imgui.end_disabled()
+    studio.typed_bvh, fired = _path_row("BVH", studio.typed_bvh, "Bake", not busy)
+    if fired:
+        studio.bake(studio.typed_bvh.strip())
+    if busy:
+        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(studio.baker.label).name}...")
+    imgui.separator_text(pb.clip.path.stem if pb.clip is not None else "No clip")
+    imgui.begin_disabled(pb.clip is None)
+    imgui.begin_disabled(pb.playing)
+    if imgui.button("Play"):
+        pb.play()
+    imgui.end_disabled()
+    imgui.same_line()
+    imgui.begin_disabled(not pb.playing)
+    if imgui.button("Pause"):
+        pb.pause()
+    imgui.end_disabled()
+    imgui.same_line()
+    if imgui.button("Reset to rest"):
+        pb.reset()
+    last = pb.clip.frames - 1 if pb.clip is not None else 0
+    imgui.set_next_item_width(-imgui.calc_text_size("Speed").x - imgui.get_style().item_inner_spacing.x)
+    changed, frame = imgui.slider_int("Frame", pb.frame, 0, last)
+    if changed:
+        pb.seek(frame)
+    _, pb.loop = imgui.checkbox("Loop", pb.loop)
+    imgui.set_next_item_width(-imgui.calc_text_size("Speed").x - imgui.get_style().item_inner_spacing.x)
+    changed, speed = imgui.slider_float("Speed", pb.speed, *SPEED_RANGE, "%.2fx")
+    if changed:
+        pb.set_speed(speed)
+    imgui.text_disabled("rest pose" if pb.at_rest else f"frame {pb.frame} / {last}")
+    imgui.end_disabled()
 
 
 def view_panel(studio: "Studio") -> None:

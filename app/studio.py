@@ -19,8 +19,10 @@ from imgui_bundle import portable_file_dialogs as pfd
 
 from app import panels
 from app.loader import BackgroundLoader
+from app.playback import Playback, bake_clip, bundled_clips
 from app.state import AppState
 from app.viewport import Viewport
+from app.worker import BackgroundTask
 from drive_core.errors import DriveError
 from drive_core.io.mesh import MESH_EXTENSIONS
 from drive_core.resources import asset_path
@@ -53,9 +55,16 @@ class Studio:
         screenshots); None runs until the user quits.
     """
 
-    def __init__(self, initial_path: Path | None = None, sort: str = "gpu", exit_after_frames: int | None = None):
+    def __init__(self, initial_path: Path | None = None, sort: str = "gpu", exit_after_frames: int | None = None,
+                 initial_rig: Path | None = None):
         self.state = AppState()
         self.loader = BackgroundLoader()
+        self.baker = BackgroundTask("drive-bake")
+        self.playback = Playback()
+        self.clips = bundled_clips()
+        self.initial_rig = initial_rig  # loaded once the initial file has opened
+        self.typed_rig = ""
+        self.typed_bvh = ""
         self.viewport: Viewport | None = None
         self.initial_path = initial_path
         self.initial_sort = sort
@@ -69,6 +78,7 @@ class Studio:
         self.settled_span: tuple[float, float] | None = None  # perf_counter at the first and last settled frame
         self.last_timings: dict[str, float] | None = None  # median stage ms at exit, when measured
         self._uploaded_revision = 0
+        self._bound_rig_revision = 0
         self._dropped: list[str] = []
         self._dialog: pfd.open_file | None = None
 
@@ -77,6 +87,23 @@ class Studio:
         """Start loading `path` in the background (ignored while another load runs)."""
         if self.loader.start(path):
             self.state.status = f"Loading {path}..."
+
+    def load_rig(self, path: str | os.PathLike) -> None:
+        """Load the rig for the open splats; a bad file or count mismatch shows the error and
+        keeps the current document (and rig)."""
+        try:
+            self.state.load_rig(path)
+        except DriveError as exc:
+            self.state.report_error(str(exc))
+
+    def bake(self, bvh_path: str | os.PathLike) -> None:
+        """Retarget and bake a BVH onto the rig in the background (ignored while a bake runs)."""
+        rig = self.state.rig
+        if rig is None:
+            return
+        path = Path(bvh_path).expanduser()
+        if self.baker.start(str(path), lambda: bake_clip(rig, path)):
+            self.state.status = f"Baking {path.name}..."
 
     def browse(self) -> None:
         """The native open dialog where one exists, else focus the typed-path field."""
@@ -102,6 +129,7 @@ class Studio:
 
     def before_exit(self) -> None:
         self.loader.shutdown()
+        self.baker.shutdown()
         if self.viewport is not None:
             if len(self.viewport.timings):
                 self.last_timings = {f: self.viewport.timings.median(f) for f in ("prepare_ms", "sort_ms", "draw_ms")}
@@ -120,6 +148,8 @@ class Studio:
         if self.state.revision != self._uploaded_revision:
             self.viewport.set_gaussians(self.state.document.gaussians)
             self._uploaded_revision = self.state.revision
+            self._bound_rig_revision = -1  # the upload dropped the skin
+        self._update_pose()
         self._count_settled_frame()
 
     def show_gui(self) -> None:
@@ -158,6 +188,33 @@ class Studio:
             self.state.report_error(str(exc))
             return
         self.state.status += f" in {result.seconds:.2f} s"
+        if self.initial_rig is not None:
+            rig, self.initial_rig = self.initial_rig, None
+            self.load_rig(rig)
+
+    def _take_bake_result(self) -> None:
+        result = self.baker.poll()
+        if result is None:
+            return
+        if result.error is not None:
+            self.state.report_error(result.error)
+        elif self.state.rig is not None:  # a rig dropped while baking: the clip is stale
+            self.playback.set_clip(result.value)
+            self.state.status = f"Baked {Path(result.label).name}: {result.value.frames} frames in {result.seconds:.2f} s"
+
+    def _update_pose(self) -> None:
+        """Bind the rig's skin when it changed, collect bakes, move the play head and hand the
+        current frame's matrices to the viewport (it re-renders only when the pose changed)."""
+        rig = self.state.rig
+        if self.state.rig_revision != self._bound_rig_revision:
+            self.playback.clear()
+            self.viewport.set_skin(*((rig.skin.joint_index, rig.skin.joint_weight) if rig is not None else (None,)))
+            self._bound_rig_revision = self.state.rig_revision
+        self._take_bake_result()
+        self.playback.advance(imgui.get_io().delta_time)
+        doc = self.state.document
+        self.viewport.set_pose(self.playback.pose_key,
+                               self.playback.matrices(doc.orientation if doc is not None else None))
 
     def _install_drop_callback(self) -> None:
         if hello_imgui.get_runner_params().platform_backend_type != hello_imgui.PlatformBackendType.glfw:
@@ -171,7 +228,8 @@ class Studio:
 
     def _count_settled_frame(self) -> None:
         """Count frames once nothing is loading, and quit after `exit_after_frames` of them."""
-        if self.exit_after_frames is None or self.loader.busy or self.state.revision != self._uploaded_revision:
+        if (self.exit_after_frames is None or self.loader.busy or self.baker.busy
+                or self.state.revision != self._uploaded_revision):
             return
         now = time.perf_counter()
         self.settled_span = (now, now) if self.settled_span is None else (self.settled_span[0], now)

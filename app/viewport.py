@@ -72,6 +72,9 @@ class Viewport:
         self.motion_scale = MOTION_SCALE
         self.always_render = False  # re-render every frame even when nothing changed (frame-rate runs)
         self.frames_rendered = 0
+        self._skin: tuple[np.ndarray, np.ndarray] | None = None  # (joint_index, joint_weight) to bind
+        self._skin_bound = False
+        self.pose_key: tuple | None = None  # which pose the renderer holds; None: rest (unskinned)
 
     # ------------------------------------------------------------------ data
     @property
@@ -89,11 +92,35 @@ class Viewport:
 
     def set_gaussians(self, g: Gaussians) -> None:
         """Upload `g` (non-empty) and frame the camera on it."""
-        self.renderer.set_gaussians(g)
+        self.renderer.set_gaussians(g)  # drops any skin binding: the caller sets the skin again
         self._bounds = g.bounds()
+        self._skin, self._skin_bound, self.pose_key = None, False, None
         self.timings.clear()
         self._rendered_key = None
         self.frame()
+
+    def set_skin(self, joint_index: np.ndarray | None, joint_weight: np.ndarray | None = None) -> None:
+        """The top-4 skin of the uploaded splats (None: no rig); shows the rest pose until `set_pose`."""
+        self._skin = None if joint_index is None else (joint_index, joint_weight)
+        self._skin_bound = False
+        self.set_pose(None, None)
+
+    def set_pose(self, key: tuple | None, matrices: np.ndarray | None) -> None:
+        """Show the pose `key` with skinning `matrices` (J, 4, 4); key None or no skin: the rest
+        pose (skinning off). Does nothing while `key` is what the renderer already holds."""
+        if matrices is None or self._skin is None:
+            key = None
+        if key == self.pose_key and (key is not None or not self._skin_bound):
+            return
+        if key is None:
+            self.renderer.clear_skin()
+            self._skin_bound = False
+        else:
+            if not self._skin_bound:
+                self.renderer.set_skin(*self._skin)
+                self._skin_bound = True
+            self.renderer.set_bone_matrices(matrices)
+        self.pose_key = key
 
     def frame(self) -> None:
         """Point the camera at the splats' bounding box, from the front (+Z), whole in view."""
@@ -120,7 +147,7 @@ class Viewport:
         scale = imgui.get_io().display_framebuffer_scale
         factor = self.motion_scale if moving else 1.0
         self._resize(max(1, int(w_logical * scale.x * factor)), max(1, int(h_logical * scale.y * factor)))
-        key = (self.size, self.controller.camera(*self.size).view.tobytes(), self.renderer.sort_mode)
+        key = (self.size, self.controller.camera(*self.size).view.tobytes(), self.renderer.sort_mode, self.pose_key)
         if key != self._rendered_key or self._capture_requested or self.always_render:
             self._render(measure)
             self._rendered_key = key

@@ -67,3 +67,54 @@ def test_background_loader_returns_gaussians_or_the_error_message():
     assert bad.gaussians is None and "bad.ply: truncated" in bad.error
     assert loader.poll() is None and not loader.busy
     loader.shutdown()
+
+
+def test_rig_must_skin_the_open_splats_and_a_new_document_drops_it(tmp_path):
+    from rigged_fixtures import write_rigged_character
+
+    from app.state import AppState
+    from drive_core.errors import DriveError
+    from drive_core.io import load_gaussians
+
+    files = write_rigged_character(tmp_path)
+    state = AppState()
+    with pytest.raises(DriveError):
+        state.load_rig(files.splat_rig)  # nothing open yet
+    state.open_document(files.splats, load_gaussians(files.splats))
+    with pytest.raises(DriveError, match="skins"):
+        state.load_rig(files.mesh_rig)  # the mesh's rig: a different count
+    assert state.rig is None and state.document.source == files.splats
+    state.load_rig(files.splat_rig)
+    assert state.rig is not None and state.rig_path == files.splat_rig
+    rev = state.rig_revision
+    state.open_document(files.splats, load_gaussians(files.splats))
+    assert state.rig is None and state.rig_revision == rev + 1
+
+
+def test_playback_advances_loops_pauses_seeks_and_resets():
+    from app.playback import BakedClip, Playback
+
+    clip = BakedClip(Path("x.bvh"), np.tile(np.eye(4, dtype=np.float32), (10, 3, 1, 1)), 10.0)
+    pb = Playback()
+    assert pb.pose_key is None and pb.matrices() is None
+    pb.set_clip(clip)
+    assert pb.pose_key is not None and pb.frame == 0
+    pb.advance(0.5)
+    assert pb.frame == 0  # paused
+    pb.play()
+    pb.advance(0.35)
+    assert pb.frame == 3
+    pb.advance(0.8)  # past the end: loops
+    assert pb.frame == 1
+    pb.loop = False
+    pb.advance(5.0)
+    assert pb.frame == 9 and not pb.playing
+    pb.seek(4)
+    assert pb.frame == 4
+    pb.set_speed(10)
+    assert pb.speed == 2.0
+    pb.reset()
+    assert pb.pose_key is None and not pb.playing
+    turn = np.diag([1.0, -1.0, -1.0, 1.0])  # 180° about X
+    pb.seek(2)
+    np.testing.assert_allclose(pb.matrices(turn), np.tile(np.eye(4), (3, 1, 1)), atol=1e-6)

@@ -91,3 +91,33 @@ def test_open_typed_path_renders_and_keeps_document_on_error(tmp_path):
     assert report["popup_shown"]
     assert report["error_after_ok"] is None
     assert report["source_after_error"] == str(good) and report["splats_after_error"] == 3000
+
+
+def test_motion_playback_plays_pauses_and_resets_to_rest(tmp_path):
+    from PIL import Image
+
+    from rigged_fixtures import write_rigged_character
+
+    files = write_rigged_character(tmp_path)
+    out = ARTIFACTS / "gui"
+    names = ("playback.json", "playback_rest.png", "playback_playing.png", "playback_reset.png", "playback_window.png")
+    for stale in names:
+        (out / stale).unlink(missing_ok=True)
+
+    run_scenario("playback", str(files.splats), str(files.splat_rig), str(out), timeout=120.0)
+    report = json.loads((out / "playback.json").read_text())
+
+    assert report["rig_joints"] == len(files.character.skeleton) and report["error_after_rig"] is None
+    assert report["baking_seen"]  # baked on the worker: the UI kept drawing meanwhile
+    assert report["clip_name"] == "walk" and report["clip_frames"] > 10 and report["error_after_bake"] is None
+    assert report["playing"] and report["frames_advanced"] >= 3
+    assert report["frame_change_while_paused"] == 0
+    assert report["at_rest"] and report["pose_key_after_reset"] is None
+
+    rest, playing, reset = (np.asarray(Image.open(out / f"playback_{n}.png")).astype(np.float64)
+                            for n in ("rest", "playing", "reset"))
+    assert rest.shape == playing.shape == reset.shape
+    moved = np.abs(playing - rest).max(axis=2) > 30
+    assert moved.mean() > 0.01, f"only {moved.mean():.2%} of the view changed while playing"
+    off = np.abs(reset - rest).max(axis=2) > 20
+    assert np.abs(reset - rest).mean() < 1.0 and off.mean() < 0.005, "reset did not return to the rest pose"

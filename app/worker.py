@@ -1,0 +1,65 @@
+"""Run one function at a time on a worker thread; the main thread polls for its result.
+
+Used for baking motion clips (retarget + spring bones + skinning matrices), which takes long
+enough to freeze the UI if done between two frames.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from drive_core.errors import DriveError
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """What one task produced: `value` on success, else `error` (a message for the user)."""
+
+    label: str
+    value: Any
+    error: str | None
+    seconds: float
+
+
+def _run(label: str, fn: Callable[[], Any]) -> TaskResult:
+    start = time.perf_counter()
+    try:
+        value = fn()
+    except DriveError as exc:
+        return TaskResult(label, None, str(exc), time.perf_counter() - start)
+    return TaskResult(label, value, None, time.perf_counter() - start)
+
+
+class BackgroundTask:
+    """One task at a time. `fn()` raises DriveError for bad input (reported as `error`); any other
+    exception is a bug and is re-raised by `poll` on the main thread."""
+
+    def __init__(self, name: str = "drive-task"):
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._future: Future[TaskResult] | None = None
+        self.label = ""
+
+    @property
+    def busy(self) -> bool:
+        return self._future is not None
+
+    def start(self, label: str, fn: Callable[[], Any]) -> bool:
+        """Begin `fn()`; returns False (and does nothing) while another task runs."""
+        if self.busy:
+            return False
+        self.label = label
+        self._future = self._pool.submit(_run, label, fn)
+        return True
+
+    def poll(self) -> TaskResult | None:
+        """The finished task's result, once; None while running or idle."""
+        if self._future is None or not self._future.done():
+            return None
+        future, self._future = self._future, None
+        return future.result()
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
