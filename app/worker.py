@@ -1,7 +1,7 @@
 """Run one function at a time on a worker thread; the main thread polls for its result.
 
-Used for baking motion clips (retarget + spring bones + skinning matrices), which takes long
-enough to freeze the UI if done between two frames.
+Used for loading files (app/loader.py) and baking motion clips (retarget + spring bones +
+skinning matrices), which take long enough to freeze the UI if done between two frames.
 """
 
 from __future__ import annotations
