@@ -8,8 +8,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from drive_core.errors import DriveValueError
-from drive_core.rotation import matrix_to_quat, quat_to_matrix
-from drive_core.sh import SH_C0, sh_degree_for_count, sh_rotation_matrices
+from drive_core.rotation import matrix_to_quat, polar_rotations, quat_to_matrix
+from drive_core.sh import SH_C0, rotate_sh, sh_degree_for_count
 
 
 def _f32(a: np.ndarray) -> np.ndarray:
@@ -196,10 +196,7 @@ class Gaussians:
         if abs(np.linalg.det(a)) < 1e-20:
             raise DriveValueError("transform is singular")
         means = self.means.astype(np.float64) @ a.T + m[:3, 3]
-        u, _, vt = np.linalg.svd(a)
-        rot = u @ vt
-        if np.linalg.det(rot) < 0:  # a reflection: keep a proper rotation for quats and SH
-            rot = u @ np.diag([1.0, 1.0, -1.0]) @ vt
+        rot = polar_rotations(a)  # proper rotation part (a reflection keeps det +1) for quats and SH
         if np.allclose(a, rot * np.cbrt(abs(np.linalg.det(a))), atol=1e-9 * max(1.0, np.abs(a).max())):
             # similarity: rotate the axes and scale them, no eigen-decomposition needed
             s = np.cbrt(abs(np.linalg.det(a)))
@@ -212,10 +209,7 @@ class Gaussians:
             evecs[flip, :, 0] *= -1
             r_new = evecs
             log_scales = 0.5 * np.log(np.maximum(evals, 1e-30))
-        sh = self.sh.astype(np.float64).copy()
-        for band, d in enumerate(sh_rotation_matrices(rot, self.sh_degree), start=1):
-            lo, hi = band * band, (band + 1) * (band + 1)
-            sh[:, lo:hi, :] = np.einsum("jk,nkc->njc", d, sh[:, lo:hi, :])
+        sh = rotate_sh(self.sh, rot)
         extras = dict(self.extras)
         if all(k in extras for k in ("nx", "ny", "nz")):
             normals = np.stack([extras["nx"], extras["ny"], extras["nz"]], axis=1) @ rot.T

@@ -54,3 +54,16 @@ def axis_angle_matrix(axis: np.ndarray, angle: float) -> np.ndarray:
     axis = axis / np.linalg.norm(axis)
     half = 0.5 * angle
     return quat_to_matrix(np.concatenate([[np.cos(half)], np.sin(half) * axis]))
+
+
+def polar_rotations(a3: np.ndarray) -> np.ndarray:
+    """The rotation R (..., 3, 3) float64 of each A₃ = R P (P symmetric positive semi-definite):
+    R = U Vᵀ from the SVD A₃ = U S Vᵀ, with the smallest singular direction flipped where that
+    would be a reflection, so det R = +1. a3: (..., 3, 3)."""
+    a3 = np.asarray(a3, dtype=np.float64)
+    u, _, vt = np.linalg.svd(a3.reshape(-1, 3, 3))
+    rot = u @ vt
+    flip = np.linalg.det(rot) < 0
+    u[flip, :, 2] *= -1.0
+    rot[flip] = u[flip] @ vt[flip]
+    return rot.reshape(a3.shape)

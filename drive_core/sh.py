@@ -63,22 +63,57 @@ def rgb_to_sh_dc(rgb: np.ndarray) -> np.ndarray:
     return (np.asarray(rgb, dtype=np.float64) - 0.5) / SH_C0
 
 
+def _fibonacci_directions(count: int) -> np.ndarray:
+    """(count, 3) float64 unit vectors spread evenly over the sphere (golden-angle spiral)."""
+    i = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * i / count
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+#: Directions the SH band matrices are fitted on: more than the 7 a degree-3 band needs.
+_FIT_DIRECTIONS = _fibonacci_directions(32)
+#: Splats per chunk when rotating SH per splat (bounds the (chunk, directions, K) temporaries).
+_ROTATE_CHUNK = 16_384
+
+
 def sh_rotation_matrices(rotation: np.ndarray, degree: int) -> list[np.ndarray]:
     """Per-band matrices D_l (2l+1, 2l+1) such that rotating a radiance field by `rotation` (3, 3)
     maps coefficients c_l to D_l @ c_l, i.e. f'(d) = f(R^T d).
 
-    Each band is closed under rotation: B_l(R^T d) = D_l^T-weighted sums of B_l(d), so D_l is
-    found exactly by least squares over sample directions, basis(R^T d) = basis(d) @ D_l.
-    """
-    rng = np.random.default_rng(0)
-    dirs = rng.normal(size=(64, 3))
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    full = sh_basis(dirs, degree)
-    rotated = sh_basis(dirs @ rotation, degree)  # rows are R^T d_i
+    Each band is closed under rotation, so D_l is found exactly by least squares over sample
+    directions: basis(R^T d) = basis(d) @ D_l."""
+    full = sh_basis(_FIT_DIRECTIONS, degree)
+    rotated = sh_basis(_FIT_DIRECTIONS @ np.asarray(rotation, dtype=np.float64), degree)  # rows are R^T d_i
     mats = []
     for band in range(1, degree + 1):
         lo, hi = band * band, (band + 1) * (band + 1)
-        # f'(d) = sum_k c_k B_k(R^T d) = sum_j (D c)_j B_j(d)  ->  rotated = full @ D
         d_band, *_ = np.linalg.lstsq(full[:, lo:hi], rotated[:, lo:hi], rcond=None)
         mats.append(d_band)
     return mats
+
+
+def rotate_sh(sh: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """SH coefficients (N, K, 3) float64 of radiance turned by R: one rotation (3, 3) for all splats
+    or one per splat (N, 3, 3). The result evaluated at d equals `sh` evaluated at Rᵀ d; the DC term
+    is unchanged."""
+    sh = np.asarray(sh, dtype=np.float64)
+    rotations = np.asarray(rotations, dtype=np.float64)
+    degree = sh_degree_for_count(sh.shape[1])
+    out = sh.copy()
+    bands = [(l * l, (l + 1) * (l + 1)) for l in range(1, degree + 1)]
+    if rotations.ndim == 2:
+        for (lo, hi), d in zip(bands, sh_rotation_matrices(rotations, degree)):
+            out[:, lo:hi] = np.einsum("jk,nkc->njc", d, sh[:, lo:hi])
+        return out
+    basis = sh_basis(_FIT_DIRECTIONS, degree)  # (S, K)
+    fits = [np.linalg.pinv(basis[:, lo:hi]) for lo, hi in bands]  # (2l+1, S) each
+    for start in range(0, len(sh), _ROTATE_CHUNK):
+        part = slice(start, start + _ROTATE_CHUNK)
+        # rows Rᵀ d_s of each splat: basis(Rᵀ d) = basis(d) @ D, so D = pinv(basis) @ basis(Rᵀ d)
+        turned = sh_basis(np.einsum("sj,njk->nsk", _FIT_DIRECTIONS, rotations[part]), degree)  # (n, S, K)
+        for (lo, hi), fit in zip(bands, fits):
+            d_band = np.einsum("ks,nsj->nkj", fit, turned[:, :, lo:hi])
+            out[part, lo:hi] = np.einsum("nkj,njc->nkc", d_band, sh[part, lo:hi])
+    return out

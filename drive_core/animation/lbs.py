@@ -32,30 +32,13 @@ import numpy as np
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.render.twin import blend_matrices
-from drive_core.rotation import matrix_to_quat, quat_to_matrix
-from drive_core.sh import sh_basis, sh_degree_for_count
+from drive_core.rotation import matrix_to_quat, polar_rotations, quat_to_matrix
+from drive_core.sh import rotate_sh
 
 __all__ = ["blend_matrices", "polar_rotations", "rotate_sh", "skin_gaussians", "skin_points"]
 
 #: Smallest scale kept when a posed covariance is degenerate (a singular blend), metres.
 MIN_SCALE = 1e-12
-#: Splats per chunk when rotating SH (bounds the (chunk, directions, K) temporaries).
-_SH_CHUNK = 16_384
-
-
-def _fibonacci_directions(count: int) -> np.ndarray:
-    """(count, 3) float64 unit vectors spread evenly over the sphere (golden-angle spiral)."""
-    i = np.arange(count) + 0.5
-    z = 1.0 - 2.0 * i / count
-    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
-    r = np.sqrt(1.0 - z * z)
-    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
-
-
-#: Directions the SH band matrices are fitted on: more than the 7 a degree-3 band needs.
-_SH_DIRECTIONS = _fibonacci_directions(32)
-
-
 def _check_skin(bones: np.ndarray, joint_index: np.ndarray, joint_weight: np.ndarray, count: int):
     """Validated float64 bones (B, 4, 4), int64 joint_index (N, 4), float64 joint_weight (N, 4)."""
     bones = np.asarray(bones, dtype=np.float64)
@@ -87,42 +70,6 @@ def skin_points(points: np.ndarray, bones: np.ndarray, joint_index: np.ndarray,
         raise DriveValueError(f"points must be (N, 3), got {points.shape}")
     a = blend_matrices(*_check_skin(bones, joint_index, joint_weight, len(points)))
     return (np.einsum("nij,nj->ni", a[:, :3, :3], points) + a[:, :3, 3]).astype(np.float32)
-
-
-def polar_rotations(a3: np.ndarray) -> np.ndarray:
-    """The rotation R (N, 3, 3) float64 of each A₃ = R P (P symmetric positive semi-definite):
-    R = U Vᵀ from the SVD A₃ = U S Vᵀ, with the smallest singular direction flipped where that
-    would be a reflection, so det R = +1. a3: (N, 3, 3)."""
-    u, _, vt = np.linalg.svd(np.asarray(a3, dtype=np.float64))
-    rot = u @ vt
-    flip = np.linalg.det(rot) < 0
-    u[flip, :, 2] *= -1.0
-    rot[flip] = u[flip] @ vt[flip]
-    return rot
-
-
-def rotate_sh(sh: np.ndarray, rotations: np.ndarray) -> np.ndarray:
-    """SH coefficients (N, K, 3) float64 of each splat's radiance turned by its rotation R (N, 3, 3):
-    the result evaluated at d equals `sh` evaluated at Rᵀ d. Per band l, c_l -> D_l(R) c_l with
-    D_l fitted exactly on fixed sample directions (as drive_core.sh.sh_rotation_matrices does for
-    one rotation, here for all splats at once); the DC term is unchanged."""
-    sh = np.asarray(sh, dtype=np.float64)
-    rotations = np.asarray(rotations, dtype=np.float64)
-    degree = sh_degree_for_count(sh.shape[1])
-    out = sh.copy()
-    if degree == 0:
-        return out
-    basis = sh_basis(_SH_DIRECTIONS, degree)  # (S, K)
-    bands = [(l * l, (l + 1) * (l + 1)) for l in range(1, degree + 1)]
-    fits = [np.linalg.pinv(basis[:, lo:hi]) for lo, hi in bands]  # (2l+1, S) each
-    for start in range(0, len(sh), _SH_CHUNK):
-        part = slice(start, start + _SH_CHUNK)
-        # rows Rᵀ d_s of each splat: basis(Rᵀ d) = basis(d) @ D, so D = pinv(basis) @ basis(Rᵀ d)
-        turned = sh_basis(np.einsum("sj,njk->nsk", _SH_DIRECTIONS, rotations[part]), degree)  # (n, S, K)
-        for (lo, hi), fit in zip(bands, fits):
-            d_band = np.einsum("ks,nsj->nkj", fit, turned[:, :, lo:hi])
-            out[part, lo:hi] = np.einsum("nkj,njc->nkc", d_band, sh[part, lo:hi])
-    return out
 
 
 def skin_gaussians(g: Gaussians, bones: np.ndarray, joint_index: np.ndarray, joint_weight: np.ndarray) -> Gaussians:
