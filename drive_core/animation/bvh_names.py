@@ -32,9 +32,9 @@ are messy"):
 * `bandai` (Bandai-Namco research motions): joint_Root > Hips > Spine > Chest > Neck > Head;
   Shoulder_L > UpperArm_L > LowerArm_L > Hand_L; UpperLeg_L > LowerLeg_L > Foot_L > Toes_L, with
   no finger or head-top joint (the End Sites are zero in some of the files, e.g. walk).
-* `vroid`, `vrm` (VRM humanoid bone names) and `makehuman` (the game_engine rig and the default
-  163-joint rig, whose upper arm and forearm are split in two: the upper halves are mapped) come
-  from the same tables as `drive_core.skeleton`.
+* `vroid`, `vrm` (VRM humanoid bone names), `mixamo` and `makehuman` start from the maps in
+  `drive_core.skeleton`; this module adds hand-tip candidates and, for MakeHuman, the default
+  163-joint rig's names (its upper arm and forearm are split in two: the upper halves are mapped).
 """
 
 from __future__ import annotations
@@ -43,6 +43,8 @@ import re
 import types
 from dataclasses import dataclass
 from typing import Mapping
+
+from drive_core.skeleton import BODY_JOINTS, MAKEHUMAN_GAME_ENGINE, MIXAMO, VRM_HUMANOID
 
 _NAMESPACE = re.compile(r"^(?:.*[:|])?(?:mixamorig\d*_)?", re.IGNORECASE)
 
@@ -73,46 +75,31 @@ def _fill(template: str, words: dict[str, str]) -> str:
     return template
 
 
-def _table(name: str, joints: dict[str, str | tuple[str, ...]], signature: tuple[str, ...] = ()) -> NameTable:
+def _table(name: str, joints: dict[str, str | tuple[str, ...]], signature: tuple[str, ...] = (),
+           base: Mapping[str, str] | None = None) -> NameTable:
     """A NameTable from entries keyed by short VRoid names ("C_Hips", "{S}_UpperArm") whose
-    candidates may use {S}/{s}/{Side}/{side} for L/l/Left/left and R/r/Right/right."""
-    out: dict[str, tuple[str, ...]] = {}
+    candidates may use {S}/{s}/{Side}/{side} for L/l/Left/left and R/r/Right/right. `base`
+    (full VRoid name -> name, e.g. drive_core.skeleton.MIXAMO) gives each joint's first candidate;
+    the entries add further ones."""
+    out: dict[str, tuple[str, ...]] = {vroid: (other,) for vroid, other in (base or {}).items()}
     for short, candidates in joints.items():
         candidates = (candidates,) if isinstance(candidates, str) else candidates
-        if "{S}" in short:
-            for side, words in _SIDES:
-                out["J_Bip_" + short.replace("{S}", side)] = tuple(_fill(c, words) for c in candidates)
-        else:
-            out["J_Bip_" + short] = candidates
+        sides = _SIDES if "{S}" in short else ((None, {}),)
+        for side, words in sides:
+            full = "J_Bip_" + (short.replace("{S}", side) if side else short)
+            out[full] = out.get(full, ()) + tuple(_fill(c, words) for c in candidates)
     sig = tuple(dict.fromkeys(_fill(s, words) for s in signature for _, words in _SIDES))
     return NameTable(name, types.MappingProxyType(out), sig)
 
 
-_VROID_SHORT = ("C_Hips", "C_Spine", "C_Chest", "C_UpperChest", "C_Neck", "C_Head", "C_HeadTop_End",
-                "{S}_Shoulder", "{S}_UpperArm", "{S}_LowerArm", "{S}_Hand", "{S}_UpperLeg", "{S}_LowerLeg",
-                "{S}_Foot", "{S}_ToeBase")
-
 #: The tables, in order of preference when two match equally well.
 TABLES: tuple[NameTable, ...] = (
-    _table("vroid", {**{short: "J_Bip_" + short for short in _VROID_SHORT},
-                     "{S}_HandTip_End": ("J_Bip_{S}_HandTip_End", "J_Bip_{S}_Middle1")},
-           ("J_Bip_{S}_Thumb1", "J_Bip_{S}_Index1", "J_Adj_{S}_FaceEye")),
-    _table("vrm", {
-        "C_Hips": "hips", "C_Spine": "spine", "C_Chest": "chest", "C_UpperChest": "upperChest",
-        "C_Neck": "neck", "C_Head": "head",
-        "{S}_Shoulder": "{side}Shoulder", "{S}_UpperArm": "{side}UpperArm", "{S}_LowerArm": "{side}LowerArm",
-        "{S}_Hand": "{side}Hand", "{S}_HandTip_End": "{side}MiddleProximal",
-        "{S}_UpperLeg": "{side}UpperLeg", "{S}_LowerLeg": "{side}LowerLeg", "{S}_Foot": "{side}Foot",
-        "{S}_ToeBase": "{side}Toes"},
-        ("{side}Eye", "jaw", "{side}ThumbProximal", "{side}IndexProximal")),
-    _table("mixamo", {
-        "C_Hips": "Hips", "C_Spine": "Spine", "C_Chest": "Spine1", "C_UpperChest": "Spine2",
-        "C_Neck": "Neck", "C_Head": "Head", "C_HeadTop_End": "HeadTop_End",
-        "{S}_Shoulder": "{Side}Shoulder", "{S}_UpperArm": "{Side}Arm", "{S}_LowerArm": "{Side}ForeArm",
-        "{S}_Hand": "{Side}Hand", "{S}_HandTip_End": ("{Side}HandMiddle1", "{Side}HandIndex1", "{Side}Hand_End"),
-        "{S}_UpperLeg": "{Side}UpLeg", "{S}_LowerLeg": "{Side}Leg", "{S}_Foot": "{Side}Foot",
-        "{S}_ToeBase": "{Side}ToeBase"},
-        ("{Side}Eye", "{Side}HandThumb1", "{Side}HandRing1", "{Side}HandPinky1", "{Side}Toe_End")),
+    _table("vroid", {"{S}_HandTip_End": "J_Bip_{S}_Middle1"},
+           ("J_Bip_{S}_Thumb1", "J_Bip_{S}_Index1", "J_Adj_{S}_FaceEye"), base={n: n for n in BODY_JOINTS}),
+    _table("vrm", {"{S}_HandTip_End": "{side}MiddleProximal"},
+           ("{side}Eye", "jaw", "{side}ThumbProximal", "{side}IndexProximal"), base=VRM_HUMANOID),
+    _table("mixamo", {"{S}_HandTip_End": ("{Side}HandMiddle1", "{Side}HandIndex1", "{Side}Hand_End")},
+           ("{Side}Eye", "{Side}HandThumb1", "{Side}HandRing1", "{Side}HandPinky1", "{Side}Toe_End"), base=MIXAMO),
     _table("bandai", {
         "C_Hips": "Hips", "C_Spine": "Spine", "C_Chest": "Chest", "C_Neck": "Neck", "C_Head": "Head",
         "{S}_Shoulder": "Shoulder_{S}", "{S}_UpperArm": "UpperArm_{S}", "{S}_LowerArm": "LowerArm_{S}",
@@ -141,13 +128,12 @@ TABLES: tuple[NameTable, ...] = (
         "{S}_UpperLeg": "{Side}UpLeg", "{S}_LowerLeg": "{Side}Leg", "{S}_Foot": "{Side}Foot",
         "{S}_ToeBase": "{Side}ToeBase"},
         ("{S}HipJoint", "Neck", "{Side}FingerBase", "{S}Thumb")),
-    _table("makehuman", {
-        "C_Hips": ("pelvis", "root"), "C_Spine": ("spine_01", "spine05"), "C_Chest": ("spine_02", "spine03"),
-        "C_UpperChest": ("spine_03", "spine01"), "C_Neck": ("neck_01", "neck01"), "C_Head": "head",
-        "{S}_Shoulder": ("clavicle_{s}", "clavicle.{S}"), "{S}_UpperArm": ("upperarm_{s}", "upperarm01.{S}"),
-        "{S}_LowerArm": ("lowerarm_{s}", "lowerarm01.{S}"), "{S}_Hand": ("hand_{s}", "wrist.{S}"),
-        "{S}_HandTip_End": ("middle_01_{s}", "finger3-1.{S}"),
-        "{S}_UpperLeg": ("thigh_{s}", "upperleg01.{S}"), "{S}_LowerLeg": ("calf_{s}", "lowerleg01.{S}"),
-        "{S}_Foot": ("foot_{s}", "foot.{S}"), "{S}_ToeBase": ("ball_{s}", "toe1-1.{S}")},
-        ("Root", "index_01_{s}", "shoulder01.{S}", "upperarm02.{S}", "spine04", "neck02", "pelvis.{S}")),
+    _table("makehuman", {  # after the game_engine names: the default 163-joint rig's
+        "C_Hips": "root", "C_Spine": "spine05", "C_Chest": "spine03", "C_UpperChest": "spine01",
+        "C_Neck": "neck01", "{S}_Shoulder": "clavicle.{S}", "{S}_UpperArm": "upperarm01.{S}",
+        "{S}_LowerArm": "lowerarm01.{S}", "{S}_Hand": "wrist.{S}", "{S}_HandTip_End": ("middle_01_{s}", "finger3-1.{S}"),
+        "{S}_UpperLeg": "upperleg01.{S}", "{S}_LowerLeg": "lowerleg01.{S}", "{S}_Foot": "foot.{S}",
+        "{S}_ToeBase": "toe1-1.{S}"},
+        ("Root", "index_01_{s}", "shoulder01.{S}", "upperarm02.{S}", "spine04", "neck02", "pelvis.{S}"),
+        base=MAKEHUMAN_GAME_ENGINE),
 )
