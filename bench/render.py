@@ -36,8 +36,21 @@ def orbit_cameras(g, frames: int, width: int, height: int):
     return [framed_camera(lo, hi, 360.0 * i / frames, width, height) for i in range(frames)]
 
 
-def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> dict:
-    """Median stage times (synchronised per stage) and median unsynchronised frame time."""
+def median_frame_ms(ctx, target: OffscreenTarget, draw, cameras) -> float:
+    """Median wall time of clear + `draw(camera)` + finish over the cameras."""
+    frames = []
+    for cam in cameras:
+        t0 = time.perf_counter()
+        target.begin()
+        draw(cam)
+        ctx.finish()
+        frames.append(1e3 * (time.perf_counter() - t0))
+    return float(np.median(frames))
+
+
+def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> tuple[dict, np.ndarray]:
+    """Median stage times (synchronised per stage) and median unsynchronised frame time, and the
+    image from the first camera."""
     cam0 = cameras[0]
     renderer = SplatRenderer(ctx, sort=sort)
     target = OffscreenTarget(ctx, cam0.width, cam0.height, float_color=float_color)
@@ -45,28 +58,22 @@ def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> dict:
     try:
         target.begin()
         renderer.render(cam0)  # warm-up: shader JIT, buffer allocation
-        ctx.finish()
+        image = target.read()
         stages = []
         for cam in cameras:
             target.begin()
             stages.append(renderer.render(cam, measure=True))
-        frames = []
-        for cam in cameras:
-            t0 = time.perf_counter()
-            target.begin()
-            renderer.render(cam)
-            ctx.finish()
-            frames.append(1e3 * (time.perf_counter() - t0))
+        frame_ms = median_frame_ms(ctx, target, renderer.render, cameras)
     finally:
         target.release()
         renderer.release()
     return {
-        "frame_ms": float(np.median(frames)),
+        "frame_ms": frame_ms,
         "prepare_ms": float(np.median([s.prepare_ms for s in stages])),
         "sort_ms": float(np.median([s.sort_ms for s in stages])),
         "draw_ms": float(np.median([s.draw_ms for s in stages])),
         "visible": int(np.median([s.visible for s in stages])),
-    }
+    }, image
 
 
 def time_baseline(ctx, g, cameras) -> tuple[float, np.ndarray]:
@@ -79,37 +86,18 @@ def time_baseline(ctx, g, cameras) -> tuple[float, np.ndarray]:
         target.begin()
         viewer.render(cam0)
         image = target.read()
-        frames = []
-        for cam in cameras:
-            t0 = time.perf_counter()
-            target.begin()
-            viewer.render(cam)
-            ctx.finish()
-            frames.append(1e3 * (time.perf_counter() - t0))
+        frame_ms = median_frame_ms(ctx, target, viewer.render, cameras)
     finally:
         target.release()
         viewer.release()
-    return float(np.median(frames)), image
-
-
-def our_image(ctx, g, camera) -> np.ndarray:
-    renderer = SplatRenderer(ctx)
-    target = OffscreenTarget(ctx, camera.width, camera.height, float_color=False)
-    try:
-        renderer.set_gaussians(g)
-        target.begin()
-        renderer.render(camera)
-        return target.read()
-    finally:
-        target.release()
-        renderer.release()
+    return frame_ms, image
 
 
 def compare_with_baseline(ctx, name: str, g, frames: int) -> dict:
     cameras = orbit_cameras(g, frames, 640, 360)
-    ours = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+    ours, our_image = time_renderer(ctx, g, cameras, "gpu", float_color=False)
     baseline_ms, baseline_image = time_baseline(ctx, g, cameras)
-    diff = np.abs(our_image(ctx, g, cameras[0])[..., :3] - baseline_image[..., :3])
+    diff = np.abs(our_image[..., :3] - baseline_image[..., :3])
     return {
         "scene": name, "splats": len(g), "resolution": [640, 360],
         "ours_frame_ms": ours["frame_ms"], "baseline_frame_ms": baseline_ms,
@@ -147,8 +135,8 @@ def main() -> None:
     for n in args.sizes:
         g = build_demo_gaussians(n_splats=n, seed=0)
         cameras = orbit_cameras(g, args.frames, args.width, args.height)
-        gpu = time_renderer(ctx, g, cameras, "gpu", float_color=False)
-        cpu = time_renderer(ctx, g, cameras, "cpu", float_color=False)
+        gpu, _ = time_renderer(ctx, g, cameras, "gpu", float_color=False)
+        cpu, _ = time_renderer(ctx, g, cameras, "cpu", float_color=False)
         result["scenes"].append({
             "splats": n,
             "gpu_sort": gpu,
