@@ -14,6 +14,7 @@ import numpy as np
 
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
+from drive_core.render.shader_loader import set_uniforms
 
 _VERTEX = """
 #version 430
@@ -126,9 +127,7 @@ class BaselineViewer:
             "u_viewport": (float(camera.width), float(camera.height)), "u_camera_pos": tuple(camera.position),
             "u_stride": self.stride, "u_coeffs": self.coeffs,
         }
-        for name, value in values.items():
-            if name in self.program:
-                self.program[name] = value
+        set_uniforms(self.program, **values)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4, instances=self.count)

@@ -4,17 +4,10 @@ from __future__ import annotations
 
 import moderngl
 
-from drive_core.render.shader_loader import compute_shader
+from drive_core.render.shader_loader import compute_shader, set_uniforms
 
 GROUP = 64  # local_size_x of prefix_scan.comp
 STAGES = ("SCAN_BLOCKS", "SCAN_TOP", "SCAN_APPLY")
-
-
-def set_uniforms(program: moderngl.ComputeShader | moderngl.Program, **values) -> None:
-    """Set the uniforms a shader actually uses (the compiler drops unused ones)."""
-    for name, value in values.items():
-        if name in program:
-            program[name] = value
 
 
 class GpuPrefixScan:

@@ -10,8 +10,8 @@ import moderngl
 import numpy as np
 
 from drive_core.errors import DriveValueError
-from drive_core.render.gpu_scan import GpuPrefixScan, set_uniforms
-from drive_core.render.shader_loader import compute_shader
+from drive_core.render.gpu_scan import GpuPrefixScan
+from drive_core.render.shader_loader import compute_shader, set_uniforms
 
 GROUP = 64  # local_size_x of radix_sort.comp
 

@@ -10,6 +10,7 @@ import numpy as np
 from drive_core.errors import GLUnavailableError
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
+from drive_core.render.splat_renderer import SplatRenderer
 
 APT_PACKAGES = "libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
 
@@ -72,8 +73,6 @@ def to_uint8(rgba: np.ndarray, keep_alpha: bool = False) -> np.ndarray:
 def render_images(gaussians: Gaussians, cameras: list[Camera], background=(0.0, 0.0, 0.0, 1.0),
                   ctx: moderngl.Context | None = None, sort: str = "gpu") -> list[np.ndarray]:
     """Render one set from several cameras; returns (H, W, 4) float32 premultiplied images."""
-    from drive_core.render.splat_renderer import SplatRenderer  # local: avoids an import cycle in tests
-
     ctx = ctx or shared_headless_context()
     renderer = SplatRenderer(ctx, sort=sort)
     images = []

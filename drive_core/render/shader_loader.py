@@ -100,3 +100,10 @@ def program(ctx: moderngl.Context, name: str, defines: Mapping[str, object] | No
         return ctx.program(vertex_shader=vertex.text, fragment_shader=fragment.text)
     except moderngl.Error as exc:
         raise ShaderError(f"{name} failed to compile or link:\n{vertex.explain(str(exc))}") from None
+
+
+def set_uniforms(program: moderngl.ComputeShader | moderngl.Program, **values) -> None:
+    """Set the uniforms a shader actually uses (the compiler drops unused ones)."""
+    for name, value in values.items():
+        if name in program:
+            program[name] = value

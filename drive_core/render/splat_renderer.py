@@ -16,7 +16,7 @@ from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
 from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
-from drive_core.render.shader_loader import compute_shader, program
+from drive_core.render.shader_loader import compute_shader, program, set_uniforms
 
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
 PREPARE_GROUP = 128   # local_size_x of prepare.comp
@@ -222,9 +222,7 @@ class SplatRenderer:
             "u_key_depth_range": (center_depth - reach, center_depth + reach),
             "u_use_lbs": self._skinned,
         }
-        for name, value in uniforms.items():
-            if name in p:
-                p[name] = value
+        set_uniforms(p, **uniforms)
         p.run(-(-self.count // PREPARE_GROUP))
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
 
