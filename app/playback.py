@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.animation.clip import clip_for_rig
-from drive_core.animation.pose import skinning_matrices
+from drive_core.animation.pose import skinning_matrices, skinning_matrices_in_frame
 from drive_core.rig import Rig
 from drive_core.resources import asset_path
 
@@ -128,5 +128,4 @@ class Playback:
         m = self.clip.matrices[self.frame]
         if orientation is None or np.allclose(orientation, np.eye(4)):
             return m
-        o = np.asarray(orientation, dtype=np.float32)
-        return o @ m @ np.linalg.inv(o).astype(np.float32)
+        return skinning_matrices_in_frame(m, orientation)

@@ -48,3 +48,10 @@ def skinning_matrices(motion: Motion, skeleton: Skeleton, frames=None) -> np.nda
     inverse_rest = np.tile(np.eye(4), (len(skeleton), 1, 1))
     inverse_rest[:, :3, 3] = -skeleton.positions
     return (globals_ @ inverse_rest).astype(np.float32)
+
+
+def skinning_matrices_in_frame(matrices: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Skinning matrices (..., 4, 4) of a rig whose points were moved by `frame` (4, 4), e.g. a
+    viewer's orientation fix applied to the splats but not to the rig: F · M · F⁻¹, float32."""
+    f = np.asarray(frame, dtype=np.float64)
+    return (f @ np.asarray(matrices, dtype=np.float64) @ np.linalg.inv(f)).astype(np.float32)
