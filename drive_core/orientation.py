@@ -31,3 +31,21 @@ def up_axis_matrix(up: str) -> np.ndarray:
     k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
     m[:3, :3] = np.eye(3) + k + k @ k
     return m
+
+
+def _axis_vector(name: str, what: str) -> np.ndarray:
+    key = name.strip().upper()
+    key = key if key[:1] in "+-" else "+" + key
+    if key not in AXES:
+        raise DriveValueError(f"unknown {what} axis {name!r}: use one of {', '.join(AXES)}")
+    return np.array(AXES[key], dtype=np.float64)
+
+
+def axes_rotation(up: str, facing: str) -> np.ndarray:
+    """(3, 3) proper rotation taking the file's `up` axis to +Y and its `facing` axis (where the
+    character looks) to +Z, e.g. a VRM 0.x file is axes_rotation("+Y", "-Z")."""
+    u, f = _axis_vector(up, "up"), _axis_vector(facing, "facing")
+    if abs(float(np.dot(u, f))) > 0.5:
+        raise DriveValueError(f"the facing axis {facing} must be perpendicular to the up axis {up}")
+    # rows are the file-frame vectors that land on +X, +Y, +Z
+    return np.stack([np.cross(u, f), u, f])

@@ -24,3 +24,14 @@ def gl_ctx():
     from drive_core.render.offscreen import shared_headless_context
 
     return shared_headless_context()
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory) -> Path:
+    """A 12-character synthetic dataset (4000 splats each, 1024 points), built once per session
+    by the real builder: 10 train, 1 val, 1 test."""
+    from drive_core.data.dataset import BuildSpec, build
+
+    out = tmp_path_factory.mktemp("tiny_dataset")
+    build(BuildSpec(out=out, count=12, seed=3, splats=4000, points=1024), workers=1, log=lambda _: None)
+    return out

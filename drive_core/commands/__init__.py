@@ -6,5 +6,7 @@ from drive_core.commands import dataset
 from drive_core.commands import eval as eval_command
 from drive_core.commands import importer
 from drive_core.commands import render
+from drive_core.commands import rig as rig_command
+from drive_core.commands import train as train_command
 
-COMMAND_MODULES = (render, eval_command, dataset, importer, animate, export)
+COMMAND_MODULES = (render, eval_command, dataset, importer, rig_command, animate, export, train_command)

@@ -1,0 +1,109 @@
+"""`drive rig` (skeleton + skinning from a splat or mesh file) and `drive skin` (skinning only,
+for a given skeleton)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from drive_core.errors import DriveValueError
+
+
+def default_output(input_path: str) -> Path:
+    p = Path(input_path)
+    return p.with_name(p.stem + ".rig.json")
+
+
+def load_input(path: str):
+    """(Gaussians, points to skin (N, 3), what they are): splats skin their means, meshes their
+    vertices in file order."""
+    from drive_core.animation.clip import is_mesh_file
+    from drive_core.io import load_gaussians
+    from drive_core.io.mesh import mesh_to_gaussians
+
+    if is_mesh_file(path):
+        splats = mesh_to_gaussians(path)
+        return splats.gaussians, splats.vertices, "mesh vertices"
+    g = load_gaussians(path)
+    return g, g.means, "Gaussians"
+
+
+def _rigger(args):
+    from drive_core.rigging.rigger import Rigger
+
+    t0 = time.perf_counter()
+    rigger = Rigger.from_pretrained(args.models, threads=args.threads)
+    return rigger, time.perf_counter() - t0
+
+
+def _axes(args) -> tuple[str | None, str | None]:
+    if args.facing and not args.up:
+        raise DriveValueError("--facing needs --up too (or leave both out to detect them)")
+    return args.up, args.facing
+
+
+def cmd_rig(args) -> int:
+    from drive_core.rig import write_rig
+
+    if args.steps < 1:
+        raise DriveValueError("--steps must be at least 1")
+    up, facing = _axes(args)
+    g, points, what = load_input(args.input)
+    rigger, load_s = _rigger(args)
+    t0 = time.perf_counter()
+    result = rigger.rig(g, skin_points=points, steps=args.steps, seed=args.seed, up=up, facing=facing,
+                        source=Path(args.input).name)
+    rig_s = time.perf_counter() - t0
+    out = Path(args.output) if args.output else default_output(args.input)
+    write_rig(out, result.rig)
+    for w in result.warnings:
+        print(f"drive: warning: {w}", file=sys.stderr)
+    sk = result.rig.skeleton
+    counts = {grp: sum(1 for x in sk.groups if x == grp) for grp in ("body", "hair", "cloth", "accessory")}
+    report = {"output": str(out), "joints": len(sk), "groups": counts, "skinned": f"{len(points):,} {what}",
+              "up_facing_confidence": round(result.orientation_confidence, 3), "load_seconds": round(load_s, 3),
+              "rig_seconds": round(rig_s, 3), "stages": {k: round(v, 3) for k, v in result.timings.items()}}
+    print(json.dumps(report, indent=1))
+    return 0
+
+
+def cmd_skin(args) -> int:
+    from drive_core.rig import Rig, read_rig, write_rig
+
+    up, facing = _axes(args)
+    skeleton = read_rig(args.skeleton).skeleton
+    g, points, what = load_input(args.input)
+    rigger, load_s = _rigger(args)
+    t0 = time.perf_counter()
+    skin = rigger.skin(g, skeleton, skin_points=points, up=up, facing=facing)
+    write_rig(args.output, Rig(skeleton, skin, source=Path(args.input).name))
+    print(json.dumps({"output": args.output, "joints": len(skeleton), "skinned": f"{len(points):,} {what}",
+                      "load_seconds": round(load_s, 3), "skin_seconds": round(time.perf_counter() - t0, 3)}, indent=1))
+    return 0
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--up", help="the file's up axis (+Y, +Z, -Y, ...); default: detected")
+    p.add_argument("--facing", help="the axis the character faces (+Z, -Z, ...); default: detected")
+    p.add_argument("--models", metavar="DIR", help="checkpoint folder (default: the shipped assets/models)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rig", help="predict a skeleton (body, hair, cloth joints) and skin weights")
+    p.add_argument("input", help="3DGS .ply, .splat, compressed .ply, or a mesh (.glb, .obj, ...)")
+    p.add_argument("-o", "--output", help="NAME.rig.json to write (default: beside the input)")
+    p.add_argument("--steps", type=int, default=10, help="denoising steps (default 10)")
+    p.add_argument("--seed", type=int, default=0)
+    _common(p)
+    p.set_defaults(func=cmd_rig)
+
+    s = sub.add_parser("skin", help="skin weights for a given skeleton (its joint order kept)")
+    s.add_argument("input", help="the splat or mesh file the skeleton belongs to")
+    s.add_argument("--skeleton", required=True, metavar="SKEL.rig.json")
+    s.add_argument("-o", "--output", required=True, metavar="OUT.rig.json")
+    _common(s)
+    s.set_defaults(func=cmd_skin)

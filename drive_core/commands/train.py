@@ -1,0 +1,45 @@
+"""`drive train`: train one rigger stage (see drive_core.train)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+
+def cmd_train(args) -> int:
+    from drive_core.train import TrainConfig, train
+
+    model = {}
+    for key in ("width", "layers", "local_k"):
+        value = getattr(args, key)
+        if value is not None:
+            model[key] = value
+    config = TrainConfig(stage=args.stage, data=args.data, out=args.out, epochs=args.epochs,
+                         batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
+                         limit_train=args.limit_train, limit_val=args.limit_val, max_steps=args.max_steps,
+                         mirror=not args.no_mirror, encoder=args.encoder or "", model=model)
+    best = train(config)
+    print(json.dumps({"run": args.out, "best": best}, indent=1))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a rigger stage on a dataset built by `drive dataset build`")
+    p.add_argument("--data", required=True, metavar="DIR", help="dataset directory (with manifest.json)")
+    p.add_argument("--stage", required=True,
+                   help="body | other | boneflow | skin | orientation | regression (the baseline)")
+    p.add_argument("--out", required=True, metavar="RUN", help="run directory (resumed if it exists)")
+    p.add_argument("--epochs", type=int, default=12)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=2, help="torch threads in all (split across torchrun ranks)")
+    p.add_argument("--encoder", metavar="BODY.pt", help="body-stage checkpoint whose encoders boneflow/skin reuse")
+    p.add_argument("--limit-train", type=int, default=0, metavar="N", help="train on the first N samples only")
+    p.add_argument("--limit-val", type=int, default=64, metavar="N", help="validation samples scored per epoch")
+    p.add_argument("--max-steps", type=int, default=0, help="stop after N optimiser steps")
+    p.add_argument("--no-mirror", action="store_true", help="turn off the left/right mirror augmentation")
+    p.add_argument("--width", type=int, help="transformer width (default 128)")
+    p.add_argument("--layers", type=int, help="transformer blocks (default 4)")
+    p.add_argument("--local-k", type=int, help="eq. 2 neighbours; 0 trains the no-kNN ablation")
+    p.set_defaults(func=cmd_train)

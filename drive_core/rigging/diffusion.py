@@ -1,0 +1,61 @@
+"""The noise schedule and sampler of GSDiff, a plain object kept apart from the denoiser network.
+
+Training is DDPM: x_t = √ᾱ_t·x_0 + √(1−ᾱ_t)·ε with t uniform in [0, T). The denoiser predicts
+x_0 (not ε): the joints are what every later stage needs, and a few deterministic steps from an
+x_0-predictor are accurate. Sampling is DDIM with η = 0 over `steps` evenly spaced timesteps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+
+@dataclass(frozen=True)
+class NoiseSchedule:
+    """Cosine ᾱ schedule (Nichol & Dhariwal) over `timesteps` steps."""
+
+    timesteps: int = 1000
+
+    def alpha_bar(self, t: torch.Tensor) -> torch.Tensor:
+        """t (...,) integer or float timesteps in [0, T) -> ᾱ_t (...,)."""
+        s = 0.008
+        x = (t.float() + 1) / self.timesteps
+        f = torch.cos((x + s) / (1 + s) * math.pi / 2) ** 2
+        f0 = math.cos(s / (1 + s) * math.pi / 2) ** 2
+        return (f / f0).clamp(1e-5, 0.9999)
+
+    def add_noise(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """x0 (B, ...), t (B,), noise like x0 -> x_t."""
+        ab = self.alpha_bar(t).reshape(-1, *([1] * (x0.dim() - 1)))
+        return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
+
+    def sample_timesteps(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        return torch.randint(0, self.timesteps, (batch,), generator=generator)
+
+    def inference_timesteps(self, steps: int) -> list[int]:
+        """`steps` timesteps from T−1 down to 0, evenly spaced."""
+        steps = max(1, min(int(steps), self.timesteps))
+        return [int(round(x)) for x in torch.linspace(self.timesteps - 1, 0, steps).tolist()]
+
+    def step(self, x_t: torch.Tensor, x0_pred: torch.Tensor, t: int, t_next: int | None) -> torch.Tensor:
+        """One deterministic DDIM step from t to t_next (None: the end, returns x0_pred)."""
+        if t_next is None:
+            return x0_pred
+        ab_t = self.alpha_bar(torch.tensor(t))
+        ab_n = self.alpha_bar(torch.tensor(t_next))
+        eps = (x_t - ab_t.sqrt() * x0_pred) / (1 - ab_t).sqrt()
+        return ab_n.sqrt() * x0_pred + (1 - ab_n).sqrt() * eps
+
+    def sample(self, denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...],
+               steps: int, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Run the sampler: denoise(x_t (shape), t (B,)) -> x0 prediction; returns the final x0."""
+        x = torch.randn(shape, generator=generator)
+        times = self.inference_timesteps(steps)
+        for i, t in enumerate(times):
+            x0 = denoise(x, torch.full((shape[0],), t, dtype=torch.long))
+            x = self.step(x, x0, t, times[i + 1] if i + 1 < len(times) else None)
+        return x

@@ -1,0 +1,229 @@
+"""GSDiff: the joint denoiser (a set transformer conditioned on points and views) and the
+direct-regression baseline built from the same parts.
+
+Coordinates: joints are denoised in a normalised canonical space, `z = (x − (0, 0.5, 0)) · 2`,
+so a character of height 1 spans about [−1, 1] on every axis.
+
+Two uses (`kind`):
+* **body**: 25 tokens, one per BODY_JOINTS entry, each with a learned identity embedding; a
+  token's value is its position (3,).
+* **other**: SLOTS tokens with no identity (the set is permutation-equivariant); a token's value
+  is (x, y, z, e) where the existence channel e is +1 for a real secondary joint and −1 for an
+  unused slot. Training fills unused slots with copies of real joints (so every slot sits
+  somewhere plausible) marked e = −1; sampling keeps the slots with e > 0 and merges copies
+  closer than MERGE_DISTANCE. Every slot also gets group logits (hair, cloth, accessory).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from drive_core.rigging.features import Encoded, inverse_distance_features, view_tokens
+
+CENTER = (0.0, 0.5, 0.0)
+BODY_COUNT = 25
+SLOTS = 128
+SECONDARY_GROUPS = ("hair", "cloth", "accessory")
+MERGE_DISTANCE = 0.01  # canonical units (fraction of height)
+GLOBAL_POINT_TOKENS = 64
+
+
+def to_normalised(x: torch.Tensor) -> torch.Tensor:
+    return (x - x.new_tensor(CENTER)) * 2.0
+
+
+def to_canonical(z: torch.Tensor) -> torch.Tensor:
+    return z * 0.5 + z.new_tensor(CENTER)
+
+
+def fourier(x: torch.Tensor, bands: int = 6) -> torch.Tensor:
+    """x (..., D) -> (..., D·2·bands) sin/cos features at octave frequencies."""
+    freqs = (2.0 ** torch.arange(bands, dtype=x.dtype, device=x.device)) * math.pi
+    xf = x.unsqueeze(-1) * freqs
+    return torch.cat([xf.sin(), xf.cos()], dim=-1).flatten(-2)
+
+
+def timestep_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
+    """t (B,) -> (B, dim) sinusoidal embedding."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, dtype=torch.float32) / half)
+    a = t.float()[:, None] * freqs[None]
+    return torch.cat([a.sin(), a.cos()], dim=-1)
+
+
+@dataclass(frozen=True)
+class DenoiserConfig:
+    kind: str = "body"            # body | other
+    width: int = 128
+    layers: int = 4
+    heads: int = 4
+    local_k: int = 8              # eq. 2's k; 0 turns the local condition off (an ablation)
+    feature_channels: int = 96    # the encoders' channel count
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+class Block(nn.Module):
+    """Pre-norm self-attention, then cross-attention to the condition tokens, then an MLP."""
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        self.n1, self.n2, self.n3 = nn.LayerNorm(width), nn.LayerNorm(width), nn.LayerNorm(width)
+        self.self_attn = nn.MultiheadAttention(width, heads, batch_first=True)
+        self.cross_attn = nn.MultiheadAttention(width, heads, batch_first=True)
+        self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
+
+    def forward(self, h: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        x = self.n1(h)
+        h = h + self.self_attn(x, x, x, need_weights=False)[0]
+        h = h + self.cross_attn(self.n2(h), memory, memory, need_weights=False)[0]
+        return h + self.mlp(self.n3(h))
+
+
+class ConditionTokens(nn.Module):
+    """The cross-attention memory: view tokens plus global point tokens (the first
+    GLOBAL_POINT_TOKENS sampled points, a coarse farthest-point sample, and the pooled feature)."""
+
+    def __init__(self, feature_channels: int, width: int):
+        super().__init__()
+        self.view_embedding = nn.Parameter(torch.zeros(4, feature_channels))
+        self.view_proj = nn.Linear(feature_channels, width)
+        self.point_proj = nn.Linear(feature_channels + 36, width)
+        self.global_proj = nn.Linear(feature_channels, width)
+
+    def forward(self, enc: Encoded) -> torch.Tensor:
+        views = self.view_proj(view_tokens(enc.view_maps, self.view_embedding))
+        n = min(GLOBAL_POINT_TOKENS, enc.points.shape[1])
+        pts = self.point_proj(torch.cat([enc.point_features[:, :n], fourier(to_normalised(enc.points[:, :n]))], -1))
+        return torch.cat([views, pts, self.global_proj(enc.point_global)[:, None]], dim=1)
+
+
+class Denoiser(nn.Module):
+    """forward(x_t (B, J, D), t (B,), enc: Encoded) -> x0 prediction (B, J, D)
+    [and group logits (B, J, 3) for kind="other"]."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        self.config = config
+        w = config.width
+        self.value_dim = 3 if config.kind == "body" else 4
+        self.embed = nn.Sequential(nn.Linear(self.value_dim + 36, w), nn.GELU(), nn.Linear(w, w))
+        self.local = nn.Linear(config.feature_channels, w) if config.local_k > 0 else None
+        self.time = nn.Sequential(nn.Linear(w, w), nn.GELU(), nn.Linear(w, w))
+        self.identity = nn.Parameter(torch.randn(BODY_COUNT, w) * 0.02) if config.kind == "body" else None
+        self.condition = ConditionTokens(config.feature_channels, w)
+        self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
+        self.out_norm = nn.LayerNorm(w)
+        self.out = nn.Linear(w, self.value_dim)
+        self.groups = nn.Linear(w, len(SECONDARY_GROUPS)) if config.kind == "other" else None
+
+    def memory(self, enc: Encoded) -> torch.Tensor:
+        return self.condition(enc)
+
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded, memory: torch.Tensor | None = None):
+        memory = self.memory(enc) if memory is None else memory
+        xyz = x_t[..., :3]
+        h = self.embed(torch.cat([x_t, fourier(xyz.clamp(-3, 3))], dim=-1))
+        if self.local is not None:
+            h = h + self.local(inverse_distance_features(to_canonical(xyz), enc.points, enc.point_features,
+                                                         self.config.local_k))
+        h = h + self.time(timestep_embedding(t, self.config.width))[:, None]
+        if self.identity is not None:
+            h = h + self.identity[None]
+        for block in self.blocks:
+            h = block(h, memory)
+        h = self.out_norm(h)
+        x0 = self.out(h)
+        if self.groups is None:
+            return x0
+        return x0, self.groups(h)
+
+
+class Regressor(nn.Module):
+    """The paper's 'w/o diffusion' ablation: the same encoders and transformer blocks, 25 learned
+    queries regressed straight to body joints. forward(enc) -> (B, 25, 3) normalised."""
+
+    def __init__(self, config: DenoiserConfig):
+        super().__init__()
+        self.config = config
+        w = config.width
+        self.queries = nn.Parameter(torch.randn(BODY_COUNT, w) * 0.02)
+        self.condition = ConditionTokens(config.feature_channels, w)
+        self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
+        self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, 3))
+
+    def forward(self, enc: Encoded) -> torch.Tensor:
+        memory = self.condition(enc)
+        h = self.queries[None].expand(enc.points.shape[0], -1, -1)
+        for block in self.blocks:
+            h = block(h, memory)
+        return self.out(h)
+
+
+def body_loss(pred: torch.Tensor, target: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+    """pred, target (B, 25, 3) normalised; present (B, 25) bool -> masked L1-like loss."""
+    err = F.smooth_l1_loss(pred, target, beta=0.02, reduction="none").sum(-1)
+    return (err * present).sum() / present.sum().clamp_min(1)
+
+
+def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tensor,
+                 generator: torch.Generator | None = None, fallback: torch.Tensor | None = None):
+    """Fill SLOTS slots from each row's secondary joints.
+
+    joints (B, J, 3) canonical rows whose secondary joints are [25, counts); groups (B, J) group
+    indices into drive_core.skeleton.GROUPS; fallback (B, 3) where empty rows park their slots.
+    Returns values (B, SLOTS, 4) normalised (x, y, z, e), group targets (B, SLOTS) in 0..2 and
+    exists (B, SLOTS) bool. Real joints take random slots; the other slots copy random real joints."""
+    b = joints.shape[0]
+    values = torch.zeros(b, SLOTS, 4)
+    target_groups = torch.zeros(b, SLOTS, dtype=torch.long)
+    exists = torch.zeros(b, SLOTS, dtype=torch.bool)
+    for i in range(b):
+        n = int(min(int(counts[i]) - BODY_COUNT, SLOTS))
+        perm = torch.randperm(SLOTS, generator=generator)
+        if n > 0:
+            src = torch.arange(BODY_COUNT, BODY_COUNT + n)
+            pad = src[torch.randint(0, n, (SLOTS - n,), generator=generator)]
+            order = torch.cat([src, pad])[perm]
+            values[i, :, :3] = to_normalised(joints[i, order])
+            target_groups[i] = (groups[i, order].long() - 1).clamp(0, 2)
+            exists[i] = perm < n
+        else:
+            park = fallback[i] if fallback is not None else joints[i, 5]
+            values[i, :, :3] = to_normalised(park)[None]
+    values[..., 3] = exists.float() * 2 - 1
+    return values, target_groups, exists
+
+
+def other_loss(pred, logits, values, target_groups, exists) -> torch.Tensor:
+    """Position loss on every slot (copies included), existence loss, group CE on real joints."""
+    pos = F.smooth_l1_loss(pred[..., :3], values[..., :3], beta=0.02, reduction="none").sum(-1)
+    weight = torch.where(exists, 1.0, 0.3)
+    loss = (pos * weight).sum() / weight.sum()
+    loss = loss + F.smooth_l1_loss(pred[..., 3], values[..., 3], beta=0.1)
+    if exists.any():
+        loss = loss + 0.1 * F.cross_entropy(logits[exists], target_groups[exists])
+    return loss
+
+
+def merge_slots(positions: torch.Tensor, groups: torch.Tensor, distance: float = MERGE_DISTANCE):
+    """positions (K, 3) canonical, groups (K,) -> merged (K', 3), (K',): copies of one joint (closer
+    than `distance`) become their mean, greedily from the first slot."""
+    keep_pos, keep_grp = [], []
+    used = torch.zeros(len(positions), dtype=torch.bool)
+    for i in range(len(positions)):
+        if used[i]:
+            continue
+        close = ((positions - positions[i]).norm(dim=-1) < distance) & ~used
+        used |= close
+        keep_pos.append(positions[close].mean(dim=0))
+        keep_grp.append(groups[i])
+    if not keep_pos:
+        return positions.new_zeros(0, 3), groups.new_zeros(0)
+    return torch.stack(keep_pos), torch.stack(keep_grp)

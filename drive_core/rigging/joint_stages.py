@@ -1,0 +1,169 @@
+"""Training stages that predict joints: GSDiff body, GSDiff other, and the regression baseline.
+
+Each stage module trains its own encoders with its head. A stage object provides build(config)
+-> nn.Module, loss(model, batch, generator) -> loss tensor and validate(model, batch) -> dict of
+per-row metric lists (see drive_core.train).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
+from drive_core.rigging.diffusion import NoiseSchedule
+from drive_core.rigging.features import Encoded, Encoders
+from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
+                                       merge_slots, other_loss, slot_targets, to_canonical, to_normalised)
+
+#: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
+NOISE_REPEATS = 2
+
+
+def encode_batch(encoders: Encoders, batch: dict) -> Encoded:
+    return encoders(batch["points"], batch["colors"], batch["views"], batch["uv"])
+
+
+def repeat_encoded(enc: Encoded, r: int) -> Encoded:
+    return Encoded(*(x.repeat_interleave(r, 0) for x in (enc.points, enc.point_features, enc.point_global,
+                                                           enc.view_maps, enc.uv)))
+
+
+class JointModel(nn.Module):
+    """Encoders + a joint head (Denoiser or Regressor)."""
+
+    def __init__(self, head: nn.Module, channels: int):
+        super().__init__()
+        self.encoders = Encoders(channels)
+        self.head = head
+
+
+def _joint_scores(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    """Canonical (height 1) joints -> (CD-J2J, IoU at JOINT_TOLERANCE)."""
+    if len(pred) == 0 or len(ref) == 0:
+        return (float("nan") if len(pred) == len(ref) else 1.0), (1.0 if len(pred) == len(ref) else 0.0)
+    matched, _ = match_joints(pred, ref, JOINT_TOLERANCE)
+    return chamfer_distance(pred, ref), 2.0 * len(matched) / (len(pred) + len(ref))
+
+
+class BodyStage:
+    name = "body"
+    metric = "iou"
+
+    def __init__(self, local_k: int = 8, steps: int = 10):
+        self.local_k, self.steps = local_k, steps
+        self.schedule = NoiseSchedule()
+
+    def build(self, config: dict) -> JointModel:
+        cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4),
+                             local_k=config.get("local_k", self.local_k))
+        return JointModel(Denoiser(cfg), cfg.feature_channels)
+
+    def loss(self, model, batch, generator):
+        enc = repeat_encoded(encode_batch(model.encoders, batch), NOISE_REPEATS)
+        x0 = to_normalised(batch["joints"][:, :BODY_COUNT]).repeat_interleave(NOISE_REPEATS, 0)
+        present = batch["body_present"].repeat_interleave(NOISE_REPEATS, 0)
+        t = self.schedule.sample_timesteps(len(x0), generator)
+        x_t = self.schedule.add_noise(x0, t, torch.randn(x0.shape, generator=generator))
+        loss = body_loss(model.head(x_t, t, enc), x0, present)
+        return loss
+
+    def predict(self, model, enc: Encoded, steps: int, generator=None) -> torch.Tensor:
+        """-> (B, 25, 3) canonical body joints."""
+        memory = model.head.memory(enc)
+        z = self.schedule.sample(lambda x, t: model.head(x, t, enc, memory), (enc.points.shape[0], BODY_COUNT, 3),
+                                 steps, generator)
+        return to_canonical(z)
+
+    def validate(self, model, batch) -> dict:
+        enc = encode_batch(model.encoders, batch)
+        pred = self.predict(model, enc, self.steps, torch.Generator().manual_seed(0)).numpy()
+        return body_metrics(pred, batch)
+
+
+def body_metrics(pred: np.ndarray, batch) -> dict:
+    out = {"cd_j2j": [], "iou": []}
+    for i in range(len(pred)):
+        keep = batch["body_present"][i].numpy()
+        cd, iou = _joint_scores(pred[i][keep], batch["joints"][i, :BODY_COUNT].numpy()[keep])
+        out["cd_j2j"].append(cd)
+        out["iou"].append(iou)
+    return out
+
+
+class RegressionStage(BodyStage):
+    """The baseline: the same encoders and blocks, body joints regressed in one pass."""
+
+    name = "regression"
+
+    def build(self, config: dict) -> JointModel:
+        cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4), local_k=0)
+        return JointModel(Regressor(cfg), cfg.feature_channels)
+
+    def loss(self, model, batch, generator):
+        enc = encode_batch(model.encoders, batch)
+        loss = body_loss(model.head(enc), to_normalised(batch["joints"][:, :BODY_COUNT]), batch["body_present"])
+        return loss
+
+    def predict(self, model, enc: Encoded, steps: int = 0, generator=None) -> torch.Tensor:
+        return to_canonical(model.head(enc))
+
+
+class OtherStage:
+    """GSDiff over the secondary (hair, cloth, accessory) joints with an existence channel."""
+
+    name = "other"
+    metric = "iou"
+
+    def __init__(self, steps: int = 10):
+        self.steps = steps
+        self.schedule = NoiseSchedule()
+
+    def build(self, config: dict) -> JointModel:
+        cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4),
+                             local_k=config.get("local_k", 8))
+        return JointModel(Denoiser(cfg), cfg.feature_channels)
+
+    def loss(self, model, batch, generator):
+        enc = encode_batch(model.encoders, batch)
+        values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
+        t = self.schedule.sample_timesteps(len(values), generator)
+        x_t = self.schedule.add_noise(values, t, torch.randn(values.shape, generator=generator))
+        pred, logits = model.head(x_t, t, enc)
+        loss = other_loss(pred, logits, values, groups, exists)
+        return loss
+
+    def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS)."""
+        memory = model.head.memory(enc)
+        times = self.schedule.inference_timesteps(steps)
+        b = enc.points.shape[0]
+        x = torch.randn((b, SLOTS, 4), generator=generator)
+        logits = None
+        for i, t in enumerate(times):
+            x0, logits = model.head(x, torch.full((b,), t, dtype=torch.long), enc, memory)
+            x = self.schedule.step(x, x0, t, times[i + 1] if i + 1 < len(times) else None)
+        out = []
+        for i in range(b):
+            keep = x[i, :, 3] > 0
+            out.append(merge_slots(to_canonical(x[i, keep, :3]), logits[i, keep].argmax(-1)))
+        return out
+
+    def validate(self, model, batch) -> dict:
+        enc = encode_batch(model.encoders, batch)
+        preds = self.predict(model, enc, self.steps, torch.Generator().manual_seed(0))
+        out = {"cd_j2j": [], "iou": [], "count_error": [], "group_accuracy": []}
+        for i, (pos, grp) in enumerate(preds):
+            n = int(batch["joint_count"][i])
+            ref = batch["joints"][i, BODY_COUNT:n].numpy()
+            cd, iou = _joint_scores(pos.numpy(), ref)
+            out["cd_j2j"].append(cd)
+            out["iou"].append(iou)
+            out["count_error"].append(abs(len(pos) - len(ref)))
+            if len(pos) and len(ref):
+                m, r = match_joints(pos.numpy(), ref, JOINT_TOLERANCE)
+                if len(m):
+                    ref_groups = batch["groups"][i, BODY_COUNT + r].numpy() - 1
+                    out["group_accuracy"].append(float((grp.numpy()[m] == ref_groups).mean()))
+        return out

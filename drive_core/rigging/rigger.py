@@ -1,0 +1,280 @@
+"""The end-to-end predictor: Gaussians in any frame -> Rig (skeleton with hair/cloth joints and
+top-4 skin weights) in the input's own coordinates.
+
+Pipeline (DESIGN §5): detect up/facing (or take --up/--facing) -> canonical frame -> render the
+four canonical views -> sample opaque means -> encoders -> GSDiff body + GSDiff other joints ->
+BoneFlow + MST bones -> names -> learned skinning of every Gaussian (or mesh vertex) -> back to the
+file's frame.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drive_core.errors import DriveValueError
+from drive_core.gaussians import Gaussians
+from drive_core.rig import Rig, SkinWeights
+from drive_core.rigging.checkpoints import load_checkpoint, state_digest
+from drive_core.rigging.features import Encoded
+from drive_core.rigging.inputs import RigInputs, opaque_sample, view_coordinates
+from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
+
+STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
+               "orientation": "orientation.pt"}
+#: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs).
+SAMPLING_POOL = 60_000
+#: Below this orientation confidence, or with joints this far from every point, the input is
+#: reported as not looking humanoid (the rig is still produced).
+MIN_ORIENTATION_CONFIDENCE = 0.5
+MAX_JOINT_GAP = 0.08
+
+
+def default_model_dir() -> Path:
+    from drive_core.resources import asset_path
+
+    return asset_path("models")
+
+
+@dataclass
+class RigResult:
+    """rig: in the input's coordinates. warnings: one line each. timings: seconds per stage.
+    rotation: (3, 3) the input axes -> +Y up / +Z facing used. orientation_confidence: in [0, 1]
+    (1 when given by the caller)."""
+
+    rig: Rig
+    warnings: list[str] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    orientation_confidence: float = 1.0
+
+
+class _Clock:
+    def __init__(self):
+        self.timings: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self._t
+        self._t = now
+
+
+def _load_stage(stages: dict, path: Path, name: str, shared_encoders=None):
+    payload = load_checkpoint(path, name)
+    stage = stages[name]
+    model_config = payload["config"].get("model", {})
+    if getattr(stage, "needs_encoder", False):
+        model = stage.build(model_config, shared_encoders)
+        head_state = {k: v for k, v in payload["state"].items() if not k.startswith("encoders.")}
+        enc_state = {k[len("encoders."):]: v for k, v in payload["state"].items() if k.startswith("encoders.")}
+        if payload.get("encoder_digest") != state_digest(shared_encoders.state_dict()) or \
+                (enc_state and state_digest(enc_state) != payload.get("encoder_digest")):
+            raise DriveValueError(f"{path}: trained against other encoders than the body model's; retrain it "
+                                  "with --encoder pointing at the shipped body.pt")
+        missing, unexpected = model.load_state_dict(head_state, strict=False)
+        if unexpected or any(not k.startswith("encoders.") for k in missing):
+            raise DriveValueError(f"{path}: weights do not fit the {name} model")
+    else:
+        model = stage.build(model_config)
+        model.load_state_dict(payload["state"])
+    model.eval()
+    return stage, model, payload
+
+
+class Rigger:
+    """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
+
+    def __init__(self, stages: dict, models: dict, cards: dict):
+        self.stages, self.models, self.cards = stages, models, cards
+
+    @classmethod
+    def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None) -> "Rigger":
+        from drive_core.train import stage_registry
+
+        if threads:
+            torch.set_num_threads(threads)
+        directory = Path(directory) if directory else default_model_dir()
+        registry = stage_registry()
+        stages, models, cards = {}, {}, {}
+        for name in ("body", "other", "boneflow", "skin", "orientation"):
+            path = directory / STAGE_FILES[name]
+            if not path.exists():
+                raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {name}`)")
+            shared = models["body"].encoders if name in ("boneflow", "skin") else None
+            stages[name], models[name], payload = _load_stage(registry, path, name, shared)
+            cards[name] = payload.get("metrics", {})
+        return cls(stages, models, cards)
+
+    # -- frames ---------------------------------------------------------------------------------
+
+    def orientation(self, g: Gaussians, up: str | None, facing: str | None) -> tuple[np.ndarray, float]:
+        """(3, 3) rotation taking the file's axes to +Y up / +Z facing, and its confidence."""
+        from drive_core.orientation import axes_rotation
+        from drive_core.rigging.orientation_net import detect_orientation
+
+        if up is not None and facing is not None:
+            return axes_rotation(up, facing), 1.0
+        opaque = opaque_sample(g, 2048)
+        with torch.no_grad():
+            rot, conf, probs = detect_orientation(self.models["orientation"], g.means[opaque], g.base_colors[opaque])
+        if up is not None:  # keep the detected facing among those perpendicular to the given up
+            return axes_rotation(up, _closest_facing(rot, up)), float(conf)
+        if facing is not None:
+            return axes_rotation(_closest_up(rot, facing), facing), float(conf)
+        return rot, float(conf)
+
+    # -- prediction -----------------------------------------------------------------------------
+
+    def _canonical_inputs(self, g: Gaussians, clock: _Clock, seed: int) -> tuple[Gaussians, RigInputs]:
+        from drive_core.render.offscreen import render_images, to_uint8
+        from drive_core.render.views import canonical_cameras
+
+        cams = canonical_cameras(128, 128)
+        views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in ("front", "back", "left",
+                                                                                    "right")])])
+        clock.lap("views")
+        opaque = np.flatnonzero(g.opacities >= 0.1)
+        if len(opaque) == 0:
+            opaque = np.arange(len(g))
+        if len(opaque) > SAMPLING_POOL:
+            opaque = np.sort(np.random.default_rng(seed).choice(opaque, SAMPLING_POOL, replace=False))
+        index = opaque_sample(g.subset(opaque))
+        inputs = RigInputs.from_gaussians(g, views, opaque[index])
+        clock.lap("sampling")
+        return g, inputs
+
+    @staticmethod
+    def _tensors(inputs: RigInputs) -> tuple:
+        return (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
+                torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
+
+    @torch.no_grad()
+    def predict_canonical(self, inputs: RigInputs, steps: int = 10, seed: int = 0,
+                          clock: _Clock | None = None) -> tuple[Skeleton, Encoded]:
+        """Joints, bones and names in the canonical frame, and the body encoders' output."""
+        from drive_core.rigging.bone_stage import predict_flow
+        from drive_core.rigging.bones import connect
+        from drive_core.rigging.naming import secondary_names
+
+        clock = clock or _Clock()
+        tensors = self._tensors(inputs)
+        gen = torch.Generator().manual_seed(seed)
+        body_model = self.models["body"]
+        enc = body_model.encoders(*tensors)
+        clock.lap("encoders")
+        body = self.stages["body"].predict(body_model, enc, steps, gen)[0].numpy()
+        clock.lap("body joints")
+        other_model = self.models["other"]
+        other_enc = other_model.encoders(*tensors)
+        pos, grp = self.stages["other"].predict(other_model, other_enc, steps, gen)[0]
+        clock.lap("other joints")
+        joints = np.concatenate([body, pos.numpy()]).astype(np.float32)
+        groups = np.concatenate([np.zeros(len(body), dtype=np.int64), grp.numpy() + 1])
+        flow = predict_flow(self.models["boneflow"], enc)[0].numpy()
+        order, parents = connect(joints, groups, inputs.points, flow)
+        joints, groups = joints[order], groups[order]
+        names = list(BODY_JOINTS) + secondary_names(parents, groups, joints)
+        clock.lap("bones")
+        return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups)), enc
+
+    @torch.no_grad()
+    def skin_canonical(self, enc: Encoded, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Top-4 rows (joint_index (N, 4), joint_weight (N, 4)) for canonical points (N, 3)."""
+        from drive_core.rigging.skinning import skin_points
+
+        uv = view_coordinates(points)
+        return skin_points(self.models["skin"], enc, skeleton.positions.astype(np.float32), skeleton.parents,
+                           points.astype(np.float32), uv)
+
+    def _frame(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
+        """(file -> canonical (4, 4), rotation (3, 3), confidence)."""
+        rot, conf = self.orientation(g, up, facing)
+        r4 = np.eye(4)
+        r4[:3, :3] = rot
+        frame = g.transformed(r4).canonical_frame()
+        return frame.matrix @ r4, rot, conf
+
+    def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int = 10, seed: int = 0,
+            up: str | None = None, facing: str | None = None, source: str = "") -> RigResult:
+        """Rig `g` (file coordinates). skin_points: (M, 3) elements to skin in file coordinates
+        (default: g.means; mesh vertices for a mesh input)."""
+        _check_input(g)
+        clock = _Clock()
+        to_canonical, rot, conf = self._frame(g, up, facing)
+        clock.lap("orientation")
+        gc = g.transformed(to_canonical)
+        _, inputs = self._canonical_inputs(gc, clock, seed)
+        skeleton_c, enc = self.predict_canonical(inputs, steps, seed, clock)
+        pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
+        pts_c = _apply(to_canonical, pts)
+        index, weight = self.skin_canonical(enc, skeleton_c, pts_c)
+        clock.lap("skinning")
+        warnings = _humanoid_warnings(skeleton_c, inputs.points, conf)
+        to_file = np.linalg.inv(to_canonical)
+        rig = Rig(skeleton_c.transformed(to_file), SkinWeights(pts.astype(np.float32), index, weight), source=source)
+        return RigResult(rig, warnings, clock.timings, rot, conf)
+
+    def skin(self, g: Gaussians, skeleton: Skeleton, skin_points: np.ndarray | None = None,
+             up: str | None = None, facing: str | None = None) -> SkinWeights:
+        """Skin weights only, for a given skeleton in g's coordinates (its joint order kept)."""
+        _check_input(g)
+        if len(skeleton) == 0:
+            raise DriveValueError("the skeleton has no joints")
+        to_canonical, _, _ = self._frame(g, up, facing)
+        gc = g.transformed(to_canonical)
+        _, inputs = self._canonical_inputs(gc, _Clock(), 0)
+        with torch.no_grad():
+            enc = self.models["body"].encoders(*self._tensors(inputs))
+        pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
+        index, weight = self.skin_canonical(enc, skeleton.transformed(to_canonical), _apply(to_canonical, pts))
+        return SkinWeights(pts.astype(np.float32), index, weight)
+
+
+def _apply(m: np.ndarray, points: np.ndarray) -> np.ndarray:
+    return (np.asarray(points, dtype=np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
+
+
+def _check_input(g: Gaussians) -> None:
+    if len(g) < 16:
+        raise DriveValueError(f"cannot rig {len(g)} Gaussians: too few points")
+    if not np.isfinite(g.means).all():
+        raise DriveValueError("the Gaussians' positions contain NaN or infinite values")
+
+
+def _humanoid_warnings(skeleton: Skeleton, points: np.ndarray, confidence: float) -> list[str]:
+    out = []
+    if confidence < MIN_ORIENTATION_CONFIDENCE:
+        out.append(f"the shape does not look like a standing humanoid (orientation confidence {confidence:.2f}); "
+                   "the rig is a best guess — check it, or pass --up and --facing")
+    d = np.sqrt(((skeleton.positions[:25, None, :] - points[None]) ** 2).sum(-1)).min(axis=1)
+    if float(np.median(d)) > MAX_JOINT_GAP:
+        out.append(f"body joints lie far from the surface (median {float(np.median(d)):.3f} of the height): "
+                   "the input may not be humanoid")
+    return out
+
+
+def _closest_facing(rot: np.ndarray, up: str) -> str:
+    from drive_core.orientation import AXES
+
+    facing_file = rot.T @ np.array([0.0, 0.0, 1.0])  # the detected facing in file axes
+    upv = np.array(AXES[_axis(up)], dtype=float)
+    best = max((a for a in AXES if abs(np.dot(AXES[a], upv)) < 0.5), key=lambda a: float(np.dot(AXES[a], facing_file)))
+    return best
+
+
+def _closest_up(rot: np.ndarray, facing: str) -> str:
+    from drive_core.orientation import AXES
+
+    up_file = rot.T @ np.array([0.0, 1.0, 0.0])
+    fv = np.array(AXES[_axis(facing)], dtype=float)
+    return max((a for a in AXES if abs(np.dot(AXES[a], fv)) < 0.5), key=lambda a: float(np.dot(AXES[a], up_file)))
+
+
+def _axis(name: str) -> str:
+    name = name.strip().upper()
+    return name if name[:1] in "+-" else "+" + name

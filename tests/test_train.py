@@ -1,0 +1,66 @@
+"""`drive train`: a run writes config, checkpoints and a log, resumes, loads with weights_only,
+and runs under torchrun with two DDP processes whose weights stay identical."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from drive_core.cli import main
+from drive_core.errors import DriveFormatError
+from drive_core.rigging.checkpoints import load_checkpoint
+
+
+def _train(data, out, *extra) -> int:
+    return main(["train", "--data", str(data), "--stage", "body", "--out", str(out), "--batch-size", "4",
+                 "--threads", "1", "--limit-val", "2", "--width", "32", "--layers", "1", *extra])
+
+
+def test_run_writes_checkpoints_and_resumes(tiny_dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _train(tiny_dataset, run, "--epochs", "1") == 0
+    assert {p.name for p in run.iterdir()} >= {"config.json", "last.pt", "model.pt", "log.jsonl"}
+    ck = torch.load(run / "model.pt", weights_only=True)
+    assert ck["stage"] == "body" and "iou" in ck["metrics"] and "cd_j2j" in ck["metrics"]
+    assert _train(tiny_dataset, run, "--epochs", "2") == 0  # resumes at epoch 2
+    lines = [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
+    assert [x["epoch"] for x in lines] == [1, 2]
+    assert lines[1]["step"] == 2 * lines[0]["step"]
+
+
+def test_changed_settings_are_refused(tiny_dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _train(tiny_dataset, run, "--epochs", "1") == 0
+    assert _train(tiny_dataset, run, "--epochs", "1", "--lr", "0.5") == 2
+    assert "other settings" in capsys.readouterr().err
+
+
+def test_checkpoint_of_other_stage_or_junk_is_refused(tiny_dataset, tmp_path):
+    run = tmp_path / "run"
+    _train(tiny_dataset, run, "--epochs", "1")
+    with pytest.raises(DriveFormatError, match="expected 'skin'"):
+        load_checkpoint(run / "model.pt", "skin")
+    junk = tmp_path / "junk.pt"
+    junk.write_bytes(b"not a checkpoint")
+    with pytest.raises(DriveFormatError, match="junk.pt"):
+        load_checkpoint(junk)
+
+
+def test_torchrun_two_processes_keep_identical_weights(tiny_dataset, tmp_path):
+    run = tmp_path / "ddp"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--master_port", "29517",
+           "-m", "drive_core.cli", "train", "--data", str(tiny_dataset), "--stage", "body", "--out", str(run),
+           "--batch-size", "2", "--threads", "2", "--limit-val", "2", "--width", "32", "--layers", "1",
+           "--max-steps", "3", "--epochs", "1"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    ddp = json.loads((run / "ddp.json").read_text())
+    assert ddp["world"] == 2
+    assert len(set(ddp["weight_digests"])) == 1
+    assert load_checkpoint(run / "model.pt", "body")["epoch"] == 0
