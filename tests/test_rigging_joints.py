@@ -1,0 +1,176 @@
+"""GSDiff's parts: the noise schedule and sampler, eq. 2's kNN gather, the slot targets of the
+'other' model, the mirror augmentation and the rigger's inputs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from drive_core.rigging.batches import BODY_MIRROR, make_batch, mirror_batch
+from drive_core.rigging.diffusion import NoiseSchedule
+from drive_core.rigging.features import Encoders, inverse_distance_features
+from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, slot_targets,
+                                       to_canonical, to_normalised)
+from drive_core.rigging.inputs import view_coordinates
+from drive_core.rigging.trainset import canonical_order, load_trainset
+from drive_core.skeleton import BODY_JOINTS, Skeleton
+
+torch.set_num_threads(1)
+
+
+def test_schedule_is_monotone_and_noise_is_standard():
+    s = NoiseSchedule()
+    ab = s.alpha_bar(torch.arange(s.timesteps))
+    assert ab[0] > 0.999 and ab[-1] < 1e-3 and bool((ab[1:] <= ab[:-1]).all())
+    x0 = torch.zeros(20000, 3)
+    xt = s.add_noise(x0, torch.full((20000,), s.timesteps - 1), torch.randn(20000, 3, generator=torch.Generator().manual_seed(0)))
+    assert abs(float(xt.std()) - 1.0) < 0.02
+
+
+@pytest.mark.parametrize("steps", [1, 3, 10, 50])
+def test_sampler_with_an_exact_denoiser_returns_its_answer(steps):
+    """With a denoiser that knows x0, every DDIM path ends exactly there, whatever the step count."""
+    s = NoiseSchedule()
+    target = torch.tensor([[[0.1, -0.2, 0.3], [0.5, 0.0, -0.4]]])
+    calls = []
+
+    def denoise(x, t):
+        calls.append(int(t[0]))
+        return target.expand_as(x)
+
+    out = s.sample(denoise, (1, 2, 3), steps, torch.Generator().manual_seed(1))
+    assert torch.allclose(out, target, atol=1e-6)
+    assert len(calls) == steps and calls[0] == s.timesteps - 1 and (steps == 1 or calls[-1] == 0)
+
+
+def test_ddim_step_keeps_the_implied_noise():
+    s = NoiseSchedule()
+    x0, eps = torch.randn(4, 3), torch.randn(4, 3)
+    xt = s.add_noise(x0, torch.full((4,), 700), eps)
+    xn = s.step(xt, x0, 700, 300)
+    assert torch.allclose(xn, s.add_noise(x0, torch.full((4,), 300), eps), atol=1e-5)
+
+
+def test_inverse_distance_gather_matches_numpy():
+    rng = np.random.default_rng(0)
+    pts, feats, q = rng.random((1, 50, 3)), rng.random((1, 50, 5)), rng.random((1, 7, 3))
+    got = inverse_distance_features(torch.tensor(q), torch.tensor(pts), torch.tensor(feats), k=4, eps=1e-3).numpy()
+    for i in range(7):
+        d = np.linalg.norm(pts[0] - q[0, i], axis=1)
+        nn = np.argsort(d)[:4]
+        w = 1 / (d[nn] + 1e-3)
+        np.testing.assert_allclose(got[0, i], (feats[0, nn] * (w / w.sum())[:, None]).sum(0), rtol=1e-6)
+
+
+def test_slot_targets_hold_every_real_joint_once():
+    joints = torch.zeros(2, 40, 3)
+    joints[0, 25:31] = torch.rand(6, 3)
+    groups = torch.zeros(2, 40, dtype=torch.long)
+    groups[0, 25:31] = torch.tensor([1, 1, 2, 2, 3, 1])
+    counts = torch.tensor([31, 25])
+    values, g, exists = slot_targets(joints, groups, counts, torch.Generator().manual_seed(0))
+    assert values.shape == (2, SLOTS, 4) and int(exists[0].sum()) == 6 and int(exists[1].sum()) == 0
+    real = to_canonical(values[0, exists[0], :3])
+    order = torch.cdist(real, joints[0, 25:31]).argmin(1)
+    assert sorted(order.tolist()) == list(range(6))
+    assert torch.allclose(real, joints[0, 25:31][order], atol=1e-6)
+    assert g[0, exists[0]].tolist() == (groups[0, 25:31][order] - 1).tolist()
+    # unused slots copy real joints and say so in the existence channel
+    assert bool((values[0, ~exists[0], 3] == -1).all())
+    copies = to_canonical(values[0, ~exists[0], :3])
+    gap = (copies[:, None] - joints[0, 25:31][None]).norm(dim=-1).min(1).values
+    assert float(gap.max()) < 1e-6
+
+
+def test_merge_slots_joins_copies_only():
+    pos = torch.tensor([[0.0, 0.0, 0.0], [0.004, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    merged, grp = merge_slots(pos, torch.tensor([0, 0, 1]))
+    assert merged.shape == (2, 3) and torch.allclose(merged[0], torch.tensor([0.002, 0.0, 0.0]))
+    assert grp.tolist() == [0, 1]
+
+
+def test_other_denoiser_is_permutation_equivariant():
+    torch.manual_seed(0)
+    enc = Encoders()
+    den = Denoiser(DenoiserConfig("other", width=32, layers=2)).eval()
+    e = enc(torch.rand(1, 128, 3), torch.rand(1, 128, 3), torch.randint(0, 255, (1, 4, 64, 64, 3), dtype=torch.uint8),
+            torch.rand(1, 4, 128, 2) * 2 - 1)
+    x = torch.randn(1, 10, 4)
+    perm = torch.randperm(10)
+    with torch.no_grad():
+        a, la = den(x, torch.tensor([500]), e)
+        b, lb = den(x[:, perm], torch.tensor([500]), e)
+    assert torch.allclose(a[:, perm], b, atol=1e-5) and torch.allclose(la[:, perm], lb, atol=1e-5)
+
+
+def test_local_condition_makes_the_denoiser_see_the_geometry_near_each_joint():
+    """Moving the points near one joint changes that joint's prediction more than the others'."""
+    torch.manual_seed(0)
+    enc = Encoders()
+    den = Denoiser(DenoiserConfig("body", width=32, layers=1)).eval()
+    pts = torch.rand(1, 256, 3)
+    cols = torch.rand(1, 256, 3)
+    views = torch.zeros(1, 4, 64, 64, 3, dtype=torch.uint8)
+    uv = torch.zeros(1, 4, 256, 2)
+    x = to_normalised(torch.rand(1, BODY_COUNT, 3))
+    with torch.no_grad():
+        e = enc(pts, cols, views, uv)
+        base = den(x, torch.tensor([10]), e)
+        feats = e.point_features.clone()
+        near = torch.cdist(to_canonical(x[:, :1]), pts)[0, 0].argsort()[:8]
+        feats[0, near] += 5.0
+        e.point_features = feats
+        moved = den(x, torch.tensor([10]), e)
+    change = (moved - base).norm(dim=-1)[0]
+    assert float(change[0]) > 3 * float(change[1:].median())
+
+
+def test_canonical_order_puts_body_first_and_marks_missing_joints():
+    names = ("J_Sec_Hair1_01",) + tuple(n for n in BODY_JOINTS if n != "J_Bip_C_UpperChest")
+    parents = np.full(len(names), -1)
+    sk = Skeleton(names, parents, np.zeros((len(names), 3)), tuple("hair" if "Sec" in n else "body" for n in names))
+    order, present = canonical_order(sk)
+    assert len(order) == 26 and order[3] == -1 and not present[3] and present.sum() == 24
+    assert names[order[0]] == "J_Bip_C_Hips" and names[order[-1]] == "J_Sec_Hair1_01"
+
+
+def test_body_mirror_swaps_sides():
+    for i, j in enumerate(BODY_MIRROR):
+        a, b = BODY_JOINTS[i], BODY_JOINTS[j]
+        assert a.replace("_L_", "_R_") == b or a.replace("_R_", "_L_") == b or (a == b and "_C_" in a)
+
+
+def test_mirrored_rows_are_consistent(tiny_dataset):
+    """A mirrored row's view coordinates are those of its mirrored points, its joints keep their
+    relation to the points, and mirroring twice gives the row back."""
+    ts = load_trainset(tiny_dataset, progress=False)
+    batch = make_batch(ts.arrays, np.arange(3))
+    m = mirror_batch(batch, torch.tensor([True, False, True]))
+    np.testing.assert_allclose(m["uv"][0].numpy(), view_coordinates(m["points"][0].numpy()), atol=2e-3)
+    assert torch.equal(m["points"][1], batch["points"][1])
+    # the left hand of the mirrored character is the old right hand, mirrored
+    left = BODY_JOINTS.index("J_Bip_L_Hand")
+    right = BODY_JOINTS.index("J_Bip_R_Hand")
+    assert torch.allclose(m["joints"][0, left], batch["joints"][0, right] * torch.tensor([-1.0, 1, 1]))
+    assert m["joints"][0, left, 0] > 0  # the character's left is +X
+    back = mirror_batch(m, torch.tensor([True, False, True]))
+    for key in ("points", "views", "joints", "parents", "skin_index", "groups"):
+        assert torch.equal(back[key], batch[key]), key
+    assert torch.allclose(back["uv"], batch["uv"])
+    # skin weights keep pointing at the same body part
+    p = 0
+    jm = m["skin_index"][0, p, 0]
+    jb = batch["skin_index"][0, p, 0]
+    assert int(jm) == (BODY_MIRROR[int(jb)] if int(jb) < 25 else int(jb))
+
+
+def test_view_coordinates_land_on_the_character(tiny_dataset):
+    """Projected points fall on lit pixels of the stored canonical views."""
+    ts = load_trainset(tiny_dataset, progress=False)
+    views, uv = ts.arrays["views"][0], ts.arrays["uv"][0].astype(np.float32)
+    size = views.shape[1]
+    for v in range(4):
+        px = np.clip(((uv[v] + 1) / 2 * size).astype(int), 0, size - 1)
+        lit = views[v][px[:, 1], px[:, 0]].max(axis=1) > 10
+        assert lit.mean() > 0.95
