@@ -23,6 +23,14 @@ def cmd_train(args) -> int:
     return 0
 
 
+def cmd_publish(args) -> int:
+    from drive_core.rigging.model_card import publish
+
+    dest = publish(args.run, args.to, args.title or f"DRiVE {args.run}")
+    print(f"wrote {dest} and {dest.with_suffix('.md')}")
+    return 0
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a rigger stage on a dataset built by `drive dataset build`")
     p.add_argument("--data", required=True, metavar="DIR", help="dataset directory (with manifest.json)")
@@ -43,3 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--layers", type=int, help="transformer blocks (default 4)")
     p.add_argument("--local-k", type=int, help="eq. 2 neighbours; 0 trains the no-kNN ablation")
     p.set_defaults(func=cmd_train)
+
+    pub = sub.add_parser("publish", help="copy a run's best checkpoint into the models folder with a model card")
+    pub.add_argument("run", metavar="RUN", help="a `drive train` run directory")
+    pub.add_argument("--to", required=True, metavar="MODEL.pt", help="destination, e.g. assets/models/body.pt")
+    pub.add_argument("--title", help="model card title")
+    pub.set_defaults(func=cmd_publish)

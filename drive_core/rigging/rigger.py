@@ -19,10 +19,10 @@ import torch
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
-from drive_core.rigging.checkpoints import load_checkpoint, state_digest
+from drive_core.rigging.checkpoints import load_checkpoint
 from drive_core.rigging.features import Encoded
 from drive_core.rigging.inputs import RigInputs, opaque_sample, view_coordinates
-from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
+from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
@@ -64,18 +64,23 @@ class _Clock:
         self._t = now
 
 
-def _load_stage(stages: dict, path: Path, name: str, shared_encoders=None):
+def _encoder_state(state: dict) -> dict:
+    return {k[len("encoders."):]: v for k, v in state.items() if k.startswith("encoders.")}
+
+
+def _load_stage(stages: dict, path: Path, name: str, body_payload: dict | None = None, shared_encoders=None):
+    """(stage, model in eval mode, checkpoint payload). Stages trained on the body model's frozen
+    encoders share its Encoders instance; their file must hold the same encoder weights."""
     payload = load_checkpoint(path, name)
     stage = stages[name]
     model_config = payload["config"].get("model", {})
     if getattr(stage, "needs_encoder", False):
+        mine, body = _encoder_state(payload["state"]), _encoder_state(body_payload["state"])
+        if mine.keys() != body.keys() or not all(torch.equal(mine[k], body[k]) for k in mine):
+            raise DriveValueError(f"{path}: trained against other encoders than the body model's; retrain it "
+                                  "with --encoder pointing at the shipped body model")
         model = stage.build(model_config, shared_encoders)
         head_state = {k: v for k, v in payload["state"].items() if not k.startswith("encoders.")}
-        enc_state = {k[len("encoders."):]: v for k, v in payload["state"].items() if k.startswith("encoders.")}
-        if payload.get("encoder_digest") != state_digest(shared_encoders.state_dict()) or \
-                (enc_state and state_digest(enc_state) != payload.get("encoder_digest")):
-            raise DriveValueError(f"{path}: trained against other encoders than the body model's; retrain it "
-                                  "with --encoder pointing at the shipped body.pt")
         missing, unexpected = model.load_state_dict(head_state, strict=False)
         if unexpected or any(not k.startswith("encoders.") for k in missing):
             raise DriveValueError(f"{path}: weights do not fit the {name} model")
@@ -100,14 +105,14 @@ class Rigger:
             torch.set_num_threads(threads)
         directory = Path(directory) if directory else default_model_dir()
         registry = stage_registry()
-        stages, models, cards = {}, {}, {}
+        stages, models, cards, payloads = {}, {}, {}, {}
         for name in ("body", "other", "boneflow", "skin", "orientation"):
             path = directory / STAGE_FILES[name]
             if not path.exists():
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {name}`)")
             shared = models["body"].encoders if name in ("boneflow", "skin") else None
-            stages[name], models[name], payload = _load_stage(registry, path, name, shared)
-            cards[name] = payload.get("metrics", {})
+            stages[name], models[name], payloads[name] = _load_stage(registry, path, name, payloads.get("body"), shared)
+            cards[name] = payloads[name].get("metrics", {})
         return cls(stages, models, cards)
 
     # -- frames ---------------------------------------------------------------------------------
@@ -157,8 +162,7 @@ class Rigger:
     def predict_canonical(self, inputs: RigInputs, steps: int = 10, seed: int = 0,
                           clock: _Clock | None = None) -> tuple[Skeleton, Encoded]:
         """Joints, bones and names in the canonical frame, and the body encoders' output."""
-        from drive_core.rigging.bone_stage import predict_flow
-        from drive_core.rigging.bones import connect
+        from drive_core.rigging.bones import connect, reindex_parents, topological_order
         from drive_core.rigging.naming import secondary_names
 
         clock = clock or _Clock()
@@ -175,10 +179,12 @@ class Rigger:
         clock.lap("other joints")
         joints = np.concatenate([body, pos.numpy()]).astype(np.float32)
         groups = np.concatenate([np.zeros(len(body), dtype=np.int64), grp.numpy() + 1])
-        flow = predict_flow(self.models["boneflow"], enc)[0].numpy()
-        order, parents = connect(joints, groups, inputs.points, flow)
-        joints, groups = joints[order], groups[order]
+        flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc)[0].numpy()
+        parents = connect(joints, groups, inputs.points, flow)
         names = list(BODY_JOINTS) + secondary_names(parents, groups, joints)
+        order = topological_order(parents)
+        parents = reindex_parents(parents, order)
+        joints, groups, names = joints[order], groups[order], [names[i] for i in order]
         clock.lap("bones")
         return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups)), enc
 

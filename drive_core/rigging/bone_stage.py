@@ -1,0 +1,73 @@
+"""The BoneFlow training stage: a per-point flow head on the body stage's frozen encoders.
+
+Protocol as in drive_core.rigging.joint_stages / drive_core.train; the validation also scores
+the bone connection: `connect` on the row's ground-truth joints with the predicted flow.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from drive_core.rigging.boneflow import BoneFlowNet, boneflow_loss, flow_targets
+from drive_core.rigging.bones import connect
+from drive_core.rigging.features import Encoded, Encoders
+from drive_core.rigging.gsdiff import BODY_COUNT
+from drive_core.rigging.joint_stages import encode_batch
+
+
+class BoneFlowModel(nn.Module):
+    """Frozen encoders + a BoneFlowNet head. The encoders stay in eval mode under train()."""
+
+    def __init__(self, encoders: Encoders, head: BoneFlowNet):
+        super().__init__()
+        self.encoders = encoders
+        self.head = head
+
+    def train(self, mode: bool = True) -> "BoneFlowModel":
+        super().train(mode)
+        self.encoders.eval()
+        return self
+
+
+class BoneFlowStage:
+    name = "boneflow"
+    needs_encoder = True
+    metric = "flow_error"
+    lower_is_better = True
+
+    def build(self, model_config: dict, encoders: Encoders) -> BoneFlowModel:
+        """model_config: {"hidden": width of the head's MLP (128)}; encoders: frozen here."""
+        for p in encoders.parameters():
+            p.requires_grad_(False)
+        return BoneFlowModel(encoders, BoneFlowNet(encoders.channels, model_config.get("hidden", 128)))
+
+    def predict_flow(self, model: BoneFlowModel, enc: Encoded) -> torch.Tensor:
+        """-> (B, P, 3) canonical flow at enc.points."""
+        return model.head(enc)
+
+    def loss(self, model, batch, generator):
+        with torch.no_grad():
+            enc = encode_batch(model.encoders, batch)
+        target = flow_targets(batch["points"], batch["joints"], batch["parents"], batch["joint_count"])
+        return boneflow_loss(self.predict_flow(model, enc), target)
+
+    @torch.no_grad()
+    def validate(self, model, batch) -> dict:
+        """Per row: flow_error (mean over points of |pred − target|, canonical units) and, for
+        rows with secondary joints, parent_accuracy (fraction of secondary joints that
+        `connect` gives their true parent, from the true joints and the predicted flow)."""
+        enc = encode_batch(model.encoders, batch)
+        pred = self.predict_flow(model, enc)
+        target = flow_targets(batch["points"], batch["joints"], batch["parents"], batch["joint_count"])
+        out = {"flow_error": (pred - target).norm(dim=-1).mean(dim=1).tolist(), "parent_accuracy": []}
+        for i in range(len(pred)):
+            n = int(batch["joint_count"][i])
+            if n <= BODY_COUNT:
+                continue
+            parents = connect(batch["joints"][i, :n].numpy(), batch["groups"][i, :n].numpy(),
+                              batch["points"][i].numpy(), pred[i].numpy())
+            truth = batch["parents"][i, BODY_COUNT:n].numpy()
+            out["parent_accuracy"].append(float(np.mean(parents[BODY_COUNT:] == truth)))
+        return out
