@@ -1,8 +1,11 @@
 """The noise schedule and sampler of GSDiff, a plain object kept apart from the denoiser network.
 
 Training is DDPM: x_t = √ᾱ_t·x_0 + √(1−ᾱ_t)·ε with t uniform in [0, T). The denoiser predicts
-x_0 (not ε): the joints are what every later stage needs, and a few deterministic steps from an
-x_0-predictor are accurate. Sampling is DDIM with η = 0 over `steps` evenly spaced timesteps.
+v = √ᾱ_t·ε − √(1−ᾱ_t)·x_0 (Salimans & Ho's v-parameterisation), so x_0 = √ᾱ_t·x_t − √(1−ᾱ_t)·v:
+at low noise the network only adds a small correction to its input. (Predicting x_0 directly
+trained to a denoiser that ignored x_t and answered from the condition alone, 5% of the height
+off even at t = 0.) Sampling is DDIM with η = 0 over `steps` evenly spaced timesteps, driven by
+the x_0 estimates.
 """
 
 from __future__ import annotations
@@ -32,6 +35,16 @@ class NoiseSchedule:
         """x0 (B, ...), t (B,), noise like x0 -> x_t."""
         ab = self.alpha_bar(t).reshape(-1, *([1] * (x0.dim() - 1)))
         return ab.sqrt() * x0 + (1 - ab).sqrt() * noise
+
+    def v_target(self, x0: torch.Tensor, t: torch.Tensor, noise: torch.Tensor) -> torch.Tensor:
+        """The v the denoiser should output for x_t = add_noise(x0, t, noise)."""
+        ab = self.alpha_bar(t).reshape(-1, *([1] * (x0.dim() - 1)))
+        return ab.sqrt() * noise - (1 - ab).sqrt() * x0
+
+    def x0_from_v(self, x_t: torch.Tensor, t: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """x_0 implied by the denoiser's v at x_t (t (B,))."""
+        ab = self.alpha_bar(t).reshape(-1, *([1] * (x_t.dim() - 1)))
+        return ab.sqrt() * x_t - (1 - ab).sqrt() * v
 
     def sample_timesteps(self, batch: int, generator: torch.Generator | None = None) -> torch.Tensor:
         return torch.randint(0, self.timesteps, (batch,), generator=generator)

@@ -8,16 +8,30 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 
+#: Above this many query-reference pairs, gradient-free 3D lookups use a k-d tree instead of a
+#: dense distance matrix (skinning 100k Gaussians against the 1024 sampled means).
+KD_TREE_PAIRS = 1 << 22
+
+
 def knn(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
     """query (B, Q, D), ref (B, P, D) -> (distances (B, Q, k), indices (B, Q, k)) of the k nearest refs."""
+    k = min(k, ref.shape[1])
+    if query.shape[-1] == 3 and query.shape[1] * ref.shape[1] > KD_TREE_PAIRS and not (
+            torch.is_grad_enabled() and (query.requires_grad or ref.requires_grad)):
+        from scipy.spatial import cKDTree
+
+        out = [cKDTree(r.double().numpy()).query(q.double().numpy(), k=k) for q, r in zip(query, ref)]
+        dist = torch.tensor(np.stack([d.reshape(len(d), k) for d, _ in out]), dtype=query.dtype)
+        idx = torch.tensor(np.stack([i.reshape(len(i), k) for _, i in out]), dtype=torch.long)
+        return dist, idx
     d2 = torch.cdist(query, ref).clamp_min(0)
-    dist, idx = torch.topk(d2, k=min(k, ref.shape[1]), dim=-1, largest=False)
-    return dist, idx
+    return torch.topk(d2, k=k, dim=-1, largest=False)
 
 
 def gather_rows(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:

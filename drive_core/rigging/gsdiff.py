@@ -105,8 +105,8 @@ class ConditionTokens(nn.Module):
 
 
 class Denoiser(nn.Module):
-    """forward(x_t (B, J, D), t (B,), enc: Encoded) -> x0 prediction (B, J, D)
-    [and group logits (B, J, 3) for kind="other"]."""
+    """forward(x_t (B, J, D), t (B,), enc: Encoded) -> v prediction (B, J, D) (see
+    drive_core.rigging.diffusion) [and group logits (B, J, 3) for kind="other"]."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
@@ -121,6 +121,8 @@ class Denoiser(nn.Module):
         self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
         self.out_norm = nn.LayerNorm(w)
         self.out = nn.Linear(w, self.value_dim)
+        nn.init.zeros_(self.out.weight)  # v = 0 at the start: x0 = √ᾱ·x_t, the input passed through
+        nn.init.zeros_(self.out.bias)
         self.groups = nn.Linear(w, len(SECONDARY_GROUPS)) if config.kind == "other" else None
 
     def memory(self, enc: Encoded) -> torch.Tensor:
@@ -139,10 +141,10 @@ class Denoiser(nn.Module):
         for block in self.blocks:
             h = block(h, memory)
         h = self.out_norm(h)
-        x0 = self.out(h)
+        v = self.out(h)
         if self.groups is None:
-            return x0
-        return x0, self.groups(h)
+            return v
+        return v, self.groups(h)
 
 
 class Regressor(nn.Module):
@@ -167,7 +169,8 @@ class Regressor(nn.Module):
 
 
 def body_loss(pred: torch.Tensor, target: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
-    """pred, target (B, 25, 3) normalised; present (B, 25) bool -> masked L1-like loss."""
+    """pred, target (B, 25, 3) (v for GSDiff, normalised joints for the regressor); present (B, 25)
+    bool -> masked L1-like loss."""
     err = F.smooth_l1_loss(pred, target, beta=0.02, reduction="none").sum(-1)
     return (err * present).sum() / present.sum().clamp_min(1)
 
@@ -202,7 +205,8 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
 
 
 def other_loss(pred, logits, values, target_groups, exists) -> torch.Tensor:
-    """Position loss on every slot (copies included), existence loss, group CE on real joints."""
+    """pred, values (B, SLOTS, 4): predicted and true v. Position loss on every slot (copies
+    down-weighted), existence loss, group CE on real joints."""
     pos = F.smooth_l1_loss(pred[..., :3], values[..., :3], beta=0.02, reduction="none").sum(-1)
     weight = torch.where(exists, 1.0, 0.3)
     loss = (pos * weight).sum() / weight.sum()

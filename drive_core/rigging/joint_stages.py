@@ -65,15 +65,15 @@ class BodyStage:
         x0 = to_normalised(batch["joints"][:, :BODY_COUNT]).repeat_interleave(NOISE_REPEATS, 0)
         present = batch["body_present"].repeat_interleave(NOISE_REPEATS, 0)
         t = self.schedule.sample_timesteps(len(x0), generator)
-        x_t = self.schedule.add_noise(x0, t, torch.randn(x0.shape, generator=generator))
-        loss = body_loss(model.head(x_t, t, enc), x0, present)
-        return loss
+        noise = torch.randn(x0.shape, generator=generator)
+        x_t = self.schedule.add_noise(x0, t, noise)
+        return body_loss(model.head(x_t, t, enc), self.schedule.v_target(x0, t, noise), present)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> torch.Tensor:
         """-> (B, 25, 3) canonical body joints."""
         memory = model.head.memory(enc)
-        z = self.schedule.sample(lambda x, t: model.head(x, t, enc, memory), (enc.points.shape[0], BODY_COUNT, 3),
-                                 steps, generator)
+        z = self.schedule.sample(lambda x, t: self.schedule.x0_from_v(x, t, model.head(x, t, enc, memory)),
+                                 (enc.points.shape[0], BODY_COUNT, 3), steps, generator)
         return to_canonical(z)
 
     def validate(self, model, batch) -> dict:
@@ -129,10 +129,10 @@ class OtherStage:
         enc = encode_batch(model.encoders, batch)
         values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
         t = self.schedule.sample_timesteps(len(values), generator)
-        x_t = self.schedule.add_noise(values, t, torch.randn(values.shape, generator=generator))
-        pred, logits = model.head(x_t, t, enc)
-        loss = other_loss(pred, logits, values, groups, exists)
-        return loss
+        noise = torch.randn(values.shape, generator=generator)
+        x_t = self.schedule.add_noise(values, t, noise)
+        v, logits = model.head(x_t, t, enc)
+        return other_loss(v, logits, self.schedule.v_target(values, t, noise), groups, exists)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS)."""
@@ -142,7 +142,9 @@ class OtherStage:
         x = torch.randn((b, SLOTS, 4), generator=generator)
         logits = None
         for i, t in enumerate(times):
-            x0, logits = model.head(x, torch.full((b,), t, dtype=torch.long), enc, memory)
+            tt = torch.full((b,), t, dtype=torch.long)
+            v, logits = model.head(x, tt, enc, memory)
+            x0 = self.schedule.x0_from_v(x, tt, v)
             x = self.schedule.step(x, x0, t, times[i + 1] if i + 1 < len(times) else None)
         out = []
         for i in range(b):

@@ -194,8 +194,10 @@ class Rigger:
         from drive_core.rigging.skinning import skin_points
 
         uv = view_coordinates(points)
-        return skin_points(self.models["skin"], enc, skeleton.positions.astype(np.float32), skeleton.parents,
-                           points.astype(np.float32), uv)
+        groups = np.array([GROUPS.index(g) for g in skeleton.groups])
+        return skin_points(self.models["skin"].head, enc, torch.from_numpy(skeleton.positions.astype(np.float32)),
+                           torch.from_numpy(skeleton.parents.astype(np.int64)), torch.from_numpy(groups),
+                           torch.from_numpy(points.astype(np.float32)), torch.from_numpy(uv))
 
     def _frame(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
         """(file -> canonical (4, 4), rotation (3, 3), confidence)."""

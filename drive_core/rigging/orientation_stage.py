@@ -1,0 +1,65 @@
+"""The `orientation` training stage: OrientationNet on canonical characters turned by random cube
+rotations (see drive_core.rigging.orientation_net and the stage protocol in drive_core.train)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from drive_core.rigging.orientation_net import ORIENTATION_POINTS, OrientationNet, normalise_cloud
+
+#: The largest extra tilt (radians) about a random axis added to each training rotation.
+MAX_TILT = math.radians(15.0)
+
+
+def random_tilts(count: int, generator: torch.Generator, max_angle: float = MAX_TILT) -> torch.Tensor:
+    """(count, 3, 3) rotations by a uniform angle in [-max_angle, max_angle] about a random axis."""
+    axis = F.normalize(torch.randn(count, 3, generator=generator), dim=-1)
+    angle = (torch.rand(count, generator=generator) * 2 - 1) * max_angle
+    k = torch.zeros(count, 3, 3)
+    k[:, 0, 1], k[:, 0, 2], k[:, 1, 2] = -axis[:, 2], axis[:, 1], -axis[:, 0]
+    k = k - k.transpose(1, 2)
+    s, c = angle.sin()[:, None, None], angle.cos()[:, None, None]
+    return torch.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+class OrientationStage:
+    """Train: each row turned by a random one of the 24 rotations composed with a small tilt, then
+    scaled and moved at random; cross-entropy over the 24 classes. Validate: every row under all
+    24 rotations (deterministic)."""
+
+    name = "orientation"
+    metric = "accuracy"
+
+    def build(self, config: dict) -> OrientationNet:
+        return OrientationNet(tuple(config.get("widths", (64, 128))), config.get("hidden", 128))
+
+    def loss(self, model: OrientationNet, batch: dict, generator: torch.Generator) -> torch.Tensor:
+        points = batch["points"][:, :ORIENTATION_POINTS]
+        b = len(points)
+        target = torch.randint(len(model.rotations), (b,), generator=generator)
+        turn = model.rotations[target] @ random_tilts(b, generator)
+        scale = torch.exp(torch.randn(b, 1, 1, generator=generator))
+        shift = torch.randn(b, 1, 3, generator=generator)
+        file = scale * points @ turn.transpose(1, 2) + shift
+        logits = model(normalise_cloud(file), batch["colors"][:, :ORIENTATION_POINTS])
+        return F.cross_entropy(logits, target)
+
+    def validate(self, model: OrientationNet, batch: dict) -> dict[str, list[float]]:
+        """Per row: "accuracy" over its 24 rotations, and "left_right_swaps", the fraction of them
+        whose predicted correction sends the character's left (+X) to -X (facing off by 180°
+        about up, or upside down with the facing right)."""
+        rots = model.rotations
+        n = len(rots)
+        points = batch["points"][:, :ORIENTATION_POINTS]
+        colors = batch["colors"][:, :ORIENTATION_POINTS]
+        b, p = points.shape[:2]
+        files = torch.einsum("kij,bpj->bkpi", rots, points).reshape(b * n, p, 3)
+        pred = model(normalise_cloud(files), colors.repeat_interleave(n, 0)).argmax(-1).reshape(b, n)
+        truth = torch.arange(n).expand(b, n)
+        # residual[b, k] = rots[pred].T @ rots[k], the canonical character after the correction
+        residual = rots[pred].transpose(-1, -2) @ rots[truth]
+        return {"accuracy": (pred == truth).float().mean(1).tolist(),
+                "left_right_swaps": (residual[..., 0, 0] < -0.5).float().mean(1).tolist()}

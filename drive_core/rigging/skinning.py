@@ -1,0 +1,267 @@
+"""Skinning (paper sec. 3.2, eqs. 4-6): a distance-based initial estimate S_init over each point's
+k nearest bones, a network that refines it from point and view features, its loss, and the
+top-4 sparse rows the rig stores.
+
+A weight belongs to a joint, and joint j's *bone* is the set of segments from j to each of its
+children; a leaf joint's bone is the joint point itself (VRoid: upper-arm vertices weight
+J_Bip_L_UpperArm, whose bone runs to the elbow). All geometry is in the canonical frame (height 1).
+
+Shapes: N points, J joints, S bone segments, k candidate bones per point, m spatial neighbours,
+C encoder channels, V = 4 views.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from drive_core.rigging.features import Encoded, inverse_distance_features, sample_view_features
+from drive_core.skeleton import GROUPS
+
+#: Candidate bones per point. Over 64 val rows of anime2400 the 8 nearest bones (by the
+#: skinning distance below) hold 98.3% of the ground-truth weight mass (4: 93.1%, 16: 99.7%).
+K_CANDIDATES = 8
+#: The skinning distance of a point to a bone segment a -> b is its Euclidean distance plus
+#: OVERSHOOT_WEIGHT times how far the point lies beyond the segment's end b along the segment
+#: (zero for a leaf's point). A point past the end of a bone is then nearer the bones that start
+#: at that joint, where the ground truth puts its weight (without it such points tie between
+#: the two bones): on 64 val rows this takes the best S_init L1 from 0.708 to 0.649 and the
+#: nearest-bone L1 from 0.77-0.78 (by how ties break) to 0.724.
+OVERSHOOT_WEIGHT = 1.0
+#: S_init = softmax(-d / SIMILARITY_TEMPERATURE) over the candidates, d the skinning distance in
+#: canonical units. Chosen by the L1 of S_init's top-4 rows over 64 val rows, scored as
+#: drive_core.metrics does: tau 0.0025 -> 0.673, 0.0075 -> 0.649, 0.01 -> 0.654, 0.02 -> 0.713
+#: (normalised inverse distance d^-p did worse in every setting tried).
+SIMILARITY_TEMPERATURE = 0.0075
+#: Candidate geometry (offsets, distances) is multiplied by this so typical values are O(1).
+GEOMETRY_SCALE = 10.0
+#: Weight lambda_2 of the smoothness term (eq. 6); CE and KL have weight 1.
+SMOOTH_WEIGHT = 0.1
+#: KL(prediction || target) is taken against the target plus this mass per candidate
+#: (renormalised), so weight put where the ground truth has none costs a finite, large amount.
+KL_SMOOTHING = 1e-3
+#: Points scored per chunk in skin_points (bounds memory on large characters).
+CHUNK = 8192
+#: Per-candidate inputs of SkinNet: offset to the bone (3), offset to the joint (3), distance (1),
+#: distance beyond the nearest candidate's (1), bone direction (3), group one-hot, log S_init (1).
+CANDIDATE_FEATURES = 12 + len(GROUPS)
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Each point's k nearest bones, nearest first. index (N, k) long joint indices; distance
+    (N, k) skinning distance (see OVERSHOOT_WEIGHT); offset (N, k, 3) from the point to the
+    nearest point of the bone; joint_offset (N, k, 3) from the point to the joint; direction
+    (N, k, 3) unit direction of the bone's nearest segment (zero for a leaf joint's point)."""
+
+    index: torch.Tensor
+    distance: torch.Tensor
+    offset: torch.Tensor
+    joint_offset: torch.Tensor
+    direction: torch.Tensor
+
+
+def bone_segments(parents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """parents (J,) (-1 for a root) -> (start (S,), end (S,)) long joint indices of every bone
+    segment: (j, c) for each child c of j, then (j, j) for each leaf j. start is the owning joint."""
+    parents = torch.as_tensor(parents).long()
+    child = torch.nonzero(parents >= 0)[:, 0]
+    has_child = torch.zeros(len(parents), dtype=torch.bool)
+    has_child[parents[child]] = True
+    leaf = torch.nonzero(~has_child)[:, 0]
+    return torch.cat([parents[child], leaf]), torch.cat([child, leaf])
+
+
+def _segment_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor, overshoot: float):
+    """points (N, 3), joints (J, 3), parents (J,) -> (start (S,), end (S,) segment joints,
+    distance (N, S) skinning distance with weight `overshoot` (see OVERSHOOT_WEIGHT), t (N, S)
+    parameter of each segment's nearest point a + t (b - a)).
+
+    t = clip(u, 0, 1) with u = (p - a).(b - a) / |b - a|^2 (u = 0 for a zero-length segment); the
+    squared distance |w|^2 - 2 t w.(b - a) + t^2 |b - a|^2, w = p - a, is formed from (N, S)
+    terms, so only w is ever an (N, S, 3) array; the overshoot is max(u - 1, 0) |b - a|."""
+    start, end = bone_segments(parents)
+    a, ab = joints[start], joints[end] - joints[start]
+    length2 = (ab * ab).sum(-1)
+    w = points[:, None, :] - a
+    along = torch.einsum("nsc,sc->ns", w, ab)
+    u = torch.where(length2 > 0, along / length2.clamp_min(1e-12), torch.zeros_like(along))
+    t = u.clamp(0.0, 1.0)
+    distance = ((w * w).sum(-1) - 2.0 * t * along + t * t * length2).clamp_min(0.0).sqrt()
+    if overshoot:
+        distance = distance + overshoot * (u - 1.0).clamp_min(0.0) * length2.sqrt()
+    return start, end, distance, t
+
+
+def _per_joint_min(start: torch.Tensor, values: torch.Tensor, joints: int) -> torch.Tensor:
+    """values (N, S) over segments owned by start (S,) -> (N, joints) minimum per owning joint."""
+    out = torch.full((len(values), joints), torch.inf if values.is_floating_point() else values.shape[1],
+                     dtype=values.dtype)
+    return out.scatter_reduce(1, start.expand_as(values), values, "amin")
+
+
+def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
+                   overshoot: float = 0.0) -> torch.Tensor:
+    """points (N, 3), joints (J, 3), parents (J,) -> (N, J) float32 distance of each point to each
+    joint's bone (its nearest segment); overshoot > 0 gives the skinning distance instead (see
+    OVERSHOOT_WEIGHT)."""
+    points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
+    start, _, distance, _ = _segment_distances(points, joints, parents, overshoot)
+    return _per_joint_min(start, distance, len(joints))
+
+
+def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
+                  k: int = K_CANDIDATES) -> Candidates:
+    """The min(k, J) nearest bones, by skinning distance (OVERSHOOT_WEIGHT), of each point (N, 3)
+    of a skeleton joints (J, 3), parents (J,)."""
+    points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
+    start, end, seg_distance, t = _segment_distances(points, joints, parents, OVERSHOOT_WEIGHT)
+    distance = _per_joint_min(start, seg_distance, len(joints))
+    # each joint's nearest segment: the lowest-numbered segment reaching the joint's minimum
+    segment = torch.arange(seg_distance.shape[1]).expand_as(seg_distance)
+    reaches = seg_distance <= distance.gather(1, start.expand_as(seg_distance))
+    best = _per_joint_min(start, torch.where(reaches, segment, seg_distance.shape[1]), len(joints))
+    d, index = torch.topk(distance, min(k, len(joints)), dim=1, largest=False)
+    seg = best.gather(1, index)
+    a, ab = joints[start[seg]], joints[end[seg]] - joints[start[seg]]
+    foot = a + t.gather(1, seg)[..., None] * ab
+    direction = ab / ab.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    return Candidates(index=index, distance=d, offset=foot - points[:, None],
+                      joint_offset=joints[index] - points[:, None], direction=direction)
+
+
+def log_similarity(distance: torch.Tensor) -> torch.Tensor:
+    """skinning distance (N, k) to the candidate bones -> log S_init (N, k) = log softmax(-d / tau)."""
+    return torch.log_softmax(-distance / SIMILARITY_TEMPERATURE, dim=-1)
+
+
+def initial_weights(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
+                    k: int = K_CANDIDATES) -> tuple[torch.Tensor, torch.Tensor]:
+    """S_init over each point's k nearest bones: points (N, 3), joints (J, 3), parents (J,) ->
+    (index (N, k') int64 joints nearest first, s_init (N, k') float32 rows summing to 1),
+    k' = min(k, J)."""
+    c = nearest_bones(points, joints, parents, k)
+    return c.index, log_similarity(c.distance).exp()
+
+
+def candidate_targets(index: torch.Tensor, skin_index: torch.Tensor, skin_weight: torch.Tensor) -> torch.Tensor:
+    """Ground-truth weight on each candidate: index (N, k) candidate joints, skin_index (N, 4) and
+    skin_weight (N, 4) the ground-truth rows -> (N, k) rows summing to 1. Ground-truth weight on
+    joints outside the candidates is dropped and the rest renormalised (the k nearest bones
+    hold 98.3% of it); a row with none on any candidate is all zero and the loss skips it."""
+    same = index[:, :, None] == skin_index[:, None, :].long()
+    mass = (same * skin_weight[:, None, :].float()).sum(-1)
+    total = mass.sum(-1, keepdim=True)
+    return torch.where(total > 0, mass / total.clamp_min(1e-12), torch.zeros_like(mass))
+
+
+def point_features(enc: Encoded, points: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+    """Per-point inputs of SkinNet for any points (B, Q, 3) canonical with view coordinates
+    uv (B, V, Q, 2): the encoder's point features at the sampled means, carried to each point by
+    inverse-distance interpolation (paper eq. 2), and the view features sampled at the point
+    -> (B, Q, C·(1 + V))."""
+    carried = inverse_distance_features(points, enc.points, enc.point_features)
+    return torch.cat([carried, sample_view_features(enc.view_maps, uv)], dim=-1)
+
+
+class SkinNet(nn.Module):
+    """f_s of eq. 4: scores each (point, candidate bone) pair; the weights are softmax(logits).
+
+    Per-point features are projected once per point; each candidate adds a projection of its
+    geometry, group and log S_init, and a small MLP turns the sum into a correction of
+    log S_init (zero at initialisation, so an untrained net reproduces S_init).
+
+    forward(features (N, C·(1+V)), candidates, groups (N, k) long into GROUPS, log_init (N, k))
+    -> logits (N, k)."""
+
+    def __init__(self, channels: int = 96, views: int = 4, width: int = 64, hidden: int = 32, k: int = K_CANDIDATES):
+        super().__init__()
+        self.k = k
+        self.point = nn.Sequential(nn.Linear(channels * (1 + views), width), nn.LayerNorm(width))
+        self.candidate = nn.Linear(CANDIDATE_FEATURES, width)
+        self.score = nn.Sequential(nn.GELU(), nn.Linear(width, hidden), nn.GELU(), nn.Linear(hidden, 1))
+        nn.init.zeros_(self.score[-1].weight)
+        nn.init.zeros_(self.score[-1].bias)
+
+    def forward(self, features: torch.Tensor, candidates: Candidates, groups: torch.Tensor,
+                log_init: torch.Tensor) -> torch.Tensor:
+        c = candidates
+        geometry = torch.cat([
+            c.offset * GEOMETRY_SCALE, c.joint_offset * GEOMETRY_SCALE, c.distance[..., None] * GEOMETRY_SCALE,
+            (c.distance - c.distance[:, :1])[..., None] * GEOMETRY_SCALE, c.direction,
+            F.one_hot(groups.long(), len(GROUPS)).float(), log_init.clamp_min(-20.0)[..., None] / 10.0], dim=-1)
+        h = self.point(features)[:, None, :] + self.candidate(geometry)
+        return log_init + self.score(h).squeeze(-1)
+
+
+def smoothness(weights: torch.Tensor, index: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
+    """Eq. 5: mean over points i and their neighbours j of ||S_i - S_j||_2, the rows taken over
+    all joints. weights (N, k) on candidates index (N, k); neighbours (N, m) point indices.
+    ||S_i - S_j||^2 = |S_i|^2 + |S_j|^2 - 2 S_i.S_j, with S_i.S_j read from S_i scattered over
+    the joints at j's candidates (O(N m k), not O(N m k^2))."""
+    w_j, i_j = weights[neighbours], index[neighbours]
+    dense = torch.zeros(len(weights), int(index.max()) + 1).scatter(1, index, weights)
+    dot = (dense.gather(1, i_j.flatten(1)).view_as(w_j) * w_j).sum(-1)
+    sq = (weights * weights).sum(-1)[:, None] + (w_j * w_j).sum(-1) - 2.0 * dot
+    return (sq.clamp_min(0.0) + 1e-6).sqrt().mean()
+
+
+def skin_loss(logits: torch.Tensor, index: torch.Tensor, target: torch.Tensor,
+              neighbours: torch.Tensor) -> torch.Tensor:
+    """Eq. 6: L_ce + L_kl + SMOOTH_WEIGHT · L_smooth for logits (N, k) over candidates index (N, k),
+    target (N, k) from candidate_targets, neighbours (N, m) point indices -> scalar.
+
+    L_ce = -sum_k t log p (mass-covering: every ground-truth bone gets weight); L_kl =
+    KL(p || t~) with t~ the target plus KL_SMOOTHING per candidate (mode-seeking: weight on
+    bones the ground truth leaves out is punished, which precision and the L1 count). Both are
+    minimal at p = t and averaged over points whose target is not empty; L_smooth (eq. 5)
+    covers every point."""
+    log_p = torch.log_softmax(logits, dim=-1)
+    valid = (target.sum(-1) > 0).float()
+    count = valid.sum().clamp_min(1.0)
+    ce = -((target * log_p).sum(-1) * valid).sum() / count
+    smoothed = (target + KL_SMOOTHING) / (1.0 + KL_SMOOTHING * target.shape[-1])
+    p = log_p.exp()
+    kl = ((p * (log_p - smoothed.log())).sum(-1) * valid).sum() / count
+    return ce + kl + SMOOTH_WEIGHT * smoothness(p, index, neighbours)
+
+
+def top4(index: torch.Tensor, weight: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sparse rows from weights (N, k) on candidates index (N, k): the 4 heaviest, renormalised ->
+    (joint_index (N, 4) long, joint_weight (N, 4) float32); slots left without weight (k < 4, or
+    an underflowed weight) are joint 0 with weight 0."""
+    w, slot = torch.topk(weight, min(4, weight.shape[1]), dim=1)
+    pad = 4 - w.shape[1]
+    w, j = F.pad(w, (0, pad)), F.pad(index.gather(1, slot), (0, pad))
+    return torch.where(w > 0, j, torch.zeros_like(j)), (w / w.sum(1, keepdim=True)).float()
+
+
+@torch.no_grad()
+def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: torch.Tensor, groups: torch.Tensor,
+                points: torch.Tensor, uv: torch.Tensor, chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """Top-4 skin rows for every given point, not only the sampled means.
+
+    model: a trained SkinNet; enc: the encoders' output for one character (B = 1); joints
+    (J, 3) canonical, parents (J,), groups (J,) indices into GROUPS; points (N, 3) canonical;
+    uv (V, N, 2) their view coordinates in [-1, 1]. Returns joint_index (N, 4) int32 (< J) and
+    joint_weight (N, 4) float32 (rows sum to 1), as drive_core.rig.SkinWeights stores them.
+    Points are processed `chunk` at a time."""
+    joints, groups = torch.as_tensor(joints).float(), torch.as_tensor(groups).long()
+    points, uv = torch.as_tensor(points).float(), torch.as_tensor(uv).float()
+    index, weight = [], []
+    for s in range(0, len(points), chunk):
+        p = points[s:s + chunk]
+        c = nearest_bones(p, joints, parents, model.k)
+        features = point_features(enc, p[None], uv[None, :, s:s + chunk])[0]
+        log_init = log_similarity(c.distance)
+        probs = torch.softmax(model(features, c, groups[c.index], log_init), dim=-1)
+        j, w = top4(c.index, probs)
+        index.append(j)
+        weight.append(w)
+    if not index:
+        return np.zeros((0, 4), np.int32), np.zeros((0, 4), np.float32)
+    return torch.cat(index).numpy().astype(np.int32), torch.cat(weight).numpy().astype(np.float32)

@@ -1,0 +1,188 @@
+"""Skinning: bone distances, S_init, candidate targets, SkinNet rows for arbitrary points, the
+loss on real rows and the skin training stage."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from drive_core.metrics import skin_scores
+from drive_core.rigging.features import Encoders
+from drive_core.rigging.skin_stage import SkinStage
+from drive_core.rigging.skinning import (SkinNet, bone_distances, candidate_targets, initial_weights, skin_loss,
+                                         skin_points, smoothness, top4)
+
+torch.set_num_threads(1)
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "anime2400"
+#: S_init's L1 over val rows 0-15 of anime2400 measures 0.641 (uniform weights over the same
+#: candidates: 1.572); the bound leaves room for small changes of the data or the sampling.
+S_INIT_L1_BOUND = 0.70
+
+#: A two-bone arm: shoulder -> elbow -> wrist (a leaf) along +X.
+ARM = torch.tensor([[0.0, 1.0, 0.0], [0.3, 1.0, 0.0], [0.6, 1.0, 0.0]])
+ARM_PARENTS = torch.tensor([-1, 0, 1])
+
+
+def _trainset():
+    if not (DATA / "manifest.json").exists():
+        pytest.skip(f"{DATA} holds no dataset")
+    from drive_core.rigging.trainset import load_trainset
+
+    return load_trainset(DATA, progress=False)
+
+
+def _dense(index: torch.Tensor, weight: torch.Tensor, joints: int) -> np.ndarray:
+    out = np.zeros((len(index), joints))
+    np.add.at(out, (np.repeat(np.arange(len(index)), index.shape[1]), index.numpy().ravel()),
+              weight.numpy().astype(np.float64).ravel())
+    return out
+
+
+def test_bone_distances_match_hand_computed_values():
+    # joint 0 has two children (bones along +X and +Z), joint 1 one (along +Y), joint 2 is a leaf
+    joints = torch.tensor([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 0, 1]])
+    parents = torch.tensor([-1, 0, 1, 0])
+    points = torch.tensor([[0.5, 0.5, 0], [-1, 0, 0], [1, 2, 1], [0, 0.5, 0.5], [2, 0, 0]])
+    r2, r5 = math.sqrt(2), math.sqrt(5)
+    expected = torch.tensor([
+        [0.5, 0.5, math.sqrt(0.5), math.sqrt(1.5)],
+        [1.0, 2.0, r5, r2],
+        [r5, r2, r2, r5],
+        [0.5, math.sqrt(1.25), math.sqrt(1.5), math.sqrt(0.5)],
+        [1.0, 1.0, r2, r5],
+    ])
+    torch.testing.assert_close(bone_distances(points, joints, parents), expected)
+    # the skinning distance adds how far a point lies past a segment's end: (2, 0, 0) is 1 past 0 -> 1
+    assert float(bone_distances(points, joints, parents, overshoot=1.0)[4, 0]) == pytest.approx(2.0)
+
+
+def test_initial_weights_pick_the_bone_under_each_point_of_an_arm():
+    points = torch.tensor([[0.1, 1.02, 0.0],   # on the upper arm
+                           [0.45, 0.98, 0.0],  # on the forearm
+                           [0.32, 1.0, 0.01],  # just past the elbow
+                           [0.65, 1.0, 0.0]])  # past the wrist, a leaf
+    index, s_init = initial_weights(points, ARM, ARM_PARENTS)
+    assert index.shape == s_init.shape == (4, 3)  # k is capped at the joint count
+    assert index.dtype == torch.int64 and s_init.dtype == torch.float32
+    torch.testing.assert_close(s_init.sum(1), torch.ones(4))
+    assert index[:, 0].tolist() == [0, 1, 1, 2]
+    assert (s_init[:, 0] > 0.5).all()
+
+
+def test_candidate_targets_renormalise_the_mass_on_the_candidates():
+    index = torch.tensor([[3, 1], [5, 6]])
+    skin_index = torch.tensor([[1, 3, 7, 0], [1, 2, 0, 0]])
+    skin_weight = torch.tensor([[0.3, 0.3, 0.4, 0.0], [0.5, 0.5, 0.0, 0.0]])
+    target = candidate_targets(index, skin_index, skin_weight)
+    torch.testing.assert_close(target, torch.tensor([[0.5, 0.5], [0.0, 0.0]]))  # no mass on row 1's candidates
+
+
+def test_smoothness_compares_rows_over_all_joints():
+    index = torch.tensor([[0, 1], [1, 2]])
+    weights = torch.tensor([[0.5, 0.5], [1.0, 0.0]])
+    # S_0 = (0.5, 0.5, 0), S_1 = (0, 1, 0): |S_0 - S_1| = sqrt(0.5)
+    value = smoothness(weights, index, torch.tensor([[1], [0]]))
+    assert float(value) == pytest.approx(math.sqrt(0.5), abs=1e-5)
+
+
+def test_top4_pads_rows_of_small_skeletons():
+    index, weight = top4(torch.tensor([[2, 0]]), torch.tensor([[0.6, 0.2]]))
+    assert index.tolist() == [[2, 0, 0, 0]]
+    torch.testing.assert_close(weight, torch.tensor([[0.75, 0.25, 0.0, 0.0]]))
+
+
+def test_skin_points_gives_valid_rows_for_points_beyond_the_sampled_ones():
+    gen = torch.Generator().manual_seed(0)
+    torch.manual_seed(0)
+    encoders = Encoders(channels=32).eval()
+    samples = torch.rand((1, 128, 3), generator=gen) * torch.tensor([0.8, 1.0, 0.3]) - torch.tensor([0.4, 0, 0.15])
+    uv = torch.rand((1, 4, 128, 2), generator=gen) * 2 - 1
+    with torch.no_grad():
+        enc = encoders(samples, torch.rand((1, 128, 3), generator=gen),
+                       torch.randint(0, 256, (1, 4, 64, 64, 3), generator=gen, dtype=torch.uint8), uv)
+    net = SkinNet(channels=32).eval()
+    torch.nn.init.normal_(net.score[-1].weight, std=1.0, generator=gen)  # not just S_init
+    joints = torch.tensor([[0.0, 0.5, 0], [0, 0.9, 0], [0.3, 0.8, 0], [-0.3, 0.8, 0], [0.1, 0.0, 0]])
+    parents, groups = torch.tensor([-1, 0, 1, 1, 0]), torch.tensor([0, 0, 2, 2, 1])
+    n = 1000
+    points = torch.rand((n, 3), generator=gen) * torch.tensor([0.8, 1.0, 0.3]) - torch.tensor([0.4, 0, 0.15])
+    point_uv = torch.rand((4, n, 2), generator=gen) * 2 - 1
+    index, weight = skin_points(net, enc, joints, parents, groups, points, point_uv, chunk=300)
+    assert index.shape == weight.shape == (n, 4)
+    assert index.dtype == np.int32 and weight.dtype == np.float32
+    assert index.min() >= 0 and index.max() < len(joints)
+    assert weight.min() >= 0
+    np.testing.assert_allclose(weight.sum(1), 1.0, atol=1e-5)
+    whole = skin_points(net, enc, joints, parents, groups, points, point_uv, chunk=n)
+    np.testing.assert_array_equal(whole[0], index)
+    np.testing.assert_allclose(whole[1], weight, atol=1e-5)
+    # a skeleton with fewer than 4 joints still gives 4 slots
+    small_index, small_weight = skin_points(net, enc, ARM, ARM_PARENTS, torch.zeros(3, dtype=torch.long),
+                                            points[:10], point_uv[:, :10])
+    assert small_index.max() < 3
+    np.testing.assert_allclose(small_weight.sum(1), 1.0, atol=1e-5)
+
+
+def test_s_init_l1_on_real_rows_is_well_below_uniform_weights():
+    ts = _trainset()
+    a = ts.arrays
+    init, uniform = [], []
+    for r in ts.indices("val")[:16]:
+        n = int(a["joint_count"][r])
+        points = torch.from_numpy(a["points"][r])
+        index, s_init = initial_weights(points, torch.from_numpy(a["joints"][r, :n]),
+                                        torch.from_numpy(a["parents"][r, :n].astype(np.int64)))
+        ref = _dense(torch.from_numpy(a["skin_index"][r].astype(np.int64)),
+                     torch.from_numpy(a["skin_weight"][r].astype(np.float32)), n)
+        init.append(skin_scores(_dense(*top4(index, s_init), n), ref).l1)
+        uniform.append(skin_scores(_dense(index, torch.full(index.shape, 1.0 / index.shape[1]), n), ref).l1)
+    assert np.mean(init) < S_INIT_L1_BOUND
+    assert np.mean(init) < np.mean(uniform) - 0.5
+
+
+def test_skin_stage_loss_decreases_on_real_rows_with_frozen_encoders():
+    ts = _trainset()
+    from drive_core.rigging.batches import make_batch
+
+    batch = make_batch(ts.arrays, ts.indices("train")[:8])
+    # a farthest-point prefix of each row is itself a farthest-point sample: keep the test fast
+    points = 256
+    for key in ("points", "colors", "skin_index", "skin_weight"):
+        batch[key] = batch[key][:, :points]
+    batch["uv"] = batch["uv"][:, :, :points]
+    torch.manual_seed(0)
+    stage = SkinStage()
+    model = stage.build({}, Encoders())
+    assert not any(p.requires_grad for p in model.encoders.parameters())
+    model.train()
+    assert not model.encoders.training
+
+    scores = stage.validate(model, batch)
+    assert set(scores) == {"l1", "l1_init", "l1_nearest", "precision", "recall"}
+    assert all(len(v) == 8 for v in scores.values())
+    np.testing.assert_allclose(scores["l1"], scores["l1_init"], atol=1e-6)  # an untrained head is S_init
+
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=3e-3)
+    losses = []
+    for _ in range(30):
+        loss = stage.loss(model, batch, torch.Generator().manual_seed(0))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert all(math.isfinite(v) for v in losses)
+    assert np.mean(losses[-5:]) < 0.9 * losses[0]
+
+
+def test_skin_loss_is_lowest_at_the_target():
+    target = torch.tensor([[0.7, 0.3, 0.0], [0.0, 1.0, 0.0]])
+    index = torch.tensor([[0, 1, 2], [0, 1, 2]])
+    neighbours = torch.tensor([[1], [0]])
+    at_target = skin_loss(torch.log(target + 1e-9), index, target, neighbours)
+    for logits in (torch.zeros(2, 3), torch.tensor([[0.0, 0.0, -9.0], [0.0, 2.0, 0.0]])):
+        assert float(skin_loss(logits, index, target, neighbours)) > float(at_target)
