@@ -32,13 +32,16 @@ $(VENV)/.installed: pyproject.toml
 
 setup: system-packages $(VENV)/.installed
 
-# The main job on the bundled demo: the viewer when there is a display, else a turntable video.
+# The main job on the bundled demo: rig it, then the viewer when there is a display, else a video
+# of the rigged character walking (hair and skirt on spring bones).
 demo: setup
+	$(VENV)/bin/drive rig $(DEMO) -o out/demo_character.rig.json
 	@if [ -n "$${DISPLAY:-}" ] || [ -n "$${WAYLAND_DISPLAY:-}" ]; then \
 	  $(VENV)/bin/drive-studio $(DEMO); \
 	else \
-	  echo "No display: rendering a turntable of the demo character to out/demo_turntable.mp4"; \
-	  $(VENV)/bin/drive turntable $(DEMO) -o out/demo_turntable.mp4; \
+	  echo "No display: rendering the rigged demo character walking to out/demo_walk.mp4"; \
+	  $(VENV)/bin/drive animate $(DEMO) --rig out/demo_character.rig.json --motion assets/motions/walk.bvh \
+	    --camera orbit -o out/demo_walk.mp4; \
 	fi
 
 # Fast, meaningful suite (GL tests on EGL, GUI tests under Xvfb); `make test-all` adds the slow ones.

@@ -7,7 +7,7 @@ import pytest
 from rigged_fixtures import WALK, write_rigged_character
 
 from drive_core.animation.animate import animation_frames, camera_path, hips_path
-from drive_core.animation.clip import NO_RIGGER, clip_for_rig, load_character
+from drive_core.animation.clip import NO_RIG, clip_for_rig, load_character
 from drive_core.animation.pose import skeleton_motion
 from drive_core.cli import main
 from drive_core.io.bvh import read_bvh
@@ -104,9 +104,17 @@ def _one_line_error(capsys, argv) -> str:
     return err
 
 
-def test_missing_rig_is_one_line(rigged, tmp_path, capsys):
-    err = _one_line_error(capsys, ["animate", str(rigged.splats), "--motion", str(WALK), "-o", str(tmp_path / "a.mp4")])
-    assert NO_RIGGER in err and "drive rig" in err
+def test_missing_rig_is_one_line_where_there_is_nothing_to_rig(rigged, tmp_path, capsys):
+    err = _one_line_error(capsys, ["export", "bvh", "--motion", str(WALK), "-o", str(tmp_path / "a.bvh")])
+    assert NO_RIG in err and "drive rig" in err
+
+
+def test_animate_without_a_rig_rigs_the_file_first(rigged, tmp_path, capsys):
+    frames = tmp_path / "frames"
+    assert main(["animate", str(rigged.splats), "--motion", str(WALK), "--frames", str(frames), "--size", "96", "96",
+                 "--fps", "4"]) == 0
+    assert "rigging" in capsys.readouterr().err
+    assert len(list(frames.glob("frame_*.png"))) > 2
 
 
 def test_rig_of_another_splat_count_is_one_line(rigged, tmp_path, capsys):

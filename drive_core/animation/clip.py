@@ -19,9 +19,8 @@ from drive_core.rig import Rig, SkinWeights, read_rig
 from drive_core.skeleton import Skeleton
 
 
-#: Why there is no automatic rig yet (one line, shown by the CLI).
-NO_RIGGER = ("rigging is not available yet (`drive rig` lands with the rigger issue): "
-             "pass --rig NAME.rig.json")
+#: What a command that has no splats to rig says without --rig (one line, shown by the CLI).
+NO_RIG = "this command needs a rig: pass --rig NAME.rig.json (make one with `drive rig FILE`)"
 
 
 @dataclass(frozen=True)
@@ -35,10 +34,24 @@ class Character:
 
 
 def require_rig(rig_path: str | os.PathLike | None) -> Rig:
-    """Read the rig named by --rig; without one, raise the one-line "no rigger yet" error."""
+    """Read the rig named by --rig; without one, raise the one-line NO_RIG error."""
     if rig_path is None:
-        raise DriveError(NO_RIGGER)
+        raise DriveError(NO_RIG)
     return read_rig(rig_path)
+
+
+def rig_automatically(g: Gaussians, source: str | os.PathLike, skin_points: np.ndarray | None = None) -> Rig:
+    """Rig `g` (+Y up) with the shipped models, for commands run without --rig; says so on stderr."""
+    import sys
+
+    from drive_core.rigging.rigger import Rigger
+
+    print(f"drive: no --rig given: rigging {os.fspath(source)} with the shipped models "
+          "(save a rig with `drive rig` to reuse or edit it)", file=sys.stderr)
+    result = Rigger.from_pretrained().rig(g, skin_points=skin_points, up="+Y", source=os.path.basename(source))
+    for warning in result.warnings:
+        print(f"drive: warning: {warning}", file=sys.stderr)
+    return result.rig
 
 
 def skin_for(rig: Rig, rig_path: str | os.PathLike, count: int, what: str) -> SkinWeights:
@@ -66,20 +79,24 @@ def is_mesh_file(path: str | os.PathLike) -> bool:
 
 
 def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, up: str = "+Y") -> Character:
-    """Gaussians from `input_path` and their rig from `rig_path`, both turned from the file's `up`
-    axis to +Y up."""
+    """Gaussians from `input_path` and their rig from `rig_path` (None: rigged now by the shipped
+    models), both turned from the file's `up` axis to +Y up."""
     from drive_core.io import load_gaussians
     from drive_core.orientation import up_axis_matrix
 
-    rig = require_rig(rig_path)
     if is_mesh_file(input_path):
         raise DriveFormatError(input_path, "is a mesh: posing needs the rigged splat file (`drive export glb` "
                                            "takes a rigged mesh)")
     g = load_gaussians(input_path)
+    m = up_axis_matrix(up)
+    if rig_path is None:
+        g = g.transformed(m)
+        rig = rig_automatically(g, input_path)
+        return Character(g, rig.skeleton, rig.skin)
+    rig = read_rig(rig_path)
     skin = skin_for(rig, rig_path, len(g), "splats")
     skeleton = rig.skeleton
     if up != "+Y":
-        m = up_axis_matrix(up)
         g, skeleton = g.transformed(m), skeleton.transformed(m)
         skin = SkinWeights(skin.points.astype(np.float64) @ m[:3, :3].T + m[:3, 3], skin.joint_index, skin.joint_weight)
     return Character(g, skeleton, skin)

@@ -36,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     kinds = p.add_subparsers(dest="kind", required=True)
 
     def rigged(q, motion_required: bool):
-        q.add_argument("--rig", help="NAME.rig.json with skin weights")
+        q.add_argument("--rig", help="NAME.rig.json with skin weights (default: rig the file now with the shipped "
+                                     "models; bvh needs one)")
         q.add_argument("--motion", required=motion_required, help="BVH clip, retargeted onto the rig")
 
     def clip_options(q):

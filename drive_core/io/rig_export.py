@@ -12,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drive_core.animation.clip import clip_for_rig, is_mesh_file, load_character, require_rig, skin_for
-from drive_core.rig import SkinWeights
+from drive_core.animation.clip import (clip_for_rig, is_mesh_file, load_character, require_rig, rig_automatically,
+                                       skin_for)
+from drive_core.rig import SkinWeights, read_rig
 from drive_core.skeleton import Skeleton
 
 
@@ -23,10 +24,15 @@ def load_skinned_mesh(path: str | os.PathLike, rig_path: str | os.PathLike | Non
     from drive_core.io.mesh import mesh_to_gaussians
     from drive_core.orientation import up_axis_matrix
 
-    rig = require_rig(rig_path)
+    m = up_axis_matrix(up)
+    if rig_path is None:
+        sampled = mesh_to_gaussians(path)
+        vertices = (sampled.vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
+        rig = rig_automatically(sampled.gaussians.transformed(m), path, skin_points=vertices)
+        return vertices, sampled.faces, rig.skeleton, rig.skin
+    rig = read_rig(rig_path)
     sampled = mesh_to_gaussians(path, n_splats=1)
     skin = skin_for(rig, rig_path, len(sampled.vertices), "mesh vertices")
-    m = up_axis_matrix(up)
     vertices = (sampled.vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
     return vertices, sampled.faces, rig.skeleton.transformed(m), skin
 

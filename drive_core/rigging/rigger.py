@@ -21,17 +21,20 @@ from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.rigging.checkpoints import load_checkpoint
 from drive_core.rigging.features import Encoded
-from drive_core.rigging.inputs import RigInputs, opaque_sample, view_coordinates
+from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
-#: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs).
-SAMPLING_POOL = 60_000
-#: Below this orientation confidence, or with joints this far from every point, the input is
-#: reported as not looking humanoid (the rig is still produced).
+#: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
+#: the training characters had 20k Gaussians, and sampling cost grows with the pool.
+SAMPLING_POOL = 20_000
+#: Opaque means the orientation classifier's own farthest-point sample is drawn from.
+ORIENTATION_POOL = 8_000
+#: Below this orientation confidence, or with the surface this far (median, canonical units)
+#: from the body bones, the input is reported as not looking humanoid (the rig is still made).
 MIN_ORIENTATION_CONFIDENCE = 0.5
-MAX_JOINT_GAP = 0.08
+MAX_BONE_GAP = 0.1
 
 
 def default_model_dir() -> Path:
@@ -124,7 +127,7 @@ class Rigger:
 
         if up is not None and facing is not None:
             return axes_rotation(up, facing), 1.0
-        opaque = opaque_sample(g, 2048)
+        opaque = _opaque_pool(g, ORIENTATION_POOL, 0)
         with torch.no_grad():
             rot, conf, probs = detect_orientation(self.models["orientation"], g.means[opaque], g.base_colors[opaque])
         if up is not None:  # keep the detected facing among those perpendicular to the given up
@@ -143,11 +146,7 @@ class Rigger:
         views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in ("front", "back", "left",
                                                                                     "right")])])
         clock.lap("views")
-        opaque = np.flatnonzero(g.opacities >= 0.1)
-        if len(opaque) == 0:
-            opaque = np.arange(len(g))
-        if len(opaque) > SAMPLING_POOL:
-            opaque = np.sort(np.random.default_rng(seed).choice(opaque, SAMPLING_POOL, replace=False))
+        opaque = _opaque_pool(g, SAMPLING_POOL, seed)
         index = opaque_sample(g.subset(opaque))
         inputs = RigInputs.from_gaussians(g, views, opaque[index])
         clock.lap("sampling")
@@ -243,6 +242,16 @@ class Rigger:
         return SkinWeights(pts.astype(np.float32), index, weight)
 
 
+def _opaque_pool(g: Gaussians, size: int, seed: int) -> np.ndarray:
+    """Indices of g's opaque Gaussians (all if none are), a seeded random `size` of them at most."""
+    opaque = np.flatnonzero(g.opacities >= MIN_OPACITY)
+    if len(opaque) == 0:
+        opaque = np.arange(len(g))
+    if len(opaque) > size:
+        opaque = np.sort(np.random.default_rng(seed).choice(opaque, size, replace=False))
+    return opaque
+
+
 def _apply(m: np.ndarray, points: np.ndarray) -> np.ndarray:
     return (np.asarray(points, dtype=np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
 
@@ -255,14 +264,21 @@ def _check_input(g: Gaussians) -> None:
 
 
 def _humanoid_warnings(skeleton: Skeleton, points: np.ndarray, confidence: float) -> list[str]:
+    """Warnings for inputs unlike the characters the models know: an unsure orientation, or a
+    surface that is not wrapped around the predicted body bones (on a humanoid almost every
+    surface point is within MAX_BONE_GAP of a bone; limbs and torso are thin)."""
+    from drive_core.metrics import point_segment_distances, skeleton_segments
+
     out = []
     if confidence < MIN_ORIENTATION_CONFIDENCE:
         out.append(f"the shape does not look like a standing humanoid (orientation confidence {confidence:.2f}); "
-                   "the rig is a best guess — check it, or pass --up and --facing")
-    d = np.sqrt(((skeleton.positions[:25, None, :] - points[None]) ** 2).sum(-1)).min(axis=1)
-    if float(np.median(d)) > MAX_JOINT_GAP:
-        out.append(f"body joints lie far from the surface (median {float(np.median(d)):.3f} of the height): "
-                   "the input may not be humanoid")
+                   "the rig is a best guess: check it, or pass --up and --facing")
+    body, _ = skeleton.subset(skeleton.group_mask("body"))
+    starts, ends = skeleton_segments(body)
+    gap = float(np.median(point_segment_distances(points, starts, ends).min(axis=1))) if len(starts) else np.inf
+    if gap > MAX_BONE_GAP:
+        out.append(f"the surface lies far from the predicted body bones (median {gap:.3f} of the height): "
+                   "the input may not be humanoid; the rig is a best guess")
     return out
 
 

@@ -1,0 +1,150 @@
+"""The shipped rigger end to end: `Rigger.from_pretrained()`, `drive rig`, `drive skin`, on an
+unseen synthetic character in several file frames, a mesh, and a shape that is not humanoid."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from drive_core.cli import main
+from drive_core.data.synthetic import generate_character
+from drive_core.gaussians import Gaussians
+from drive_core.io import save_gaussians
+from drive_core.metrics import skeleton_scores
+from drive_core.rig import Rig, read_rig, write_rig
+from drive_core.rigging.rigger import Rigger
+from drive_core.skeleton import BODY_JOINTS
+
+# An unseen character: the dataset's seeds come from seed 0's generator, this one is fixed here.
+CHARACTER_SEED = 424242
+
+
+@pytest.fixture(scope="module")
+def rigger() -> Rigger:
+    return Rigger.from_pretrained(threads=2)
+
+
+@pytest.fixture(scope="module")
+def character():
+    return generate_character(CHARACTER_SEED, n_splats=20_000)
+
+
+@pytest.fixture(scope="module")
+def upright(rigger, character):
+    return rigger.rig(character.gaussians)
+
+
+def _body(skeleton):
+    return np.stack([skeleton.positions[skeleton.index(n)] for n in BODY_JOINTS])
+
+
+def _height(character) -> float:
+    y = character.gaussians.means[:, 1]
+    return float(y.max() - y.min())
+
+
+def test_rig_finds_the_body_and_skins_every_gaussian(upright, character):
+    rig = upright.rig
+    assert set(BODY_JOINTS) <= set(rig.skeleton.names)
+    body_ref, _ = character.skeleton.subset(character.skeleton.group_mask("body"))
+    body_pred, _ = rig.skeleton.subset(rig.skeleton.group_mask("body"))
+    scores = skeleton_scores(body_pred, body_ref, _height(character))
+    assert scores.cd_j2j < 0.03, scores
+    assert scores.iou > 0.6, scores
+    assert len(rig.skin) == len(character.gaussians)
+    np.testing.assert_allclose(rig.skin.joint_weight.sum(axis=1), 1.0, atol=1e-5)
+    assert rig.skin.joint_index.max() < len(rig.skeleton)
+    assert not upright.warnings
+    # a character with hair and clothing gets secondary joints, each in a named group
+    assert {"hair", "cloth"} & set(rig.skeleton.groups)
+
+
+ROTATIONS = {
+    "z_up": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),      # Blender: +Z up, facing -Y
+    "vrm0": np.diag([-1.0, 1.0, -1.0]),                            # facing -Z
+    "upside_down_away": np.diag([1.0, -1.0, -1.0]),                # -Y up, facing -Z
+}
+
+
+@pytest.mark.parametrize("name", sorted(ROTATIONS))
+def test_rig_is_in_the_input_frame_whatever_its_axes(rigger, upright, character, name):
+    """A rotated, scaled, moved copy gets the same joints, mapped into its own frame, with the
+    character's left hand still on its left."""
+    m = np.eye(4)
+    m[:3, :3] = ROTATIONS[name] * 0.37
+    m[:3, 3] = (2.0, -1.0, 5.0)
+    moved = rigger.rig(character.gaussians.transformed(m))
+    back = _body(moved.rig.skeleton.transformed(np.linalg.inv(m)))
+    error = np.linalg.norm(back - _body(upright.rig.skeleton), axis=1) / _height(character)
+    assert float(np.median(error)) < 0.01 and float(error.max()) < 0.05, error
+    left = _body(upright.rig.skeleton)[BODY_JOINTS.index("J_Bip_L_Hand")]
+    right = _body(upright.rig.skeleton)[BODY_JOINTS.index("J_Bip_R_Hand")]
+    assert left[0] > right[0]  # +X is the character's left
+    np.testing.assert_allclose(moved.rotation @ ROTATIONS[name], np.eye(3), atol=1e-9)
+
+
+def test_axis_flags_override_detection(rigger, character):
+    m = np.eye(4)
+    m[:3, :3] = ROTATIONS["z_up"]
+    result = rigger.rig(character.gaussians.transformed(m), up="+Z", facing="-Y")
+    assert result.orientation_confidence == 1.0
+    np.testing.assert_allclose(result.rotation @ ROTATIONS["z_up"], np.eye(3), atol=1e-9)
+
+
+def test_a_shape_that_is_not_humanoid_still_gets_a_rig_and_a_warning(rigger):
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(6000, 3))
+    means = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    n = len(means)
+    ball = Gaussians(means, np.full((n, 3), -4.0, np.float32), np.tile([1.0, 0, 0, 0], (n, 1)).astype(np.float32),
+                     np.full(n, 3.0, np.float32), np.full((n, 1, 3), 0.3, np.float32))
+    result = rigger.rig(ball)
+    assert len(result.rig.skeleton) >= 25 and len(result.rig.skin) == n
+    assert result.warnings and "humanoid" in " ".join(result.warnings)
+
+
+def test_rig_and_skin_commands(tmp_path, character, capsys):
+    ply = tmp_path / "char.ply"
+    save_gaussians(ply, character.gaussians)
+    assert main(["rig", str(ply), "--steps", "5"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    rig = read_rig(tmp_path / "char.rig.json")
+    assert report["joints"] == len(rig.skeleton) and len(rig.skin) == len(character.gaussians)
+    np.testing.assert_allclose(rig.skin.points, character.gaussians.means, atol=1e-6)
+
+    # skinning only, for the character's own skeleton in its own joint order
+    skel = tmp_path / "skel.rig.json"
+    write_rig(skel, Rig(character.skeleton))
+    out = tmp_path / "skinned.rig.json"
+    assert main(["skin", str(ply), "--skeleton", str(skel), "-o", str(out)]) == 0
+    skinned = read_rig(out)
+    assert skinned.skeleton.names == character.skeleton.names
+    learned = skinned.skin.dense(len(character.skeleton))
+    truth = character.skin.dense(len(character.skeleton))
+    l1 = float(np.abs(learned - truth).sum(axis=1).mean())
+    assert l1 < 0.6, l1
+
+
+def test_mesh_input_skins_its_vertices_in_file_order(tmp_path, character, capsys):
+    import trimesh
+
+    used = np.unique(character.mesh_faces)
+    remap = np.full(len(character.mesh_vertices), -1)
+    remap[used] = np.arange(len(used))
+    path = tmp_path / "body.obj"
+    trimesh.Trimesh(character.mesh_vertices[used], remap[character.mesh_faces], process=False).export(path)
+    assert main(["rig", str(path), "-o", str(tmp_path / "body.rig.json")]) == 0
+    rig = read_rig(tmp_path / "body.rig.json")
+    vertices = trimesh.load(path, process=False).vertices
+    np.testing.assert_allclose(rig.skin.points, vertices, atol=1e-5)
+
+
+def test_bad_inputs_are_named(tmp_path, capsys):
+    bad = tmp_path / "broken.ply"
+    bad.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 10\n")
+    assert main(["rig", str(bad)]) == 2
+    assert "broken.ply" in capsys.readouterr().err
+    assert main(["rig", str(bad), "--steps", "0"]) == 2
+    assert main(["rig", str(bad), "--facing", "+Z"]) == 2
