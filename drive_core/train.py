@@ -226,7 +226,7 @@ def train(config: TrainConfig) -> dict:
             metrics["epoch_seconds"] = time.perf_counter() - t0
             score = metrics.get(stage.metric, -metrics["train_loss"])
             score = -score if getattr(stage, "lower_is_better", False) else score
-            improved = score > best
+            improved = score >= best  # a tie goes to the later, longer-trained epoch
             if improved:
                 best, best_metrics = score, dict(metrics, epoch=epoch + 1)
                 save_checkpoint(out / "model.pt", {"stage": config.stage, "config": asdict(config),

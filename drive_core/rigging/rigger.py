@@ -12,11 +12,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
 
-from drive_core.errors import DriveValueError
+from drive_core.errors import DriveError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.rigging.checkpoints import load_checkpoint
@@ -56,15 +57,29 @@ class RigResult:
     orientation_confidence: float = 1.0
 
 
+#: The stages of `Rigger.rig`, in order, as reported to a progress callback.
+STAGES = ("orientation", "views", "sampling", "encoders", "body joints", "other joints", "bones", "skinning")
+
+
+class RigCancelled(DriveError):
+    """The caller's progress callback asked to stop."""
+
+
 class _Clock:
-    def __init__(self):
+    """Times the stages; after each one, calls progress(stage, fraction done) and stops the run
+    (RigCancelled) when it returns False."""
+
+    def __init__(self, progress: Callable[[str, float], bool | None] | None = None):
         self.timings: dict[str, float] = {}
+        self.progress = progress
         self._t = time.perf_counter()
 
     def lap(self, name: str) -> None:
         now = time.perf_counter()
         self.timings[name] = self.timings.get(name, 0.0) + now - self._t
         self._t = now
+        if self.progress is not None and self.progress(name, (STAGES.index(name) + 1) / len(STAGES)) is False:
+            raise RigCancelled(f"rigging cancelled after {name}")
 
 
 def _encoder_state(state: dict) -> dict:
@@ -207,11 +222,14 @@ class Rigger:
         return frame.matrix @ r4, rot, conf
 
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int = 10, seed: int = 0,
-            up: str | None = None, facing: str | None = None, source: str = "") -> RigResult:
+            up: str | None = None, facing: str | None = None, source: str = "",
+            progress: Callable[[str, float], bool | None] | None = None) -> RigResult:
         """Rig `g` (file coordinates). skin_points: (M, 3) elements to skin in file coordinates
-        (default: g.means; mesh vertices for a mesh input)."""
+        (default: g.means; mesh vertices for a mesh input). progress(stage, fraction) is called
+        after each of STAGES; returning False cancels (RigCancelled). Another seed samples
+        another skeleton from the diffusion models."""
         _check_input(g)
-        clock = _Clock()
+        clock = _Clock(progress)
         to_canonical, rot, conf = self._frame(g, up, facing)
         clock.lap("orientation")
         gc = g.transformed(to_canonical)
