@@ -35,3 +35,36 @@ def tiny_dataset(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("tiny_dataset")
     build(BuildSpec(out=out, count=12, seed=3, splats=4000, points=1024), workers=1, log=lambda _: None)
     return out
+
+
+#: (stage, file name under the models folder, extra `drive train` options) of `untrained_models`.
+_UNTRAINED_STAGES = (
+    ("body", "body.pt", ()),
+    ("other", "other.pt", ()),
+    ("regression", "baselines/regression.pt", ()),
+    ("body", "baselines/body_noknn.pt", ("--local-k", "0")),
+    ("boneflow", "boneflow.pt", ("--encoder", "{body}")),
+    ("skin", "skin.pt", ("--encoder", "{body}")),
+    ("orientation", "orientation.pt", ()),
+)
+
+
+@pytest.fixture(scope="session")
+def untrained_models(tiny_dataset, tmp_path_factory) -> Path:
+    """A models folder as `Rigger.from_pretrained` and `drive eval --models` read it (body.pt,
+    other.pt, boneflow.pt, skin.pt, orientation.pt, baselines/regression.pt and
+    baselines/body_noknn.pt), each made by the real `drive train` (one optimiser step, width 32,
+    one layer) and `drive publish`: the right format, meaningless weights."""
+    from drive_core.cli import main
+
+    root = tmp_path_factory.mktemp("untrained_models")
+    models = root / "models"
+    for stage, name, extra in _UNTRAINED_STAGES:
+        run = root / "runs" / name.replace("/", "_").removesuffix(".pt")
+        options = [x.format(body=models / "body.pt") for x in extra]
+        assert main(["train", "--data", str(tiny_dataset), "--stage", stage, "--out", str(run), "--epochs", "1",
+                     "--batch-size", "2", "--max-steps", "1", "--width", "32", "--layers", "1", "--limit-val", "1",
+                     "--threads", "1", *options]) == 0
+        (models / name).parent.mkdir(parents=True, exist_ok=True)
+        assert main(["publish", str(run), "--to", str(models / name)]) == 0
+    return models

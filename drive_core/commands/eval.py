@@ -7,6 +7,12 @@ columns; --json also writes every figure (the "secondary" subset included) and t
 {"pred", "ref", "tolerance", "pairs": [{"name", "pred", "ref", **evaluate_rigs(...)}],
 "mean": mean_scores(...), "missing_in_pred": [file names], "missing_in_ref": [file names]},
 with null where a figure is undefined (NaN).
+
+`drive eval --models DIR --data DATASET [--split test] [--limit N] [--steps K] [--rigged DIR]`:
+the rigger's benchmark instead (drive_core.rigging.evaluation): GSDiff, the regression and
+no-kNN baselines and three skinning methods on a dataset split, and the full rig of real
+rigged files; --json writes the whole report. PRED/REF and the benchmark options exclude
+each other.
 """
 
 from __future__ import annotations
@@ -108,7 +114,38 @@ def _json_ready(value):
     return value
 
 
+BENCHMARK_OPTIONS = ("models", "data", "rigged")
+
+
+def cmd_benchmark(args) -> int:
+    from drive_core.rigging.evaluation import format_report, run_benchmark, write_report
+
+    if args.height is not None:
+        raise DriveError("--height is for scoring PRED against REF; the benchmark takes heights from the references")
+    if args.limit < 0 or args.steps < 1 or args.splats < 16:
+        raise DriveError("--limit must be at least 0, --steps at least 1 and --splats at least 16")
+    if args.data is None and args.rigged is None:
+        raise DriveError("the benchmark needs --data DATASET and/or --rigged DIR")
+    report = run_benchmark(models=args.models, data=args.data, split=args.split, limit=args.limit, steps=args.steps,
+                           rigged=args.rigged, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
+                           n_splats=args.splats)
+    for line in format_report(report):
+        print(line)
+    if args.json:
+        write_report(args.json, report)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def cmd_eval(args) -> int:
+    benchmark = any(getattr(args, k) is not None for k in BENCHMARK_OPTIONS)
+    if benchmark and (args.pred or args.ref):
+        raise DriveError("give PRED and REF, or the benchmark options (--models, --data, --rigged), not both")
+    if benchmark:
+        return cmd_benchmark(args)
+    if not (args.pred and args.ref):
+        raise DriveError("give PRED and REF rig files or folders, or --data DATASET (and --models DIR) to benchmark "
+                         "the rigger")
     pred, ref = Path(args.pred), Path(args.ref)
     pairs, missing_pred, missing_ref = find_pairs(pred, ref)
     results = []
@@ -135,13 +172,25 @@ def cmd_eval(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("eval", help="score predicted rigs against reference rigs (skeleton and skinning metrics)")
-    p.add_argument("pred", help="predicted rig file (NAME.rig.json) or a folder of them")
-    p.add_argument("ref", help="reference rig file or folder; folders pair files by name")
+    p = sub.add_parser("eval", help="score predicted rigs against reference rigs (skeleton and skinning metrics), "
+                                    "or benchmark the rigger (--data, --rigged)")
+    p.add_argument("pred", nargs="?", help="predicted rig file (NAME.rig.json) or a folder of them")
+    p.add_argument("ref", nargs="?", help="reference rig file or folder; folders pair files by name")
     p.add_argument("--tolerance", type=float, default=JOINT_TOLERANCE,
                    help=f"joint matching tolerance as a fraction of the height (default {JOINT_TOLERANCE})")
     p.add_argument("--height", type=float, default=None,
                    help="character height in file units (default: the reference's +Y extent, "
                         "of its skin points, else of its joints)")
     p.add_argument("--json", metavar="OUT.json", help="also write every figure to this JSON file")
+    b = p.add_argument_group("benchmark (instead of PRED REF)")
+    b.add_argument("--models", metavar="DIR", help="models folder (body.pt, ..., baselines/); default: the shipped "
+                                                   "models")
+    b.add_argument("--data", metavar="DATASET", help="dataset directory: score the rigger on one of its splits")
+    b.add_argument("--split", default="test", choices=("train", "val", "test"), help="dataset split (default test)")
+    b.add_argument("--limit", type=int, default=0, metavar="N", help="first N characters of the split only (0: all)")
+    b.add_argument("--steps", type=int, default=10, help="diffusion sampling steps (default 10)")
+    b.add_argument("--rigged", metavar="DIR", help="folder of rigged .glb/.gltf/.vrm files: rig and score each")
+    b.add_argument("--splats", type=int, default=100_000, help="Gaussians sampled on each rigged file (default 100000)")
+    b.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    b.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.set_defaults(func=cmd_eval)
