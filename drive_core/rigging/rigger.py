@@ -28,8 +28,8 @@ from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
-#: the training characters had 20k Gaussians, and sampling cost grows with the pool.
-SAMPLING_POOL = 20_000
+#: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
+SAMPLING_POOL = 10_000
 #: Opaque means the orientation classifier's own farthest-point sample is drawn from.
 ORIENTATION_POOL = 8_000
 #: Below this orientation confidence, or with the surface this far (median, canonical units)
@@ -218,7 +218,8 @@ class Rigger:
         rot, conf = self.orientation(g, up, facing)
         r4 = np.eye(4)
         r4[:3, :3] = rot
-        frame = g.transformed(r4).canonical_frame()
+        # the frame depends on the turned means and opacities only: no need to turn the SH here
+        frame = g.replace(means=_apply(r4, g.means)).canonical_frame()
         return frame.matrix @ r4, rot, conf
 
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int = 10, seed: int = 0,
