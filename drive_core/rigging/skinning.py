@@ -83,20 +83,20 @@ def _segment_distances(points: torch.Tensor, joints: torch.Tensor, parents: torc
 
     t = clip(u, 0, 1) with u = (p - a).(b - a) / |b - a|^2 (u = 0 for a zero-length segment); the
     squared distance |w|^2 - 2 t w.(b - a) + t^2 |b - a|^2, w = p - a, is built from two (N, 3) x
-    (3, S) products (|w|^2 = |p|^2 - 2 p.a + |a|^2, in float64 against cancellation), so no
+    (3, S) products (|w|^2 = |p|^2 - 2 p.a + |a|^2; float64 throughout against cancellation), so no
     (N, S, 3) array is formed; the overshoot is max(u - 1, 0) |b - a|."""
     start, end = bone_segments(parents)
     a, ab = joints[start], joints[end] - joints[start]
-    length2 = (ab * ab).sum(-1)
-    p64, a64 = points.double(), a.double()
-    along = (p64 @ ab.double().T - (a64 * ab.double()).sum(-1)).float()
-    w2 = ((p64 * p64).sum(-1, keepdim=True) - 2.0 * p64 @ a64.T + (a64 * a64).sum(-1)).float()
-    u = torch.where(length2 > 0, along / length2.clamp_min(1e-12), torch.zeros_like(along))
+    p64, a64, ab64 = points.double(), a.double(), ab.double()
+    length2 = (ab64 * ab64).sum(-1)
+    along = p64 @ ab64.T - (a64 * ab64).sum(-1)
+    w2 = (p64 * p64).sum(-1, keepdim=True) - 2.0 * p64 @ a64.T + (a64 * a64).sum(-1)
+    u = torch.where(length2 > 0, along / length2.clamp_min(1e-24), torch.zeros_like(along))
     t = u.clamp(0.0, 1.0)
     distance = (w2 - 2.0 * t * along + t * t * length2).clamp_min(0.0).sqrt()
     if overshoot:
         distance = distance + overshoot * (u - 1.0).clamp_min(0.0) * length2.sqrt()
-    return start, end, distance, t
+    return start, end, distance.float(), t.float()
 
 
 def _per_joint_min(start: torch.Tensor, values: torch.Tensor, joints: int) -> torch.Tensor:
