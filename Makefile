@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri xvfb xauth
 DEMO := assets/demo/demo_character.ply
 
-.PHONY: setup system-packages demo test test-all bench clean
+.PHONY: setup system-packages demo test test-all bench models clean
 
 # Debian packages for headless GL (EGL + Mesa llvmpipe) and for window tests (Xvfb).
 system-packages:
@@ -54,6 +54,28 @@ test-all: setup
 bench: setup
 	$(PY) bench/render.py
 	$(PY) bench/animate.py
+
+# Rebuild the shipped models from scratch (hours of background CPU on 2 cores; see the model
+# cards in assets/models). The body stage must finish before boneflow and skin, which reuse its
+# frozen encoders; the other runs are independent and may run side by side with --threads 1.
+DATA := data/anime2400
+DRIVE := $(VENV)/bin/drive
+models: setup
+	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 8 --threads 1
+	$(DRIVE) train --data $(DATA) --stage other --out runs/other --epochs 8 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 8 --threads 1
+	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 8 --threads 1
+	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow --encoder runs/body/model.pt --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/body/model.pt --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation --epochs 3 --threads 1
+	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
+	$(DRIVE) publish runs/other --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
+	$(DRIVE) publish runs/boneflow --to assets/models/boneflow.pt --title "BoneFlow"
+	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
+	$(DRIVE) publish runs/orientation --to assets/models/orientation.pt --title "Up and facing classifier"
+	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
+	$(DRIVE) publish runs/body_noknn --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
