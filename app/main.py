@@ -18,6 +18,7 @@ from app.studio import Studio
 WINDOW_SIZE = (1280, 720)
 SIDE_PANEL_RATIO = 0.26  # of the window width
 MOTION_PANEL_RATIO = 0.30  # of what the side panel leaves
+RIG_PANEL_RATIO = 0.54  # of the right-hand column's height, above the Motion panel
 
 
 def _dockable(label: str, space: str, gui, call_begin_end: bool = True) -> hello_imgui.DockableWindow:
@@ -70,12 +71,14 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
         _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.40),
         _split("SidePanel", "SidePanelMiddle", imgui.Dir.down, 0.62),
         _split("MainDockSpace", "MotionPanel", imgui.Dir.right, MOTION_PANEL_RATIO),
+        _split("MotionPanel", "RigPanel", imgui.Dir.up, RIG_PANEL_RATIO),
     ]
     rp.docking_params.dockable_windows = [
         _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
         _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
         _dockable("View", "SidePanelMiddle", lambda: panels.view_panel(studio)),
         _dockable("Stats", "SidePanelBottom", lambda: panels.stats_panel(studio)),
+        _dockable("Rig", "RigPanel", lambda: panels.rig_panel(studio)),
         _dockable("Motion", "MotionPanel", lambda: panels.motion_panel(studio)),
     ]
     return rp

@@ -1,4 +1,4 @@
-"""The side panels (File, View, Stats, Motion), the menu bar, the status bar and the error popup.
+"""The side panels (File, View, Stats, Motion, Rig), the menu bar, the status bar and the error popup.
 
 Each function draws inside the current imgui window and acts on a `Studio`
 (app/studio.py); none touches GL directly.
@@ -12,12 +12,15 @@ from typing import TYPE_CHECKING
 from imgui_bundle import hello_imgui, imgui
 
 from app.playback import SPEED_RANGE
+from app.rigging import LOADING_STAGE
 from app.state import AXES
 
 if TYPE_CHECKING:
     from app.studio import Studio
 
-ERROR_POPUP = "Cannot open file"
+ERROR_POPUP = "###drive-error"  # the popup's id; its title is `AppState.error_title`
+WARNING_COLOR = (1.0, 0.78, 0.3, 1.0)
+SAVE_FIELD = "##rig-file"  # the Rig panel's typed save path (no visible label: the button names it)
 SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
 
 
@@ -81,15 +84,121 @@ def _path_row(label: str, value: str, button: str, enabled: bool) -> tuple[str, 
 def rig_row(studio: "Studio") -> None:
     """Typed rig path + "Load rig", and what the loaded rig holds."""
     imgui.separator_text("Rig")
-    studio.typed_rig, fired = _path_row("Rig", studio.typed_rig, "Load rig", not studio.baker.busy)
+    studio.typed_rig, fired = _path_row("Rig", studio.typed_rig, "Load rig",
+                                        not studio.baker.busy and not studio.rigging.busy)
     if fired:
         studio.load_rig(studio.typed_rig.strip())
     rig = studio.state.rig
     if rig is None:
-        imgui.text_disabled("No rig (NAME.rig.json skinning these splats)")
+        imgui.text_disabled("No rig (NAME.rig.json skinning these splats, or Rig > Predict)")
+    elif studio.state.rig_path is None:
+        imgui.text(f"Predicted rig (not saved): {len(rig.skeleton)} joints")
     else:
         imgui.text(f"{studio.state.rig_path.name}: {len(rig.skeleton)} joints")
         imgui.set_item_tooltip(str(studio.state.rig_path))
+
+
+def _label_width(label: str) -> float:
+    return -imgui.calc_text_size(label).x - imgui.get_style().item_inner_spacing.x
+
+
+def rig_panel(studio: "Studio") -> None:
+    """Predict a rig for the shown splats (sampling steps, seed, Predict / Re-sample / Cancel,
+    progress, per-stage times, warnings), show or hide the skeleton overlay, save the rig."""
+    from app.studio import STEPS_RANGE
+
+    state, job = studio.state, studio.rigging
+    busy = job.busy
+    imgui.begin_disabled(state.document is None)
+    imgui.separator_text("Predict")
+    imgui.begin_disabled(busy)
+    imgui.set_next_item_width(_label_width("Sampling steps"))
+    _, studio.rig_steps = imgui.slider_int("Sampling steps", studio.rig_steps, *STEPS_RANGE,
+                                           flags=imgui.SliderFlags_.always_clamp)
+    imgui.set_item_tooltip("Denoising steps of the diffusion models: more is slower and steadier")
+    imgui.set_next_item_width(_label_width("Sampling steps"))
+    _, seed = imgui.input_int("Seed", studio.rig_seed)
+    studio.rig_seed = max(0, seed)
+    if imgui.button("Predict"):
+        studio.predict_rig()
+    imgui.set_item_tooltip("Rig the splats as shown (orientation included)")
+    imgui.same_line()
+    if imgui.button("Re-sample"):
+        studio.resample_rig()
+    imgui.set_item_tooltip("Next seed, then predict: the diffusion models propose another skeleton")
+    imgui.end_disabled()
+    imgui.same_line()
+    imgui.begin_disabled(not busy or job.cancelling)
+    if imgui.button("Cancel"):
+        studio.cancel_rig()
+    imgui.end_disabled()
+    if busy:
+        stage, fraction = job.progress
+        if job.cancelling:
+            text = "cancelling..."
+        elif stage == LOADING_STAGE:
+            text = f"{LOADING_STAGE}..."
+        else:
+            text = f"{stage}... {fraction:.0%}"
+        imgui.progress_bar(fraction if fraction > 0 else -imgui.get_time(), (-1.0, 0.0), text)
+    info = state.rig_info
+    if info is not None and state.rig is not None:
+        _rig_report(info)
+    imgui.separator_text("Display")
+    _, studio.show_skeleton = imgui.checkbox("Show skeleton", studio.show_skeleton)
+    imgui.same_line()
+    imgui.begin_disabled(not studio.show_skeleton)
+    _, studio.xray = imgui.checkbox("X-ray", studio.xray)
+    imgui.set_item_tooltip("On: the whole skeleton. Off: hide joints and bones behind the splats")
+    imgui.end_disabled()
+    imgui.separator_text("Save")
+    style = imgui.get_style()
+    buttons = [b for b in ("Save rig", "Save as..." if studio.native_dialog else None) if b]
+    width = sum(imgui.calc_text_size(b).x + 2 * style.frame_padding.x + style.item_spacing.x for b in buttons)
+    imgui.set_next_item_width(-width)
+    _, studio.typed_save = imgui.input_text_with_hint(SAVE_FIELD, "NAME.rig.json", studio.typed_save)
+    imgui.set_item_tooltip("Writes NAME.rig.json and NAME.rig.npz (the skin) beside it")
+    can_save = state.rig is not None and bool(studio.typed_save.strip())
+    imgui.same_line()
+    imgui.begin_disabled(not can_save)
+    if imgui.button("Save rig"):
+        studio.save_rig(studio.typed_save.strip())
+    imgui.end_disabled()
+    if studio.native_dialog:
+        imgui.same_line()
+        imgui.begin_disabled(state.rig is None)
+        if imgui.button("Save as..."):
+            studio.browse_save()
+        imgui.end_disabled()
+    imgui.end_disabled()
+
+
+def _rig_report(info) -> None:
+    """Seconds per stage of the last prediction (two stages a row), and its warnings."""
+    total = sum(info.timings.values())
+    imgui.text(f"Seed {info.seed}, {info.steps} steps: {total:.2f} s")
+    if info.load_seconds > 0:
+        imgui.same_line()
+        imgui.text_disabled(f"+ {info.load_seconds:.1f} s to load")
+        imgui.set_item_tooltip("The first prediction loads the models")
+    flags = imgui.TableFlags_.sizing_stretch_prop | imgui.TableFlags_.borders_inner_v
+    items = list(info.timings.items())
+    if items and imgui.begin_table("rig-timings", 4, flags):
+        for _ in range(2):
+            imgui.table_setup_column("stage", imgui.TableColumnFlags_.width_stretch)
+            imgui.table_setup_column("ms", imgui.TableColumnFlags_.width_fixed)
+        for row in range(0, len(items), 2):
+            imgui.table_next_row()
+            for stage, seconds in items[row:row + 2]:
+                imgui.table_next_column()
+                imgui.text_disabled(stage)
+                imgui.table_next_column()
+                imgui.text(f"{seconds * 1000:5.0f} ms")
+        imgui.end_table()
+    for warning in info.warnings:
+        imgui.push_style_color(imgui.Col_.text, WARNING_COLOR)
+        imgui.text_wrapped(f"! {warning}")
+        imgui.pop_style_color()
 
 
 def motion_panel(studio: "Studio") -> None:
@@ -184,19 +293,23 @@ def stats_panel(studio: "Studio") -> None:
 
 
 def status_bar(studio: "Studio") -> None:
-    """One line: the load in progress, or the last message."""
+    """One line: the load or rig prediction in progress, or the last message."""
+    spinner = "|/-\\"[int(imgui.get_time() * 8) % 4]
     if studio.loader.busy:
-        spinner = "|/-\\"[int(imgui.get_time() * 8) % 4]
         imgui.text(f"{spinner} Loading {studio.loader.path}...")
+    elif studio.rigging.busy:
+        stage, fraction = studio.rigging.progress
+        imgui.text(f"{spinner} Rigging: {stage} ({fraction:.0%})")
     else:
         imgui.text(studio.state.status)
 
 
 def error_popup(studio: "Studio") -> None:
-    """A modal with the last load error; the current document stays open behind it."""
+    """A modal with the last error (titled by its kind); the current document and rig stay behind it."""
     if studio.state.error is not None and not imgui.is_popup_open(ERROR_POPUP):
         imgui.open_popup(ERROR_POPUP)
-    opened, _ = imgui.begin_popup_modal(ERROR_POPUP, None, imgui.WindowFlags_.always_auto_resize)
+    title = studio.state.error_title + ERROR_POPUP
+    opened, _ = imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)
     if not opened:
         return
     imgui.push_text_wrap_pos(imgui.get_font_size() * 40)

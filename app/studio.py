@@ -1,8 +1,9 @@
 """The studio: wires AppState, the background loader and the viewport into HelloImGui callbacks.
 
 Life cycle (HelloImGui): `post_init` creates the moderngl context and GL resources,
-`pre_new_frame` collects finished loads, dropped files and dialog answers and uploads to the
-GPU, the dockable windows draw the viewport and panels, `before_exit` releases GL resources.
+`pre_new_frame` collects finished loads, rig predictions, dropped files and dialog answers and
+uploads to the GPU, the dockable windows draw the viewport (with the skeleton overlay) and
+panels, `before_exit` releases GL resources.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from imgui_bundle import portable_file_dialogs as pfd
 from app import panels
 from app.loader import BackgroundLoader
 from app.playback import Playback, bake_clip, bundled_clips
+from app.rigging import RigJob
 from app.state import AppState
 from app.viewport import Viewport
 from app.worker import BackgroundTask
@@ -29,7 +31,11 @@ from drive_core.resources import asset_path
 
 FILE_FILTERS = ["Splats and meshes", " ".join(sorted({"*.ply", "*.splat", *(f"*{e}" for e in MESH_EXTENSIONS)})),
                 "All files", "*"]
+RIG_FILTERS = ["Rig files", "*.rig.json", "All files", "*"]
 LINUX_DIALOG_HELPERS = ("zenity", "matedialog", "qarma", "kdialog")  # what portable-file-dialogs runs
+DEFAULT_STEPS = 10
+STEPS_RANGE = (1, 50)
+RIG_ERROR = "Cannot rig"
 
 
 def native_dialog_available() -> bool:
@@ -60,6 +66,14 @@ class Studio:
         self.state = AppState()
         self.loader = BackgroundLoader()
         self.baker = BackgroundTask("drive-bake")
+        self.rigging = RigJob()
+        self.rig_steps = DEFAULT_STEPS
+        self.rig_seed = 0
+        self.show_skeleton = True
+        self.xray = True
+        self.typed_save = ""
+        self._bake_rig_revision = -1  # the rig a bake in flight was made for
+        self._overlay: tuple | None = None  # (key, skeleton in the studio's frame)
         self.playback = Playback()
         self.clips = bundled_clips()
         self.initial_rig = initial_rig  # loaded once the initial file has opened
@@ -81,6 +95,7 @@ class Studio:
         self._bound_rig_revision = 0
         self._dropped: list[str] = []
         self._dialog: pfd.open_file | None = None
+        self._save_dialog: pfd.save_file | None = None
 
     # ------------------------------------------------------------------ actions
     def open(self, path: str | os.PathLike) -> None:
@@ -103,7 +118,54 @@ class Studio:
             return
         path = Path(bvh_path).expanduser()
         if self.baker.start(str(path), lambda: bake_clip(rig, path)):
+            self._bake_rig_revision = self.state.rig_revision
             self.state.status = f"Baking {path.name}..."
+
+    def predict_rig(self) -> None:
+        """Rig the shown splats on the worker with the panel's steps and seed (ignored while a
+        prediction runs or with no document)."""
+        if self.state.document is None or self.rigging.busy:
+            return
+        request = self.state.rig_request(self.rig_steps, self.rig_seed)
+        if self.rigging.start(request):
+            if not self.typed_save.strip():
+                src = self.state.document.source
+                self.typed_save = str(src.with_name(src.stem + ".rig.json"))
+            self.state.status = f"Rigging {self.state.document.source.name} (seed {request.seed})..."
+
+    def resample_rig(self) -> None:
+        """Another skeleton from the diffusion models: the next seed, then predict."""
+        if self.state.document is None or self.rigging.busy:
+            return
+        self.rig_seed += 1
+        self.predict_rig()
+
+    def cancel_rig(self) -> None:
+        self.rigging.cancel()
+
+    def save_rig(self, path: str | os.PathLike) -> None:
+        """Write the current rig (NAME.rig.json + .rig.npz); a failure shows the error popup."""
+        try:
+            saved = self.state.save_rig(path)
+        except DriveError as exc:
+            self.state.report_error(str(exc), "Cannot save rig")
+            return
+        self.typed_save = str(saved)
+
+    def browse_save(self) -> None:
+        """The native save dialog (only where one exists: `native_dialog`)."""
+        if self.native_dialog and self._save_dialog is None:
+            self._save_dialog = pfd.save_file("Save rig", self.typed_save.strip() or str(Path.cwd()), RIG_FILTERS)
+
+    def overlay_skeleton(self):
+        """The rig's skeleton in the studio's frame (the shown splats'), or None; cached."""
+        rig, doc = self.state.rig, self.state.document
+        if rig is None or doc is None:
+            return None
+        key = (self.state.rig_revision, self.state.revision)
+        if self._overlay is None or self._overlay[0] != key:
+            self._overlay = (key, rig.skeleton.transformed(doc.orientation))
+        return self._overlay[1]
 
     def browse(self) -> None:
         """The native open dialog where one exists, else focus the typed-path field."""
@@ -130,6 +192,7 @@ class Studio:
     def before_exit(self) -> None:
         self.loader.shutdown()
         self.baker.shutdown()
+        self.rigging.shutdown()
         if self.viewport is not None:
             if len(self.viewport.timings):
                 self.last_timings = {f: self.viewport.timings.median(f) for f in ("prepare_ms", "sort_ms", "draw_ms")}
@@ -145,6 +208,11 @@ class Studio:
             chosen, self._dialog = self._dialog.result(), None
             if chosen:
                 self.open(chosen[0])
+        if self._save_dialog is not None and self._save_dialog.ready(0):
+            chosen, self._save_dialog = self._save_dialog.result(), None
+            if chosen:
+                self.save_rig(chosen)
+        self._take_rig_result()
         if self.state.revision != self._uploaded_revision:
             self.viewport.set_gaussians(self.state.document.gaussians)
             self._uploaded_revision = self.state.revision
@@ -167,6 +235,9 @@ class Studio:
         if visible:
             measure = self.stats_drawn_frame >= imgui.get_frame_count() - 1
             self.viewport.draw(measure)
+            skeleton = self.overlay_skeleton() if self.show_skeleton else None
+            if skeleton is not None and self.viewport.has_splats:
+                self.viewport.draw_skeleton(skeleton.positions, skeleton.parents, skeleton.groups, self.xray)
             if imgui.is_window_hovered() and not imgui.get_io().want_text_input and imgui.is_key_pressed(imgui.Key.f):
                 self.viewport.frame()
             if self.loader.busy:
@@ -192,13 +263,38 @@ class Studio:
             rig, self.initial_rig = self.initial_rig, None
             self.load_rig(rig)
 
+    def _take_rig_result(self) -> None:
+        """Collect a finished prediction (a stale one is discarded, an error keeps the current
+        rig); stop a run whose file was closed meanwhile."""
+        request = self.rigging.request
+        if request is not None and not self.state.is_current(request):
+            self.rigging.cancel()
+        done = self.rigging.poll()
+        if done is None:
+            return
+        if done.error is not None:
+            self.state.report_error(f"Rigging failed: {done.error}", RIG_ERROR)
+            return
+        outcome = done.outcome
+        if outcome.cancelled:
+            self.state.status = ("Rigging cancelled" if self.state.is_current(outcome.request)
+                                 else "Discarded a rig predicted for a file that is no longer open")
+            return
+        result = outcome.result
+        try:
+            self.state.accept_predicted_rig(outcome.request, result.rig, result.timings, result.warnings,
+                                            outcome.load_seconds)
+        except DriveError as exc:
+            self.state.report_error(f"Rigging failed: {exc}", RIG_ERROR)
+
     def _take_bake_result(self) -> None:
         result = self.baker.poll()
         if result is None:
             return
         if result.error is not None:
-            self.state.report_error(result.error)
-        elif self.state.rig is not None:  # a rig dropped while baking: the clip is stale
+            self.state.report_error(result.error, "Cannot bake motion")
+        elif self.state.rig is not None and self._bake_rig_revision == self.state.rig_revision:
+            # (a rig dropped or replaced while baking: the clip is stale)
             self.playback.set_clip(result.value)
             self.state.status = f"Baked {Path(result.label).name}: {result.value.frames} frames in {result.seconds:.2f} s"
 
@@ -228,7 +324,7 @@ class Studio:
 
     def _count_settled_frame(self) -> None:
         """Count frames once nothing is loading, and quit after `exit_after_frames` of them."""
-        if (self.exit_after_frames is None or self.loader.busy or self.baker.busy
+        if (self.exit_after_frames is None or self.loader.busy or self.baker.busy or self.rigging.busy
                 or self.state.revision != self._uploaded_revision):
             return
         now = time.perf_counter()

@@ -1,7 +1,18 @@
 """The 3D view: splats rendered into an RGBA8 framebuffer texture shown in an imgui window,
-with an orbit camera driven by the mouse.
+with an orbit camera driven by the mouse, and the rig's skeleton drawn over it.
 
 Must be used on the thread that owns the GL context (imgui's main thread).
+
+Skeleton overlay (`draw_skeleton`): joints as filled circles and bones as lines, coloured by
+group, drawn with the window's imgui draw list at the joints' projections through the current
+camera; during playback the joint heads follow the skinning matrices (M_j · head_rest). With
+X-ray off, what lies behind the splats is hidden: the renderer keeps no depth buffer (splats
+are blended, not depth-tested), so the occluding surface is estimated on the CPU from up to
+OCCLUSION_POINTS opaque splat means (skinned like the splats when posed), projected into a
+grid of OCCLUSION_CELL-pixel cells, each keeping the nearest depth (a 3x3 min filter closes
+the gaps between sparse splats). A joint, or a piece of a bone, is hidden when it lies more
+than OCCLUSION_TOLERANCE of the scene's size behind that surface. Joints inside a character's
+body are therefore hidden with X-ray off, as a mesh editor hides bones inside a mesh.
 """
 
 from __future__ import annotations
@@ -16,12 +27,21 @@ from imgui_bundle import imgui
 
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import OrbitController
+from drive_core.render.overlay import GROUP_COLORS
 from drive_core.render.splat_renderer import FrameTimings, SplatRenderer
 
 BACKGROUND = (0.11, 0.11, 0.13, 1.0)  # rgba, the view's clear colour
 TIMING_WINDOW = 60  # frames in the rolling medians
 MOTION_SCALE = 0.5  # resolution factor while the camera moves (a quarter of the pixels to fill)
 SETTLE_SECONDS = 0.25  # after the last camera change, render at full resolution again
+JOINT_RADIUS = 4.0  # overlay, logical pixels
+BONE_WIDTH = 2.5
+OUTLINE = (12, 12, 16, 200)  # rgba drawn under bones and around joints, for contrast on any splat colour
+OCCLUSION_POINTS = 8000  # opaque splat means that stand for the surface when X-ray is off
+OCCLUSION_MIN_OPACITY = 0.5
+OCCLUSION_CELL = 8.0  # logical pixels per cell of the surface depth grid
+OCCLUSION_TOLERANCE = 0.01  # of the scene's bounding-box diagonal
+BONE_PIECES = 8  # a bone is hidden piece by piece with X-ray off
 
 
 class TimingHistory:
@@ -75,6 +95,14 @@ class Viewport:
         self._skin: tuple[np.ndarray, np.ndarray] | None = None  # (joint_index, joint_weight) to bind
         self._skin_bound = False
         self.pose_key: tuple | None = None  # which pose the renderer holds; None: rest (unskinned)
+        self.pose_matrices: np.ndarray | None = None  # (J, 4, 4) of that pose; None at rest
+        self.image_rect: tuple[tuple[float, float], tuple[float, float]] | None = None  # screen origin, size
+        self._occluder_index: np.ndarray | None = None  # splats standing for the surface (X-ray off)
+        self._occluder_means: np.ndarray | None = None
+        self._occlusion_serial = 0
+        self._occlusion: tuple | None = None  # (key, depth grid)
+        self.overlay_stats = {"joints": 0, "joints_drawn": 0, "bone_pieces_drawn": 0}
+        self.overlay_pixels: np.ndarray | None = None  # (J, 2) screen positions of the last overlay's joints
 
     # ------------------------------------------------------------------ data
     @property
@@ -94,15 +122,23 @@ class Viewport:
         """Upload `g` (non-empty) and frame the camera on it."""
         self.renderer.set_gaussians(g)  # drops any skin binding: the caller sets the skin again
         self._bounds = g.bounds()
-        self._skin, self._skin_bound, self.pose_key = None, False, None
+        self._skin, self._skin_bound, self.pose_key, self.pose_matrices = None, False, None, None
         self.timings.clear()
         self._rendered_key = None
+        opaque = np.flatnonzero(g.opacities >= OCCLUSION_MIN_OPACITY)
+        if len(opaque) == 0:
+            opaque = np.arange(len(g))
+        if len(opaque) > OCCLUSION_POINTS:
+            opaque = np.sort(np.random.default_rng(0).choice(opaque, OCCLUSION_POINTS, replace=False))
+        self._occluder_index, self._occluder_means = opaque, g.means[opaque].astype(np.float64)
+        self._occlusion_serial += 1
         self.frame()
 
     def set_skin(self, joint_index: np.ndarray | None, joint_weight: np.ndarray | None = None) -> None:
         """The top-4 skin of the uploaded splats (None: no rig); shows the rest pose until `set_pose`."""
         self._skin = None if joint_index is None else (joint_index, joint_weight)
         self._skin_bound = False
+        self._occlusion_serial += 1
         self.set_pose(None, None)
 
     def set_pose(self, key: tuple | None, matrices: np.ndarray | None) -> None:
@@ -110,6 +146,7 @@ class Viewport:
         pose (skinning off). Does nothing while `key` is what the renderer already holds."""
         if matrices is None or self._skin is None:
             key = None
+        self.pose_matrices = None if key is None else matrices
         if key == self.pose_key and (key is not None or not self._skin_bound):
             return
         if key is None:
@@ -152,8 +189,109 @@ class Viewport:
             self._render(measure)
             self._rendered_key = key
         far = (origin.x + w_logical, origin.y + h_logical)
+        self.image_rect = ((origin.x, origin.y), (w_logical, h_logical))
         # GL textures start at the bottom row: flip v so the image shows upright
         imgui.get_window_draw_list().add_image(imgui.ImTextureRef(self._texture.glo), origin, far, (0, 1), (1, 0))
+
+    # ------------------------------------------------------------------ skeleton overlay
+    def draw_skeleton(self, positions: np.ndarray, parents: np.ndarray, groups: tuple[str, ...],
+                      xray: bool = True) -> None:
+        """Right after `draw`, in the same window: the skeleton over the image. positions: (J, 3)
+        rest joint heads in the frame of the uploaded splats; moved by `pose_matrices` when posed.
+        xray: draw everything; off: hide what lies behind the splats (see the module notes)."""
+        if self.image_rect is None or len(positions) == 0:
+            return
+        (ox, oy), (w, h) = self.image_rect
+        heads = np.asarray(positions, dtype=np.float64)
+        if self.pose_matrices is not None and len(self.pose_matrices) == len(heads):
+            m = np.asarray(self.pose_matrices, dtype=np.float64)
+            heads = np.einsum("jab,jb->ja", m[:, :3, :3], heads) + m[:, :3, 3]
+        cam = self.controller.camera(max(1, round(w)), max(1, round(h)))
+        parents = np.asarray(parents)
+        child = np.flatnonzero(parents >= 0)
+        t = np.linspace(0.0, 1.0, BONE_PIECES + 1)
+        # bone samples (B, P + 1, 3), all projected at once with the joints
+        samples = heads[parents[child]][:, None] + t[None, :, None] * (heads[child] - heads[parents[child]])[:, None]
+        pix, depth = cam.project(np.concatenate([heads, samples.reshape(-1, 3)]))
+        pix += (ox, oy)
+        front = depth > cam.near
+        shown = front.copy()
+        if not xray:
+            shown &= ~self._occluded(cam, pix - (ox, oy), depth, (w, h))
+        j = len(heads)
+        joint_pix, joint_shown = pix[:j], shown[:j]
+        self.overlay_pixels = joint_pix.copy()
+        bone_pix = pix[j:].reshape(len(child), BONE_PIECES + 1, 2)
+        bone_front = front[j:].reshape(len(child), BONE_PIECES + 1)
+        mid_shown = shown[j:].reshape(len(child), BONE_PIECES + 1)
+        # a piece shows when both its ends are in front of the camera and both are unoccluded
+        piece_shown = bone_front[:, :-1] & bone_front[:, 1:] & mid_shown[:, :-1] & mid_shown[:, 1:]
+        dl = imgui.get_window_draw_list()
+        outline = imgui.IM_COL32(*OUTLINE)
+        colors = {g: imgui.IM_COL32(*c, 255) for g, c in GROUP_COLORS.items()}
+        pieces = 0
+        for width, color_of in ((BONE_WIDTH + 2.0, lambda g: outline), (BONE_WIDTH, lambda g: colors[g])):
+            for b, c in enumerate(child):
+                color = color_of(groups[c])
+                if piece_shown[b].all():  # the common case: one line
+                    dl.add_line(tuple(bone_pix[b, 0]), tuple(bone_pix[b, -1]), color, width)
+                    pieces += BONE_PIECES
+                    continue
+                for k in np.flatnonzero(piece_shown[b]):
+                    dl.add_line(tuple(bone_pix[b, k]), tuple(bone_pix[b, k + 1]), color, width)
+                    pieces += 1
+        for i in np.flatnonzero(joint_shown):
+            center = tuple(joint_pix[i])
+            dl.add_circle_filled(center, JOINT_RADIUS + 1.5, outline)
+            dl.add_circle_filled(center, JOINT_RADIUS, colors[groups[i]])
+        self.overlay_stats = {"joints": j, "joints_drawn": int(joint_shown.sum()), "bone_pieces_drawn": pieces // 2}
+        self._draw_legend(sorted(set(groups), key=list(GROUP_COLORS).index), colors, outline, (ox, oy + h))
+
+    def _draw_legend(self, groups: list[str], colors: dict, outline: int, bottom_left: tuple[float, float]) -> None:
+        """Which colour is which group, in the view's bottom-left corner."""
+        dl = imgui.get_window_draw_list()
+        line = imgui.get_text_line_height()
+        x, y = bottom_left[0] + 10.0, bottom_left[1] - 10.0 - line
+        for g in groups:
+            dl.add_circle_filled((x + 5.0, y + line / 2), JOINT_RADIUS + 1.5, outline)
+            dl.add_circle_filled((x + 5.0, y + line / 2), JOINT_RADIUS, colors[g])
+            dl.add_text((x + 14.0, y), imgui.IM_COL32(220, 220, 225, 255), g)
+            x += 14.0 + imgui.calc_text_size(g).x + 14.0
+
+    def _occluded(self, cam, pix: np.ndarray, depth: np.ndarray, size: tuple[float, float]) -> np.ndarray:
+        """(N,) bool: the points (pixels relative to the image, depths) lie behind the splats."""
+        if self._occluder_means is None or self._bounds is None:
+            return np.zeros(len(depth), dtype=bool)
+        gw, gh = int(np.ceil(size[0] / OCCLUSION_CELL)), int(np.ceil(size[1] / OCCLUSION_CELL))
+        key = (cam.view.tobytes(), gw, gh, self.pose_key, self._occlusion_serial)
+        if self._occlusion is None or self._occlusion[0] != key:
+            self._occlusion = (key, self._surface_depth(cam, gw, gh))
+        grid = self._occlusion[1]
+        cx = np.floor(pix[:, 0] / OCCLUSION_CELL)
+        cy = np.floor(pix[:, 1] / OCCLUSION_CELL)
+        inside = (cx >= 0) & (cx < gw) & (cy >= 0) & (cy < gh) & np.isfinite(depth)
+        surface = np.full(len(depth), np.inf)
+        surface[inside] = grid[cy[inside].astype(int), cx[inside].astype(int)]
+        tolerance = OCCLUSION_TOLERANCE * float(np.linalg.norm(self._bounds[1] - self._bounds[0]))
+        return depth > surface + tolerance
+
+    def _surface_depth(self, cam, gw: int, gh: int) -> np.ndarray:
+        """(gh, gw) nearest splat depth per cell (inf where none), posed like the splats."""
+        pts = self._occluder_means
+        if self.pose_matrices is not None and self._skin is not None:
+            index, weight = (a[self._occluder_index] for a in self._skin)
+            m = np.asarray(self.pose_matrices, dtype=np.float64)
+            if index.max(initial=0) < len(m):
+                blend = np.einsum("nk,nkab->nab", weight.astype(np.float64), m[index])
+                pts = np.einsum("nab,nb->na", blend[:, :3, :3], pts) + blend[:, :3, 3]
+        pix, depth = cam.project(pts)
+        cx = np.floor(pix[:, 0] / OCCLUSION_CELL)
+        cy = np.floor(pix[:, 1] / OCCLUSION_CELL)
+        ok = (depth > cam.near) & (cx >= 0) & (cx < gw) & (cy >= 0) & (cy < gh)
+        grid = np.full((gh, gw), np.inf)
+        np.minimum.at(grid, (cy[ok].astype(int), cx[ok].astype(int)), depth[ok])
+        padded = np.pad(grid, 1, constant_values=np.inf)
+        return np.min([padded[dy:dy + gh, dx:dx + gw] for dy in range(3) for dx in range(3)], axis=0)
 
     def _resize(self, width: int, height: int) -> None:
         if (width, height) == self.size:

@@ -118,3 +118,137 @@ def test_playback_advances_loops_pauses_seeks_and_resets():
     turn = np.diag([1.0, -1.0, -1.0, 1.0])  # 180° about X
     pb.seek(2)
     np.testing.assert_allclose(pb.matrices(turn), np.tile(np.eye(4), (3, 1, 1)), atol=1e-6)
+
+
+# ---------------------------------------------------------------------- predicted rigs (no GL, no torch)
+def studio_frame_rig(shown: Gaussians):
+    """What a rigger returns for `shown` (studio frame): joints at some of the shown splats,
+    every splat skinned to its nearest joint."""
+    from drive_core.rig import Rig, SkinWeights
+    from drive_core.skeleton import Skeleton
+
+    picks = [0, 10, 20]
+    sk = Skeleton(("J_Bip_C_Hips", "J_Bip_C_Spine", "J_Sec_Hair1_01"), np.array([-1, 0, 1]),
+                  shown.means[picks], ("body", "body", "hair"))
+    nearest = np.linalg.norm(shown.means[:, None] - sk.positions[None], axis=2).argmin(axis=1)
+    index = np.zeros((len(shown), 4), dtype=np.int32)
+    weight = np.zeros((len(shown), 4), dtype=np.float32)
+    index[:, 0], weight[:, 0] = nearest, 1.0
+    return Rig(sk, SkinWeights(shown.means, index, weight)), picks
+
+
+def test_a_predicted_rig_goes_back_to_the_files_frame_after_an_orientation_change():
+    state = AppState()
+    g = blob()
+    state.open_document(Path("a.ply"), g)
+    state.rotate("X", 90)
+    state.rotate("Y", -90)
+    request = state.rig_request(steps=7, seed=3)
+    assert request.gaussians is state.document.gaussians and (request.steps, request.seed) == (7, 3)
+    rig, picks = studio_frame_rig(request.gaussians)
+    rev = state.rig_revision
+
+    assert state.accept_predicted_rig(request, rig, {"body joints": 0.5}, ["unsure"], load_seconds=1.0)
+    assert state.rig_revision == rev + 1 and state.rig_path is None
+    # joints at the picked splats' positions in the file, the skin over the file's own means
+    np.testing.assert_allclose(state.rig.skeleton.positions, g.means[picks], atol=1e-5)
+    np.testing.assert_array_equal(state.rig.skin.points, g.means)
+    np.testing.assert_array_equal(state.rig.skin.joint_index, rig.skin.joint_index)
+    assert state.rig_info.seed == 3 and state.rig_info.warnings == ("unsure",)
+    assert state.rig_info.timings == {"body joints": 0.5}
+    # playback maps it forward again: the shown skeleton sits on the shown splats
+    shown = state.rig.skeleton.transformed(state.document.orientation)
+    np.testing.assert_allclose(shown.positions, state.document.gaussians.means[picks], atol=1e-5)
+
+
+def test_turning_the_document_while_rigging_keeps_the_result_in_the_files_frame():
+    state = AppState()
+    g = blob()
+    state.open_document(Path("a.ply"), g)
+    state.rotate("Z", 90)
+    request = state.rig_request(10, 0)
+    rig, picks = studio_frame_rig(request.gaussians)
+    state.rotate("X", 90)  # the user turns the view before the result arrives
+    assert state.accept_predicted_rig(request, rig)
+    np.testing.assert_allclose(state.rig.skeleton.positions, g.means[picks], atol=1e-5)
+
+
+def test_a_result_for_a_file_no_longer_open_is_discarded():
+    state = AppState()
+    state.open_document(Path("a.ply"), blob())
+    request = state.rig_request(10, 0)
+    rig, _ = studio_frame_rig(request.gaussians)
+    state.open_document(Path("b.ply"), blob())  # another file while the worker runs
+    rev = state.rig_revision
+    assert not state.accept_predicted_rig(request, rig)
+    assert state.rig is None and state.rig_revision == rev and "Discarded" in state.status
+
+
+def test_a_failed_or_cancelled_prediction_keeps_the_previous_rig():
+    from app.rigging import RigJob
+    from drive_core.errors import DriveError
+    from drive_core.rigging.rigger import RigCancelled
+
+    state = AppState()
+    state.open_document(Path("a.ply"), blob())
+    first = state.rig_request(10, 0)
+    state.accept_predicted_rig(first, studio_frame_rig(first.gaussians)[0])
+    kept, kept_rev, kept_info = state.rig, state.rig_revision, state.rig_info
+
+    class FakeRigger:
+        """Fails for seed 1; seed 2 waits at its first stage until cancelled."""
+
+        def rig(self, gaussians, steps, seed, progress):
+            if seed == 1:
+                raise DriveError("the model files are broken")
+            while progress("orientation", 0.125) is not False:
+                time.sleep(0.01)
+            raise RigCancelled("rigging cancelled after orientation")
+
+    job = RigJob(load=FakeRigger)
+
+    def finish():
+        deadline = time.time() + 10
+        while time.time() < deadline:
+            done = job.poll()
+            if done is not None:
+                return done
+            time.sleep(0.01)
+        raise AssertionError("rigging did not finish")
+
+    assert job.start(state.rig_request(10, 1)) and not job.start(state.rig_request(10, 5))  # one at a time
+    failed = finish()
+    assert failed.outcome is None and "broken" in failed.error
+    state.report_error(f"Rigging failed: {failed.error}", "Cannot rig")  # what the studio does with it
+    assert state.rig is kept and state.rig_revision == kept_rev and state.rig_info is kept_info
+    assert state.error_title == "Cannot rig" and "broken" in state.error
+
+    assert job.start(state.rig_request(10, 2))
+    deadline = time.time() + 10
+    while job.progress[0] != "views" and time.time() < deadline:  # the stage after "orientation" runs
+        time.sleep(0.01)
+    assert job.progress == ("views", 0.125)
+    job.cancel()
+    cancelled = finish()
+    assert cancelled.error is None and cancelled.outcome.cancelled and cancelled.outcome.result is None
+    assert state.rig is kept and state.rig_revision == kept_rev
+    job.shutdown()
+
+
+def test_save_rig_writes_the_predicted_rig(tmp_path):
+    from drive_core.errors import DriveError
+    from drive_core.rig import read_rig
+
+    state = AppState()
+    with pytest.raises(DriveError):
+        state.save_rig(tmp_path / "none.rig.json")
+    g = blob()
+    state.open_document(Path("a.ply"), g)
+    state.rotate("X", 90)
+    request = state.rig_request(10, 0)
+    state.accept_predicted_rig(request, studio_frame_rig(request.gaussians)[0])
+    saved = state.save_rig(tmp_path / "pred")  # the suffix is added
+    assert saved == tmp_path / "pred.rig.json" and state.rig_path == saved
+    back = read_rig(saved)
+    np.testing.assert_allclose(back.skeleton.positions, state.rig.skeleton.positions, atol=1e-5)
+    np.testing.assert_array_equal(back.skin.points, g.means)

@@ -121,3 +121,59 @@ def test_motion_playback_plays_pauses_and_resets_to_rest(tmp_path):
     assert moved.mean() > 0.01, f"only {moved.mean():.2%} of the view changed while playing"
     off = np.abs(reset - rest).max(axis=2) > 20
     assert np.abs(reset - rest).mean() < 1.0 and off.mean() < 0.005, "reset did not return to the rest pose"
+
+
+def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
+    from PIL import Image
+
+    from drive_core.data.synthetic import generate_character
+    from drive_core.rig import read_rig
+
+    splats = tmp_path / "character.ply"
+    save_gaussians(splats, generate_character(11, n_splats=3000).gaussians)
+    out = ARTIFACTS / "gui"
+    names = ("rig.json", "rig_window.png", "rig_window_xray_off.png", "rig_window_progress.png",
+             "rig_window_playing.png", "rig_saved.rig.json", "rig_saved.rig.npz")
+    for stale in names:
+        (out / stale).unlink(missing_ok=True)
+
+    run_scenario("rig", str(splats), str(out), timeout=150.0)
+    report = json.loads((out / "rig.json").read_text())
+
+    # Predict ran on the worker while the UI kept drawing, through every stage
+    assert report["busy_after_click"] and report["predict"]["frames"] >= 3
+    assert "body joints" in report["predict"]["stages_seen"]
+    assert report["worst_frame_ms_while_rigging"] > 0  # measured (no bound asserted: llvmpipe, shared cores)
+    for run in ("first", "second"):
+        facts = report[run]
+        assert facts["rig"] and facts["error"] is None, facts
+        assert facts["body_joints"] == 25 and facts["body_named_j_bip"]
+        assert facts["skin_points"] == facts["splats"] == 3000 and facts["skin_points_are_original_means"]
+        assert facts["weights_sum_to_1"] and facts["joint_index_in_range"]
+        assert set(facts["timings"]) == {"orientation", "views", "sampling", "encoders", "body joints",
+                                         "other joints", "bones", "skinning"}
+    # the overlay drew every joint with X-ray on, fewer with it off; the window shows it
+    assert report["overlay"]["joints_drawn"] == report["first"]["joints"]
+    assert not report["xray_off"]["xray"] and report["xray_off"]["joints_drawn"] < report["first"]["joints"]
+    assert not report["show_skeleton_after_toggle"]
+    window = np.asarray(Image.open(out / "rig_window.png").convert("RGB")).astype(np.float64)
+    body_blue = np.abs(window - np.array([40, 120, 255])).max(axis=2) < 12  # GROUP_COLORS["body"]
+    assert body_blue.sum() > 200, "no body-coloured skeleton in the window capture"
+    assert (out / "rig_window_progress.png").stat().st_size > 10_000
+    # Save rig wrote a rig that skins the file's splats
+    assert report["saved"]["error"] is None and report["saved"]["rig_path"] == report["saved"]["path"]
+    saved = read_rig(report["saved"]["path"])
+    assert len(saved.skeleton) == report["first"]["joints"] and len(saved.skin) == 3000
+    # Re-sample: the next seed, a new rig
+    assert report["seed_after_resample"] == 1 and report["second"]["seed"] == 1
+    assert report["second_is_new_rig"] and report["second"]["rig_revision"] == report["first"]["rig_revision"] + 1
+    # Cancel: the run stopped and the rig, its revision and its report are unchanged
+    assert report["busy_before_cancel"]
+    after = report["after_cancel"]
+    assert after == {**after, "same_rig": True, "same_revision": True, "same_info": True, "error": None,
+                     "busy": False, "steps": 50}
+    assert after["status"] == "Rigging cancelled"
+    # during playback the overlay's joints follow the skinning matrices (head = M_j · head_rest)
+    posed = report["posed_overlay"]
+    assert posed["pose_key"] is not None and posed["clip_error"] is None
+    assert posed["moved_px_median"] > 1.0 and posed["max_error_px"] < 0.5
