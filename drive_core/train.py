@@ -166,6 +166,8 @@ def train(config: TrainConfig) -> dict:
         model = stage.build(config.model, encoders)
     else:
         model = stage.build(config.model)
+    if hasattr(stage, "prepare"):  # data statistics the model keeps (before any resume overwrites them)
+        stage.prepare(model, arrays, train_rows)
     params = [p for p in model.parameters() if p.requires_grad]
     steps_per_epoch = max(1, (len(train_rows) // world) // config.batch_size)
     total_steps = steps_per_epoch * config.epochs

@@ -94,6 +94,7 @@ def test_other_denoiser_is_permutation_equivariant():
     torch.manual_seed(0)
     enc = Encoders()
     den = Denoiser(DenoiserConfig("other", width=32, layers=2)).eval()
+    torch.nn.init.normal_(den.out.weight)
     e = enc(torch.rand(1, 128, 3), torch.rand(1, 128, 3), torch.randint(0, 255, (1, 4, 64, 64, 3), dtype=torch.uint8),
             torch.rand(1, 4, 128, 2) * 2 - 1)
     x = torch.randn(1, 10, 4)
@@ -109,6 +110,7 @@ def test_local_condition_makes_the_denoiser_see_the_geometry_near_each_joint():
     torch.manual_seed(0)
     enc = Encoders()
     den = Denoiser(DenoiserConfig("body", width=32, layers=1)).eval()
+    torch.nn.init.normal_(den.out.weight)  # trained-like output layer (it starts at zero)
     pts = torch.rand(1, 256, 3)
     cols = torch.rand(1, 256, 3)
     views = torch.zeros(1, 4, 64, 64, 3, dtype=torch.uint8)

@@ -257,7 +257,8 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
             pb, rb = body_subsets(pred, ref)
             entry["gsdiff"] = {"body": skeleton_figures(pb, rb, 1.0, tolerance),
                                "all": skeleton_figures(pred, ref, 1.0, tolerance)}
-            tensors = rigger._tensors(inputs)
+            tensors = (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
+                       torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
             for key, (stage, model) in baselines.items():
                 with torch.no_grad():
                     joints = stage.predict(model, model.encoders(*tensors), steps,

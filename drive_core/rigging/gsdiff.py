@@ -1,8 +1,13 @@
 """GSDiff: the joint denoiser (a set transformer conditioned on points and views) and the
 direct-regression baseline built from the same parts.
 
-Coordinates: joints are denoised in a normalised canonical space, `z = (x − (0, 0.5, 0)) · 2`,
-so a character of height 1 spans about [−1, 1] on every axis.
+Coordinates: joints are denoised in a standardised space, `z = (x − center) / scale`, held by
+the model as buffers. For the body, center and scale are each joint's mean and spread over the
+training set (`JointFrame.from_joints`), so z measures how this character departs from the
+average one; the noise then covers the real variation instead of drowning it (with one shared
+normalisation the body joints vary by a few hundredths while the noise spans ±1). For the
+other model, whose slots have no identity, center = (0, 0.5, 0) and scale = 0.5 for every slot:
+a character of height 1 spans about [−1, 1].
 
 Two uses (`kind`):
 * **body**: 25 tokens, one per BODY_JOINTS entry, each with a learned identity embedding; a
@@ -39,6 +44,36 @@ def to_normalised(x: torch.Tensor) -> torch.Tensor:
 
 def to_canonical(z: torch.Tensor) -> torch.Tensor:
     return z * 0.5 + z.new_tensor(CENTER)
+
+
+#: Floor of a body joint's spread (canonical units) when standardising.
+MIN_SCALE = 0.01
+
+
+class JointFrame(nn.Module):
+    """The standardised joint space: buffers center (J, 3) and scale (J, 3), J = 1 broadcasting
+    over slots. to_z(x) = (x − center) / scale, to_canonical(z) = center + scale · z."""
+
+    def __init__(self, joints: int):
+        super().__init__()
+        fitted = joints > 1  # only per-joint frames are fitted to data and saved with the weights
+        self.register_buffer("center", torch.tensor(CENTER).repeat(joints, 1), persistent=fitted)
+        self.register_buffer("scale", torch.full((joints, 3), 0.5), persistent=fitted)
+
+    def set_from_joints(self, joints: torch.Tensor, present: torch.Tensor) -> None:
+        """joints (S, J, 3) canonical training joints, present (S, J) bool: per-joint mean and std."""
+        w = present.float()[..., None]
+        n = w.sum(0).clamp_min(1.0)
+        mean = (joints * w).sum(0) / n
+        std = (((joints - mean) ** 2 * w).sum(0) / n).sqrt()
+        self.center.copy_(mean)
+        self.scale.copy_(std.clamp_min(MIN_SCALE))
+
+    def to_z(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.center) / self.scale
+
+    def to_canonical(self, z: torch.Tensor) -> torch.Tensor:
+        return self.center + self.scale * z
 
 
 def fourier(x: torch.Tensor, bands: int = 6) -> torch.Tensor:
@@ -117,6 +152,7 @@ class Denoiser(nn.Module):
         self.local = nn.Linear(config.feature_channels, w) if config.local_k > 0 else None
         self.time = nn.Sequential(nn.Linear(w, w), nn.GELU(), nn.Linear(w, w))
         self.identity = nn.Parameter(torch.randn(BODY_COUNT, w) * 0.02) if config.kind == "body" else None
+        self.frame = JointFrame(BODY_COUNT if config.kind == "body" else 1)
         self.condition = ConditionTokens(config.feature_channels, w)
         self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
         self.out_norm = nn.LayerNorm(w)
@@ -130,10 +166,10 @@ class Denoiser(nn.Module):
 
     def forward(self, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded, memory: torch.Tensor | None = None):
         memory = self.memory(enc) if memory is None else memory
-        xyz = x_t[..., :3]
-        h = self.embed(torch.cat([x_t, fourier(xyz.clamp(-3, 3))], dim=-1))
+        position = self.frame.to_canonical(x_t[..., :3])  # where each noisy joint currently is
+        h = self.embed(torch.cat([x_t, fourier(to_normalised(position).clamp(-3, 3))], dim=-1))
         if self.local is not None:
-            h = h + self.local(inverse_distance_features(to_canonical(xyz), enc.points, enc.point_features,
+            h = h + self.local(inverse_distance_features(position, enc.points, enc.point_features,
                                                          self.config.local_k))
         h = h + self.time(timestep_embedding(t, self.config.width))[:, None]
         if self.identity is not None:
@@ -149,7 +185,8 @@ class Denoiser(nn.Module):
 
 class Regressor(nn.Module):
     """The paper's 'w/o diffusion' ablation: the same encoders and transformer blocks, 25 learned
-    queries regressed straight to body joints. forward(enc) -> (B, 25, 3) normalised."""
+    queries regressed straight to body joints. forward(enc) -> (B, 25, 3) in the same
+    standardised space (self.frame) as GSDiff's body model."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
@@ -159,6 +196,7 @@ class Regressor(nn.Module):
         self.condition = ConditionTokens(config.feature_channels, w)
         self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
         self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, 3))
+        self.frame = JointFrame(BODY_COUNT)
 
     def forward(self, enc: Encoded) -> torch.Tensor:
         memory = self.condition(enc)
@@ -169,8 +207,8 @@ class Regressor(nn.Module):
 
 
 def body_loss(pred: torch.Tensor, target: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
-    """pred, target (B, 25, 3) (v for GSDiff, normalised joints for the regressor); present (B, 25)
-    bool -> masked L1-like loss."""
+    """pred, target (B, 25, 3) (v for GSDiff, standardised joints for the regressor); present
+    (B, 25) bool -> masked L1-like loss."""
     err = F.smooth_l1_loss(pred, target, beta=0.02, reduction="none").sum(-1)
     return (err * present).sum() / present.sum().clamp_min(1)
 

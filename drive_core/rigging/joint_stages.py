@@ -15,7 +15,7 @@ from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
-                                       merge_slots, other_loss, slot_targets, to_canonical, to_normalised)
+                                       merge_slots, other_loss, slot_targets, to_canonical)
 
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
@@ -60,9 +60,14 @@ class BodyStage:
                              local_k=config.get("local_k", self.local_k))
         return JointModel(Denoiser(cfg), cfg.feature_channels)
 
+    def prepare(self, model: JointModel, arrays: dict, rows: np.ndarray) -> None:
+        """Standardise against the training rows' body joints (stored in the model's buffers)."""
+        model.head.frame.set_from_joints(torch.from_numpy(arrays["joints"][rows, :BODY_COUNT]),
+                                         torch.from_numpy(arrays["body_present"][rows]))
+
     def loss(self, model, batch, generator):
         enc = repeat_encoded(encode_batch(model.encoders, batch), NOISE_REPEATS)
-        x0 = to_normalised(batch["joints"][:, :BODY_COUNT]).repeat_interleave(NOISE_REPEATS, 0)
+        x0 = model.head.frame.to_z(batch["joints"][:, :BODY_COUNT]).repeat_interleave(NOISE_REPEATS, 0)
         present = batch["body_present"].repeat_interleave(NOISE_REPEATS, 0)
         t = self.schedule.sample_timesteps(len(x0), generator)
         noise = torch.randn(x0.shape, generator=generator)
@@ -74,7 +79,7 @@ class BodyStage:
         memory = model.head.memory(enc)
         z = self.schedule.sample(lambda x, t: self.schedule.x0_from_v(x, t, model.head(x, t, enc, memory)),
                                  (enc.points.shape[0], BODY_COUNT, 3), steps, generator)
-        return to_canonical(z)
+        return model.head.frame.to_canonical(z)
 
     def validate(self, model, batch) -> dict:
         enc = encode_batch(model.encoders, batch)
@@ -103,11 +108,12 @@ class RegressionStage(BodyStage):
 
     def loss(self, model, batch, generator):
         enc = encode_batch(model.encoders, batch)
-        loss = body_loss(model.head(enc), to_normalised(batch["joints"][:, :BODY_COUNT]), batch["body_present"])
+        loss = body_loss(model.head(enc), model.head.frame.to_z(batch["joints"][:, :BODY_COUNT]),
+                         batch["body_present"])
         return loss
 
     def predict(self, model, enc: Encoded, steps: int = 0, generator=None) -> torch.Tensor:
-        return to_canonical(model.head(enc))
+        return model.head.frame.to_canonical(model.head(enc))
 
 
 class OtherStage:

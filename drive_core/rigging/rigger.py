@@ -86,18 +86,24 @@ def _encoder_state(state: dict) -> dict:
     return {k[len("encoders."):]: v for k, v in state.items() if k.startswith("encoders.")}
 
 
-def _load_stage(stages: dict, path: Path, name: str, body_payload: dict | None = None, shared_encoders=None):
-    """(stage, model in eval mode, checkpoint payload). Stages trained on the body model's frozen
-    encoders share its Encoders instance; their file must hold the same encoder weights."""
+def _load_stage(stages: dict, path: Path, name: str, known_encoders: list):
+    """(stage, model in eval mode, checkpoint payload). A stage trained on frozen encoders gets
+    them from its own file; encoders equal to ones already loaded (`known_encoders`: (state,
+    Encoders) pairs, extended here) are shared, so they run once per character."""
+    from drive_core.rigging.features import Encoders
+
     payload = load_checkpoint(path, name)
     stage = stages[name]
     model_config = payload["config"].get("model", {})
+    enc_state = _encoder_state(payload["state"])
     if getattr(stage, "needs_encoder", False):
-        mine, body = _encoder_state(payload["state"]), _encoder_state(body_payload["state"])
-        if mine.keys() != body.keys() or not all(torch.equal(mine[k], body[k]) for k in mine):
-            raise DriveValueError(f"{path}: trained against other encoders than the body model's; retrain it "
-                                  "with --encoder pointing at the shipped body model")
-        model = stage.build(model_config, shared_encoders)
+        encoders = next((e for state, e in known_encoders if state.keys() == enc_state.keys()
+                         and all(torch.equal(state[k], enc_state[k]) for k in state)), None)
+        if encoders is None:
+            encoders = Encoders()
+            encoders.load_state_dict(enc_state)
+            known_encoders.append((enc_state, encoders))
+        model = stage.build(model_config, encoders)
         head_state = {k: v for k, v in payload["state"].items() if not k.startswith("encoders.")}
         missing, unexpected = model.load_state_dict(head_state, strict=False)
         if unexpected or any(not k.startswith("encoders.") for k in missing):
@@ -105,8 +111,25 @@ def _load_stage(stages: dict, path: Path, name: str, body_payload: dict | None =
     else:
         model = stage.build(model_config)
         model.load_state_dict(payload["state"])
+        if enc_state:
+            known_encoders.append((enc_state, model.encoders))
     model.eval()
     return stage, model, payload
+
+
+class Encodings:
+    """Each stage's encoder output for one character; stages sharing encoders share one run.
+    `enc[stage]` -> Encoded."""
+
+    def __init__(self, models: dict, tensors: tuple):
+        self._models, self._tensors, self._done = models, tensors, {}
+
+    def __getitem__(self, stage: str) -> Encoded:
+        encoders = self._models[stage].encoders
+        if id(encoders) not in self._done:
+            with torch.no_grad():
+                self._done[id(encoders)] = encoders(*self._tensors)
+        return self._done[id(encoders)]
 
 
 class Rigger:
@@ -123,14 +146,13 @@ class Rigger:
             torch.set_num_threads(threads)
         directory = Path(directory) if directory else default_model_dir()
         registry = stage_registry()
-        stages, models, cards, payloads = {}, {}, {}, {}
+        stages, models, cards, known = {}, {}, {}, []
         for name in ("body", "other", "boneflow", "skin", "orientation"):
             path = directory / STAGE_FILES[name]
             if not path.exists():
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {name}`)")
-            shared = models["body"].encoders if name in ("boneflow", "skin") else None
-            stages[name], models[name], payloads[name] = _load_stage(registry, path, name, payloads.get("body"), shared)
-            cards[name] = payloads[name].get("metrics", {})
+            stages[name], models[name], payload = _load_stage(registry, path, name, known)
+            cards[name] = payload.get("metrics", {})
         return cls(stages, models, cards)
 
     # -- frames ---------------------------------------------------------------------------------
@@ -167,33 +189,32 @@ class Rigger:
         clock.lap("sampling")
         return g, inputs
 
-    @staticmethod
-    def _tensors(inputs: RigInputs) -> tuple:
-        return (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
-                torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
+    def encodings(self, inputs: RigInputs) -> Encodings:
+        """The stages' encoder outputs for one character's inputs (computed on first use)."""
+        tensors = (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
+                   torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
+        return Encodings(self.models, tensors)
 
     @torch.no_grad()
     def predict_canonical(self, inputs: RigInputs, steps: int = 10, seed: int = 0,
-                          clock: _Clock | None = None) -> tuple[Skeleton, Encoded]:
-        """Joints, bones and names in the canonical frame, and the body encoders' output."""
+                          clock: _Clock | None = None) -> tuple[Skeleton, Encodings]:
+        """Joints, bones and names in the canonical frame, and the encodings (for skinning)."""
         from drive_core.rigging.bones import connect, reindex_parents, topological_order
         from drive_core.rigging.naming import secondary_names
 
         clock = clock or _Clock()
-        tensors = self._tensors(inputs)
+        enc = self.encodings(inputs)
         gen = torch.Generator().manual_seed(seed)
-        body_model = self.models["body"]
-        enc = body_model.encoders(*tensors)
+        for stage in ("body", "other", "boneflow", "skin"):
+            enc[stage]
         clock.lap("encoders")
-        body = self.stages["body"].predict(body_model, enc, steps, gen)[0].numpy()
+        body = self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
         clock.lap("body joints")
-        other_model = self.models["other"]
-        other_enc = other_model.encoders(*tensors)
-        pos, grp = self.stages["other"].predict(other_model, other_enc, steps, gen)[0]
+        pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps, gen)[0]
         clock.lap("other joints")
         joints = np.concatenate([body, pos.numpy()]).astype(np.float32)
         groups = np.concatenate([np.zeros(len(body), dtype=np.int64), grp.numpy() + 1])
-        flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc)[0].numpy()
+        flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
         parents = connect(joints, groups, inputs.points, flow)
         names = list(BODY_JOINTS) + secondary_names(parents, groups, joints)
         order = topological_order(parents)
@@ -203,13 +224,13 @@ class Rigger:
         return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups)), enc
 
     @torch.no_grad()
-    def skin_canonical(self, enc: Encoded, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def skin_canonical(self, enc: Encodings, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Top-4 rows (joint_index (N, 4), joint_weight (N, 4)) for canonical points (N, 3)."""
         from drive_core.rigging.skinning import skin_points
 
         uv = view_coordinates(points)
         groups = np.array([GROUPS.index(g) for g in skeleton.groups])
-        return skin_points(self.models["skin"].head, enc, torch.from_numpy(skeleton.positions.astype(np.float32)),
+        return skin_points(self.models["skin"].head, enc["skin"], torch.from_numpy(skeleton.positions.astype(np.float32)),
                            torch.from_numpy(skeleton.parents.astype(np.int64)), torch.from_numpy(groups),
                            torch.from_numpy(points.astype(np.float32)), torch.from_numpy(uv))
 
@@ -254,8 +275,7 @@ class Rigger:
         to_canonical, _, _ = self._frame(g, up, facing)
         gc = g.transformed(to_canonical)
         _, inputs = self._canonical_inputs(gc, _Clock(), 0)
-        with torch.no_grad():
-            enc = self.models["body"].encoders(*self._tensors(inputs))
+        enc = self.encodings(inputs)
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         index, weight = self.skin_canonical(enc, skeleton.transformed(to_canonical), _apply(to_canonical, pts))
         return SkinWeights(pts.astype(np.float32), index, weight)
