@@ -64,3 +64,17 @@ def test_torchrun_two_processes_keep_identical_weights(tiny_dataset, tmp_path):
     assert ddp["world"] == 2
     assert len(set(ddp["weight_digests"])) == 1
     assert load_checkpoint(run / "model.pt", "body")["epoch"] == 0
+
+
+def test_publish_writes_a_small_checkpoint_and_its_card(tiny_dataset, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert _train(tiny_dataset, run, "--epochs", "1") == 0
+    dest = tmp_path / "models" / "body.pt"
+    assert main(["publish", str(run), "--to", str(dest), "--title", "Test body"]) == 0
+    ck = torch.load(dest, weights_only=True)
+    assert ck["stage"] == "body" and "optimizer" not in ck
+    assert all(v.dtype in (torch.float16, torch.int64, torch.bool) for v in ck["state"].values())
+    card = dest.with_suffix(".md").read_text()
+    assert card.startswith("# Test body")
+    assert f"drive train --data {tiny_dataset} --stage body --out {run} --epochs 1 --batch-size 4" in card
+    assert "--width 32 --layers 1" in card and "| 1 |" in card
