@@ -10,8 +10,8 @@ import torch
 from drive_core.rigging.batches import BODY_MIRROR, make_batch, mirror_batch
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoders, inverse_distance_features
-from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, slot_targets,
-                                       to_canonical, to_normalised)
+from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, pair_with_noise,
+                                       slot_targets, to_canonical, to_normalised)
 from drive_core.rigging.inputs import view_coordinates
 from drive_core.rigging.trainset import canonical_order, load_trainset
 from drive_core.skeleton import BODY_JOINTS, Skeleton
@@ -63,24 +63,37 @@ def test_inverse_distance_gather_matches_numpy():
         np.testing.assert_allclose(got[0, i], (feats[0, nn] * (w / w.sum())[:, None]).sum(0), rtol=1e-6)
 
 
-def test_slot_targets_hold_every_real_joint_once():
+def test_slot_targets_hold_every_real_joint_and_copies():
     joints = torch.zeros(2, 40, 3)
     joints[0, 25:31] = torch.rand(6, 3)
     groups = torch.zeros(2, 40, dtype=torch.long)
     groups[0, 25:31] = torch.tensor([1, 1, 2, 2, 3, 1])
     counts = torch.tensor([31, 25])
     values, g, exists = slot_targets(joints, groups, counts, torch.Generator().manual_seed(0))
-    assert values.shape == (2, SLOTS, 4) and int(exists[0].sum()) == 6 and int(exists[1].sum()) == 0
-    real = to_canonical(values[0, exists[0], :3])
-    order = torch.cdist(real, joints[0, 25:31]).argmin(1)
-    assert sorted(order.tolist()) == list(range(6))
-    assert torch.allclose(real, joints[0, 25:31][order], atol=1e-6)
-    assert g[0, exists[0]].tolist() == (groups[0, 25:31][order] - 1).tolist()
-    # unused slots copy real joints and say so in the existence channel
-    assert bool((values[0, ~exists[0], 3] == -1).all())
-    copies = to_canonical(values[0, ~exists[0], :3])
-    gap = (copies[:, None] - joints[0, 25:31][None]).norm(dim=-1).min(1).values
-    assert float(gap.max()) < 1e-6
+    assert values.shape == (2, SLOTS, 4) and bool(exists[0].all()) and not bool(exists[1].any())
+    pos = to_canonical(values[0, :, :3])
+    gap = (pos[:, None] - joints[0, 25:31][None]).norm(dim=-1)
+    assert float(gap.min(1).values.max()) < 1e-6          # every slot is one of the joints
+    owner = gap.argmin(1)
+    assert set(owner.tolist()) == set(range(6))            # and every joint has a slot
+    assert g[0].tolist() == (groups[0, 25:31][owner] - 1).tolist()
+    assert bool((values[0, :, 3] == 1).all()) and bool((values[1, :, 3] == -1).all())
+
+
+def test_noise_pairing_is_a_minimum_cost_permutation():
+    gen = torch.Generator().manual_seed(1)
+    joints = torch.zeros(1, 160, 3)
+    joints[0, 25:125] = torch.rand(100, 3, generator=gen)
+    values, g, e = slot_targets(joints, torch.ones(1, 160, dtype=torch.long), torch.tensor([125]), gen)
+    noise = torch.randn(values.shape, generator=gen)
+    pv, pg, pe = pair_with_noise(values, g, e, noise)
+    key = lambda v: sorted(map(tuple, v[0].tolist()))
+    assert key(pv) == key(values)                          # the same multiset of targets
+    cost = lambda v: float(((noise[0, :, :3] - v[0, :, :3]) ** 2).sum())
+    assert cost(pv) <= cost(values)
+    swapped = pv.clone()
+    swapped[0, [0, 1]] = pv[0, [1, 0]]
+    assert cost(pv) <= cost(swapped) + 1e-9
 
 
 def test_merge_slots_joins_copies_only():

@@ -12,11 +12,18 @@ a character of height 1 spans about [−1, 1].
 Two uses (`kind`):
 * **body**: 25 tokens, one per BODY_JOINTS entry, each with a learned identity embedding; a
   token's value is its position (3,).
-* **other**: SLOTS tokens with no identity (the set is permutation-equivariant); a token's value
-  is (x, y, z, e) where the existence channel e is +1 for a real secondary joint and −1 for an
-  unused slot. Training fills unused slots with copies of real joints (so every slot sits
-  somewhere plausible) marked e = −1; sampling keeps the slots with e > 0 and merges copies
-  closer than MERGE_DISTANCE. Every slot also gets group logits (hair, cloth, accessory).
+* **other**: SLOTS tokens with no identity (the set is permutation-equivariant), by
+  duplicate-and-merge: every slot holds a secondary joint, the character's n joints each once
+  and the SLOTS − n remaining slots copies of random ones; sampling merges slots closer than
+  MERGE_DISTANCE into one joint, so the count comes out of the geometry. A token's value is
+  (x, y, z, e): e = +1 when the character has secondary joints at all, −1 (every slot parked on
+  the head) when it has none. Which slot learns which joint is set by optimal transport
+  (`pair_with_noise`): each training step assigns the targets to the noise samples by a
+  minimum-cost matching, so a slot heads for a joint near where its noise started and the
+  denoiser never has to guess among identical copies. (A first design marked the copies e = −1:
+  a copy and its original have the same position, so which one "exists" was a coin flip the
+  model could not learn, and whole joints disappeared.) Every slot also gets group logits
+  (hair, cloth, accessory).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -34,7 +42,7 @@ CENTER = (0.0, 0.5, 0.0)
 BODY_COUNT = 25
 SLOTS = 128
 SECONDARY_GROUPS = ("hair", "cloth", "accessory")
-MERGE_DISTANCE = 0.01  # canonical units (fraction of height)
+MERGE_DISTANCE = 0.015  # canonical units (fraction of height)
 GLOBAL_POINT_TOKENS = 64
 
 
@@ -220,7 +228,8 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
     joints (B, J, 3) canonical rows whose secondary joints are [25, counts); groups (B, J) group
     indices into drive_core.skeleton.GROUPS; fallback (B, 3) where empty rows park their slots.
     Returns values (B, SLOTS, 4) normalised (x, y, z, e), group targets (B, SLOTS) in 0..2 and
-    exists (B, SLOTS) bool. Real joints take random slots; the other slots copy random real joints."""
+    exists (B, SLOTS) bool (a slot that holds a joint, copies included). Each real joint holds
+    one slot, the others copy random real joints; the slot order is random."""
     b = joints.shape[0]
     values = torch.zeros(b, SLOTS, 4)
     target_groups = torch.zeros(b, SLOTS, dtype=torch.long)
@@ -234,7 +243,7 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
             order = torch.cat([src, pad])[perm]
             values[i, :, :3] = to_normalised(joints[i, order])
             target_groups[i] = (groups[i, order].long() - 1).clamp(0, 2)
-            exists[i] = perm < n
+            exists[i] = True
         else:
             park = fallback[i] if fallback is not None else joints[i, 5]
             values[i, :, :3] = to_normalised(park)[None]
@@ -242,12 +251,26 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
     return values, target_groups, exists
 
 
+def pair_with_noise(values: torch.Tensor, groups: torch.Tensor, exists: torch.Tensor, noise: torch.Tensor):
+    """Reorder each row's slot targets (values (B, S, 4), groups (B, S), exists (B, S)) so that
+    slot k's target is the one matched to noise[:, k] by a minimum total squared distance
+    (Hungarian, on positions). Returns the reordered (values, groups, exists)."""
+    from scipy.optimize import linear_sum_assignment
+
+    out_v, out_g, out_e = values.clone(), groups.clone(), exists.clone()
+    for i in range(values.shape[0]):
+        cost = torch.cdist(noise[i, :, :3].double(), values[i, :, :3].double()).pow(2).numpy()
+        rows, cols = linear_sum_assignment(cost)
+        order = torch.from_numpy(cols[np.argsort(rows)])
+        out_v[i], out_g[i], out_e[i] = values[i, order], groups[i, order], exists[i, order]
+    return out_v, out_g, out_e
+
+
 def other_loss(pred, logits, values, target_groups, exists) -> torch.Tensor:
-    """pred, values (B, SLOTS, 4): predicted and true v. Position loss on every slot (copies
-    down-weighted), existence loss, group CE on real joints."""
+    """pred, values (B, SLOTS, 4): predicted and true v. Position loss on every slot, existence
+    loss, group CE on the slots that hold joints."""
     pos = F.smooth_l1_loss(pred[..., :3], values[..., :3], beta=0.02, reduction="none").sum(-1)
-    weight = torch.where(exists, 1.0, 0.3)
-    loss = (pos * weight).sum() / weight.sum()
+    loss = pos.mean()
     loss = loss + F.smooth_l1_loss(pred[..., 3], values[..., 3], beta=0.1)
     if exists.any():
         loss = loss + 0.1 * F.cross_entropy(logits[exists], target_groups[exists])

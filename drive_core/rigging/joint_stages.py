@@ -15,7 +15,7 @@ from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
-                                       merge_slots, other_loss, slot_targets, to_canonical)
+                                       merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
 
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
@@ -134,8 +134,9 @@ class OtherStage:
     def loss(self, model, batch, generator):
         enc = encode_batch(model.encoders, batch)
         values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
-        t = self.schedule.sample_timesteps(len(values), generator)
         noise = torch.randn(values.shape, generator=generator)
+        values, groups, exists = pair_with_noise(values, groups, exists, noise)
+        t = self.schedule.sample_timesteps(len(values), generator)
         x_t = self.schedule.add_noise(values, t, noise)
         v, logits = model.head(x_t, t, enc)
         return other_loss(v, logits, self.schedule.v_target(values, t, noise), groups, exists)
