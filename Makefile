@@ -55,19 +55,20 @@ bench: setup
 	$(PY) bench/render.py
 	$(PY) bench/animate.py
 
-# Rebuild the shipped models from scratch (hours of background CPU on 2 cores; see the model
-# cards in assets/models). The body stage must finish before boneflow and skin, which reuse its
-# frozen encoders; the other runs are independent and may run side by side with --threads 1.
+# Rebuild the shipped models from scratch: the commands that made assets/models (each model card
+# repeats its own). About 1.5 hours on 2 cores with the runs side by side at --threads 1; boneflow
+# and skin need runs/encoder (a short regression run whose encoders they keep frozen).
 DATA := data/anime2400
 DRIVE := $(VENV)/bin/drive
 models: setup
 	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0
-	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 8 --threads 1
-	$(DRIVE) train --data $(DATA) --stage other --out runs/other --epochs 8 --threads 1
-	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 8 --threads 1
-	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 8 --threads 1
-	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow --encoder runs/body/model.pt --epochs 3 --threads 1
-	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/body/model.pt --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage other --out runs/other --epochs 5 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
+	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow --encoder runs/encoder/model.pt --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation --epochs 3 --threads 1
 	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/other --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
