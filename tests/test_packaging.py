@@ -1,4 +1,5 @@
-"""A wheel carries the shaders and the demo asset, and an installed copy finds them."""
+"""A wheel carries the shaders, the demo asset, the motions and the models, and an installed copy
+finds them."""
 
 import subprocess
 import sys
@@ -20,8 +21,9 @@ def test_installed_wheel_finds_shaders_and_assets(tmp_path):
     out = subprocess.run(
         [str(py), "-c", "from drive_core.resources import shader_dir, asset_path;"
          "print(shader_dir()); print((shader_dir() / 'prepare.comp').is_file(), asset_path('demo', 'demo_character.ply').is_file(),"
-         " asset_path('motions', 'walk.bvh').is_file())"],
+         " asset_path('motions', 'walk.bvh').is_file(), asset_path('models', 'body.pt').is_file(),"
+         " asset_path('models', 'baselines', 'regression.pt').is_file())"],
         check=True, capture_output=True, text=True, cwd=tmp_path,
     ).stdout.split()
     assert str(tmp_path / "env") in out[0]
-    assert out[1:] == ["True", "True", "True"]
+    assert out[1:] == ["True"] * 5
