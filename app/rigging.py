@@ -140,7 +140,7 @@ class RigJob:
             return RigOutcome(request, None, True, load_seconds)
         self.progress = (STAGES[0], 0.0)
         try:
-            result = self._rigger.rig(request.gaussians, steps=request.steps, seed=request.seed,
+            result = self._rigger.rig(request.gaussians, steps=request.steps or None, seed=request.seed,
                                       progress=self._on_progress)
         except RigCancelled:
             return RigOutcome(request, None, True, load_seconds)

@@ -33,8 +33,8 @@ FILE_FILTERS = ["Splats and meshes", " ".join(sorted({"*.ply", "*.splat", *(f"*{
                 "All files", "*"]
 RIG_FILTERS = ["Rig files", "*.rig.json", "All files", "*"]
 LINUX_DIALOG_HELPERS = ("zenity", "matedialog", "qarma", "kdialog")  # what portable-file-dialogs runs
-DEFAULT_STEPS = 10
-STEPS_RANGE = (1, 50)
+DEFAULT_STEPS = 0  # 0: each diffusion model's own default (drive_core.rigging.rigger.DEFAULT_STEPS)
+STEPS_RANGE = (0, 50)
 RIG_ERROR = "Cannot rig"
 
 

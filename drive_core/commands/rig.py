@@ -48,7 +48,7 @@ def _axes(args) -> tuple[str | None, str | None]:
 def cmd_rig(args) -> int:
     from drive_core.rig import write_rig
 
-    if args.steps < 1:
+    if args.steps is not None and args.steps < 1:
         raise DriveValueError("--steps must be at least 1")
     up, facing = _axes(args)
     g, points, what = load_input(args.input)
@@ -96,7 +96,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rig", help="predict a skeleton (body, hair, cloth joints) and skin weights")
     p.add_argument("input", help="3DGS .ply, .splat, compressed .ply, or a mesh (.glb, .obj, ...)")
     p.add_argument("-o", "--output", help="NAME.rig.json to write (default: beside the input)")
-    p.add_argument("--steps", type=int, default=10, help="denoising steps (default 10)")
+    p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 2 for the body, "
+                                             "10 for hair and cloth, chosen on the validation split)")
     p.add_argument("--seed", type=int, default=0)
     _common(p)
     p.set_defaults(func=cmd_rig)

@@ -17,6 +17,10 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
                                        merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
 
+#: Secondary joints farther than this (canonical units) from every sampled point are dropped:
+#: on the validation split this took the secondary IoU from 0.17 to 0.23 and the excess joint
+#: count from 44 to 8 (with MERGE_DISTANCE 0.025).
+SURFACE_GAP = 0.03
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
 
@@ -156,7 +160,11 @@ class OtherStage:
         out = []
         for i in range(b):
             keep = x[i, :, 3] > 0
-            out.append(merge_slots(to_canonical(x[i, keep, :3]), logits[i, keep].argmax(-1)))
+            pos, grp = merge_slots(to_canonical(x[i, keep, :3]), logits[i, keep].argmax(-1))
+            if len(pos):  # a joint of hair or cloth lies on or inside it, near the sampled surface
+                near = torch.cdist(pos, enc.points[i]).min(dim=1).values < SURFACE_GAP
+                pos, grp = pos[near], grp[near]
+            out.append((pos, grp))
         return out
 
     def validate(self, model, batch) -> dict:

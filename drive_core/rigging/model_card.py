@@ -74,8 +74,8 @@ def publish(run_dir: str | Path, dest: str | Path, title: str, notes: str = "") 
     card = f"""# {title}
 
 * **Stage:** `{config['stage']}` — file `{dest.name}` ({dest.stat().st_size / 1e6:.2f} MB, {params:,} parameters
-  trained in this stage{'; reuses the frozen encoders of body.pt, digest ' + payload['encoder_digest']
-                         if 'encoder_digest' in payload else ''}).
+  trained in this stage{'; its encoders are kept frozen from ' + config['encoder'] + ', digest '
+                         + payload['encoder_digest'] if 'encoder_digest' in payload else ''}).
 * **Data:** {_dataset_summary(config['data'])}.
 * **Command:** `{train_command(config)}`
 * **Training time:** {seconds / 60:.1f} min over {len(log)} epochs on {platform.machine()} CPU

@@ -27,6 +27,10 @@ from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
+#: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
+#: split (README: the steps/accuracy table): the body model is most accurate at 2 DDIM steps, the
+#: secondary model needs more to pull its slots apart.
+DEFAULT_STEPS = {"body": 2, "other": 10}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
@@ -196,7 +200,7 @@ class Rigger:
         return Encodings(self.models, tensors)
 
     @torch.no_grad()
-    def predict_canonical(self, inputs: RigInputs, steps: int = 10, seed: int = 0,
+    def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
                           clock: _Clock | None = None) -> tuple[Skeleton, Encodings]:
         """Joints, bones and names in the canonical frame, and the encodings (for skinning)."""
         from drive_core.rigging.bones import connect, reindex_parents, topological_order
@@ -208,9 +212,11 @@ class Rigger:
         for stage in ("body", "other", "boneflow", "skin"):
             enc[stage]
         clock.lap("encoders")
-        body = self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
+        body = self.stages["body"].predict(self.models["body"], enc["body"], steps or DEFAULT_STEPS["body"],
+                                           gen)[0].numpy()
         clock.lap("body joints")
-        pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps, gen)[0]
+        pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps or DEFAULT_STEPS["other"],
+                                                gen)[0]
         clock.lap("other joints")
         joints = np.concatenate([body, pos.numpy()]).astype(np.float32)
         groups = np.concatenate([np.zeros(len(body), dtype=np.int64), grp.numpy() + 1])
@@ -243,13 +249,13 @@ class Rigger:
         frame = g.replace(means=_apply(r4, g.means)).canonical_frame()
         return frame.matrix @ r4, rot, conf
 
-    def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int = 10, seed: int = 0,
+    def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int | None = None, seed: int = 0,
             up: str | None = None, facing: str | None = None, source: str = "",
             progress: Callable[[str, float], bool | None] | None = None) -> RigResult:
         """Rig `g` (file coordinates). skin_points: (M, 3) elements to skin in file coordinates
         (default: g.means; mesh vertices for a mesh input). progress(stage, fraction) is called
-        after each of STAGES; returning False cancels (RigCancelled). Another seed samples
-        another skeleton from the diffusion models."""
+        after each of STAGES; returning False cancels (RigCancelled). steps: denoising steps of
+        both diffusion models (None: DEFAULT_STEPS). Another seed samples another skeleton."""
         _check_input(g)
         clock = _Clock(progress)
         to_canonical, rot, conf = self._frame(g, up, facing)
