@@ -122,7 +122,7 @@ def cmd_benchmark(args) -> int:
 
     if args.height is not None:
         raise DriveError("--height is for scoring PRED against REF; the benchmark takes heights from the references")
-    if args.limit < 0 or args.steps < 1 or args.splats < 16:
+    if args.limit < 0 or (args.steps is not None and args.steps < 1) or args.splats < 16:
         raise DriveError("--limit must be at least 0, --steps at least 1 and --splats at least 16")
     if args.data is None and args.rigged is None:
         raise DriveError("the benchmark needs --data DATASET and/or --rigged DIR")
@@ -188,7 +188,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--data", metavar="DATASET", help="dataset directory: score the rigger on one of its splits")
     b.add_argument("--split", default="test", choices=("train", "val", "test"), help="dataset split (default test)")
     b.add_argument("--limit", type=int, default=0, metavar="N", help="first N characters of the split only (0: all)")
-    b.add_argument("--steps", type=int, default=10, help="diffusion sampling steps (default 10)")
+    b.add_argument("--steps", type=int, help="diffusion sampling steps of every model (default: the rigger's, "
+                                             "2 for the body and 10 for hair and cloth)")
     b.add_argument("--rigged", metavar="DIR", help="folder of rigged .glb/.gltf/.vrm files: rig and score each")
     b.add_argument("--splats", type=int, default=100_000, help="Gaussians sampled on each rigged file (default 100000)")
     b.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")

@@ -64,6 +64,7 @@ from drive_core.errors import DriveError
 from drive_core.metrics import JOINT_TOLERANCE, SkinScores, character_height, filter_weights, skeleton_scores
 from drive_core.progress import Progress
 from drive_core.rigging.inputs import RigInputs
+from drive_core.rigging.rigger import DEFAULT_STEPS
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
 
 #: (key, file under the models folder, stage, label) of each body-joint baseline.
@@ -220,7 +221,7 @@ def load_baseline(models: Path, file: str, stage_name: str):
 
 
 # ----------------------------------------------------------------------------- synthetic split
-def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", limit: int = 0, steps: int = 10,
+def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", limit: int = 0, steps: int | None = None,
                        seed: int = 0, tolerance: float = JOINT_TOLERANCE, progress: bool = True) -> dict:
     """The synthetic-split part of the report (see the module docstring)."""
     from drive_core.data.sample import read_sample
@@ -261,7 +262,7 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
                        torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
             for key, (stage, model) in baselines.items():
                 with torch.no_grad():
-                    joints = stage.predict(model, model.encoders(*tensors), steps,
+                    joints = stage.predict(model, model.encoders(*tensors), steps or DEFAULT_STEPS["body"],
                                            torch.Generator().manual_seed(seed))[0].numpy()
                 pb, rb = body_subsets(body_skeleton(joints), ref)
                 entry[key] = {"body": skeleton_figures(pb, rb, 1.0, tolerance)}
@@ -298,7 +299,7 @@ def rigged_files(folder: Path) -> list[Path]:
     return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in RIGGED_SUFFIXES)
 
 
-def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int = 10, seed: int = 0,
+def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
                          tolerance: float = JOINT_TOLERANCE) -> dict:
     """One real character's row (see the module docstring); raises on a file that fails."""
     from drive_core.data.rigged_sample import rigged_sample
@@ -343,7 +344,7 @@ def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int
     return out
 
 
-def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int = 10, seed: int = 0,
+def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
                     tolerance: float = JOINT_TOLERANCE, progress: bool = True) -> dict:
     """The real-character part of the report: a row per file (failures hold "error") and means."""
     files = rigged_files(folder)
@@ -368,7 +369,7 @@ def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int = 
 
 # ----------------------------------------------------------------------------- the whole report
 def run_benchmark(models: str | Path | None = None, data: str | Path | None = None, split: str = "test",
-                  limit: int = 0, steps: int = 10, rigged: str | Path | None = None, seed: int = 0,
+                  limit: int = 0, steps: int | None = None, rigged: str | Path | None = None, seed: int = 0,
                   tolerance: float = JOINT_TOLERANCE, threads: int | None = None, n_splats: int = 100_000,
                   progress: bool = True) -> dict:
     """Load the models in `models` (default: the shipped ones) and score the synthetic split of
@@ -440,7 +441,8 @@ def _table(rows: list[tuple[str, list[dict | None]]], groups: list[tuple[str, tu
 
 def format_report(report: dict) -> list[str]:
     """The report's tables: methods as rows, metrics as columns."""
-    lines = [f"models {report['models']} (loaded in {report['model_load_seconds']:.2f} s), {report['steps']} sampling "
+    steps = report["steps"] or f"body {DEFAULT_STEPS['body']}, other {DEFAULT_STEPS['other']}"
+    lines = [f"models {report['models']} (loaded in {report['model_load_seconds']:.2f} s), {steps} sampling "
              f"steps, seed {report['seed']}, match tolerance {100 * report['tolerance']:g}% of the height; "
              "CD-J2J/J2B/B2B in % of the height, IoU/P/R in %, skin L1 per point (0 to 2)"]
     syn = report.get("synthetic")
