@@ -178,7 +178,7 @@ def rig_panel(studio: "Studio") -> None:
 def _rig_report(info) -> None:
     """Seconds per stage of the last prediction (two stages a row), and its warnings."""
     total = sum(info.timings.values())
-    imgui.text(f"Seed {info.seed}, {info.steps} steps: {total:.2f} s")
+    imgui.text(f"Seed {info.seed}, {info.steps or 'auto'} steps: {total:.2f} s")
     if info.load_seconds > 0:
         imgui.same_line()
         imgui.text_disabled(f"+ {info.load_seconds:.1f} s to load")
