@@ -8,27 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch import nn
 
 from drive_core.rigging.boneflow import BoneFlowNet, boneflow_loss, flow_targets
 from drive_core.rigging.bones import connect
-from drive_core.rigging.features import Encoded, Encoders
+from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
 from drive_core.rigging.gsdiff import BODY_COUNT
 from drive_core.rigging.joint_stages import encode_batch
-
-
-class BoneFlowModel(nn.Module):
-    """Frozen encoders + a BoneFlowNet head. The encoders stay in eval mode under train()."""
-
-    def __init__(self, encoders: Encoders, head: BoneFlowNet):
-        super().__init__()
-        self.encoders = encoders
-        self.head = head
-
-    def train(self, mode: bool = True) -> "BoneFlowModel":
-        super().train(mode)
-        self.encoders.eval()
-        return self
 
 
 class BoneFlowStage:
@@ -37,13 +22,11 @@ class BoneFlowStage:
     metric = "flow_error"
     lower_is_better = True
 
-    def build(self, model_config: dict, encoders: Encoders) -> BoneFlowModel:
+    def build(self, model_config: dict, encoders: Encoders) -> FrozenEncoderModel:
         """model_config: {"hidden": width of the head's MLP (128)}; encoders: frozen here."""
-        for p in encoders.parameters():
-            p.requires_grad_(False)
-        return BoneFlowModel(encoders, BoneFlowNet(encoders.channels, model_config.get("hidden", 128)))
+        return FrozenEncoderModel(encoders, BoneFlowNet(encoders.channels, model_config.get("hidden", 128)))
 
-    def predict_flow(self, model: BoneFlowModel, enc: Encoded) -> torch.Tensor:
+    def predict_flow(self, model: FrozenEncoderModel, enc: Encoded) -> torch.Tensor:
         """-> (B, P, 3) canonical flow at enc.points."""
         return model.head(enc)
 

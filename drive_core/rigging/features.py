@@ -168,3 +168,18 @@ class Encoders(nn.Module):
     def forward(self, points, colors, views, uv) -> Encoded:
         feats, glob = self.points(points, colors)
         return Encoded(points, feats, glob, self.images(views), uv)
+
+
+class FrozenEncoderModel(nn.Module):
+    """Frozen encoders (never trained, always in eval mode, even under train()) + a trainable
+    head: the model of a stage that reuses another run's encoders (boneflow, skin)."""
+
+    def __init__(self, encoders: Encoders, head: nn.Module):
+        super().__init__()
+        self.encoders = encoders.requires_grad_(False).eval()
+        self.head = head
+
+    def train(self, mode: bool = True) -> "FrozenEncoderModel":
+        super().train(mode)
+        self.encoders.eval()
+        return self

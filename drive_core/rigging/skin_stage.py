@@ -7,30 +7,15 @@ from dataclasses import fields
 
 import numpy as np
 import torch
-from torch import nn
 
 from drive_core.metrics import skin_scores
-from drive_core.rigging.features import Encoders, knn
+from drive_core.rigging.features import Encoders, FrozenEncoderModel, knn
 from drive_core.rigging.joint_stages import encode_batch
 from drive_core.rigging.skinning import (K_CANDIDATES, Candidates, SkinNet, candidate_targets, log_similarity,
                                          nearest_bones, point_features, skin_loss, top4)
 
 #: Spatial neighbours D_i of each sampled point in the smoothness term (eq. 5).
 NEIGHBOURS = 8
-
-
-class SkinModel(nn.Module):
-    """Frozen encoders (always in eval mode, never trained) + a SkinNet head."""
-
-    def __init__(self, encoders: Encoders, head: SkinNet):
-        super().__init__()
-        self.encoders = encoders.requires_grad_(False).eval()
-        self.head = head
-
-    def train(self, mode: bool = True) -> "SkinModel":
-        super().train(mode)
-        self.encoders.eval()
-        return self
 
 
 def _dense(joint_index: torch.Tensor, joint_weight: torch.Tensor, joints: int) -> np.ndarray:
@@ -49,13 +34,13 @@ class SkinStage:
     metric = "l1"
     lower_is_better = True
 
-    def build(self, config: dict, encoders: Encoders) -> SkinModel:
+    def build(self, config: dict, encoders: Encoders) -> FrozenEncoderModel:
         head = SkinNet(encoders.channels, width=config.get("width", 64), hidden=config.get("hidden", 32),
                        k=config.get("k", K_CANDIDATES))
-        return SkinModel(encoders, head)
+        return FrozenEncoderModel(encoders, head)
 
     @torch.no_grad()
-    def _inputs(self, model: SkinModel, batch: dict):
+    def _inputs(self, model: FrozenEncoderModel, batch: dict):
         """-> (features (B·P, F), candidates over the B·P points, their groups (B·P, k), log S_init
         (B·P, k)) for the rows' ground-truth skeletons, row after row; every row has at least the
         25 body joints, so all rows share k = min(head.k, 25)."""
@@ -70,7 +55,7 @@ class SkinStage:
         groups = torch.cat([batch["groups"][i][r.index] for i, r in enumerate(rows)])
         return features.flatten(0, 1), c, groups, log_similarity(c.distance)
 
-    def loss(self, model: SkinModel, batch: dict, generator: torch.Generator) -> torch.Tensor:
+    def loss(self, model: FrozenEncoderModel, batch: dict, generator: torch.Generator) -> torch.Tensor:
         features, c, groups, log_init = self._inputs(model, batch)
         logits = model.head(features, c, groups, log_init)
         target = candidate_targets(c.index, batch["skin_index"].flatten(0, 1), batch["skin_weight"].flatten(0, 1))
@@ -80,7 +65,7 @@ class SkinStage:
         return skin_loss(logits, c.index, target, neighbours)
 
     @torch.no_grad()
-    def validate(self, model: SkinModel, batch: dict) -> dict:
+    def validate(self, model: FrozenEncoderModel, batch: dict) -> dict:
         """Per-row "l1", "precision", "recall" of the learned top-4 rows, "l1_init" of S_init's
         top-4 rows and "l1_nearest" of all weight on the nearest bone, each against the row's
         ground-truth weights over its joints."""
