@@ -4,6 +4,7 @@ absent), compressed files, and property tests on malformed input."""
 
 from __future__ import annotations
 
+import copy
 import json
 import struct
 import warnings
@@ -358,7 +359,7 @@ def test_mutated_json_fields_raise_only_drive_errors(tmp_path, data):
         try:
             for key in path[:-1]:
                 parent = parent[key]
-            parent[path[-1]] = data.draw(JSON_VALUES)
+            parent[path[-1]] = copy.deepcopy(data.draw(JSON_VALUES))  # st.just({}) hands out one shared dict
         except (KeyError, IndexError, TypeError):
             continue  # an earlier mutation removed this path
     text = json.dumps(doc).encode()
