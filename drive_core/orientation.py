@@ -14,12 +14,8 @@ def up_axis_matrix(up: str) -> np.ndarray:
 
     +Z up -> rotate -90° about X (the usual Blender/Z-up convention, front stays in front);
     -Y up -> 180° about X; ±X up -> ∓90° about Z."""
-    up = up.strip().upper()
-    up = up if up[:1] in "+-" else "+" + up
-    if up not in AXES:
-        raise DriveValueError(f"unknown up axis {up!r}: use one of {', '.join(AXES)}")
     m = np.eye(4)
-    src = np.array(AXES[up], dtype=np.float64)
+    src = axis_vector(up, "up")
     dst = np.array([0.0, 1.0, 0.0])
     if np.allclose(src, dst):
         return m
@@ -33,18 +29,19 @@ def up_axis_matrix(up: str) -> np.ndarray:
     return m
 
 
-def _axis_vector(name: str, what: str) -> np.ndarray:
+def axis_vector(name: str, what: str = "") -> np.ndarray:
+    """(3,) float64 unit vector of an axis name ("+Z", "-y", "X"); DriveValueError names `what`."""
     key = name.strip().upper()
     key = key if key[:1] in "+-" else "+" + key
     if key not in AXES:
-        raise DriveValueError(f"unknown {what} axis {name!r}: use one of {', '.join(AXES)}")
+        raise DriveValueError(f"unknown {what + ' ' if what else ''}axis {name!r}: use one of {', '.join(AXES)}")
     return np.array(AXES[key], dtype=np.float64)
 
 
 def axes_rotation(up: str, facing: str) -> np.ndarray:
     """(3, 3) proper rotation taking the file's `up` axis to +Y and its `facing` axis (where the
     character looks) to +Z, e.g. a VRM 0.x file is axes_rotation("+Y", "-Z")."""
-    u, f = _axis_vector(up, "up"), _axis_vector(facing, "facing")
+    u, f = axis_vector(up, "up"), axis_vector(facing, "facing")
     if abs(float(np.dot(u, f))) > 0.5:
         raise DriveValueError(f"the facing axis {facing} must be perpendicular to the up axis {up}")
     # rows are the file-frame vectors that land on +X, +Y, +Z

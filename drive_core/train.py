@@ -60,32 +60,13 @@ class TrainConfig:
 
 def stage_registry() -> dict:
     """Stage name -> stage object (see drive_core.rigging.joint_stages for the protocol)."""
+    from drive_core.rigging.bone_stage import BoneFlowStage
     from drive_core.rigging.joint_stages import BodyStage, OtherStage, RegressionStage
+    from drive_core.rigging.orientation_stage import OrientationStage
+    from drive_core.rigging.skin_stage import SkinStage
 
-    stages = {"body": BodyStage(), "other": OtherStage(), "regression": RegressionStage()}
-    for extra in _extra_stages():
-        stages[extra.name] = extra
-    return stages
-
-
-def _extra_stages() -> list:
-    out = []
-    try:
-        from drive_core.rigging.bone_stage import BoneFlowStage
-        out.append(BoneFlowStage())
-    except ImportError:
-        pass
-    try:
-        from drive_core.rigging.skin_stage import SkinStage
-        out.append(SkinStage())
-    except ImportError:
-        pass
-    try:
-        from drive_core.rigging.orientation_stage import OrientationStage
-        out.append(OrientationStage())
-    except ImportError:
-        pass
-    return out
+    stages = (BodyStage(), OtherStage(), RegressionStage(), BoneFlowStage(), SkinStage(), OrientationStage())
+    return {stage.name: stage for stage in stages}
 
 
 def _distributed() -> tuple[int, int]:

@@ -258,8 +258,7 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
             pb, rb = body_subsets(pred, ref)
             entry["gsdiff"] = {"body": skeleton_figures(pb, rb, 1.0, tolerance),
                                "all": skeleton_figures(pred, ref, 1.0, tolerance)}
-            tensors = (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
-                       torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
+            tensors = inputs.tensors()
             for key, (stage, model) in baselines.items():
                 with torch.no_grad():
                     joints = stage.predict(model, model.encoders(*tensors), steps or DEFAULT_STEPS["body"],
@@ -333,7 +332,7 @@ def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int
     # skinning with the file's skeleton, the (known) orientation given
     g = rs.gaussians
     learned = rigger.skin(g, ref, up="+Y", facing="+Z")
-    to_canonical = rigger._frame(g, "+Y", "+Z")[0]
+    to_canonical = rigger.canonical_transform(g, "+Y", "+Z")[0]
     points_c = (g.means.astype(np.float64) @ to_canonical[:3, :3].T + to_canonical[:3, 3]).astype(np.float32)
     weights = {"learned": (learned.joint_index, learned.joint_weight),
                **baseline_weights(points_c, ref.transformed(to_canonical))}

@@ -63,6 +63,13 @@ class RigInputs:
     views: np.ndarray
     uv: np.ndarray
 
+    def tensors(self) -> tuple:
+        """(points, colors, views, uv) as a batch of one, the encoders' arguments."""
+        import torch
+
+        return tuple(torch.from_numpy(np.ascontiguousarray(a))[None]
+                     for a in (self.points, self.colors, self.views, self.uv))
+
     @staticmethod
     def from_gaussians(g: Gaussians, views: np.ndarray, index: np.ndarray | None = None) -> "RigInputs":
         """g in the canonical frame; views (V, H, W, 3) uint8 rendered by the canonical cameras;

@@ -18,7 +18,7 @@ from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConf
                                        merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped:
-#: on the validation split this took the secondary IoU from 0.17 to 0.23 and the excess joint
+#: on the validation split this took the secondary IoU from 0.17 to 0.22 and the excess joint
 #: count from 44 to 8 (with MERGE_DISTANCE 0.025).
 SURFACE_GAP = 0.03
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
@@ -148,15 +148,15 @@ class OtherStage:
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS)."""
         memory = model.head.memory(enc)
-        times = self.schedule.inference_timesteps(steps)
         b = enc.points.shape[0]
-        x = torch.randn((b, SLOTS, 4), generator=generator)
-        logits = None
-        for i, t in enumerate(times):
-            tt = torch.full((b,), t, dtype=torch.long)
-            v, logits = model.head(x, tt, enc, memory)
-            x0 = self.schedule.x0_from_v(x, tt, v)
-            x = self.schedule.step(x, x0, t, times[i + 1] if i + 1 < len(times) else None)
+        last = {}
+
+        def denoise(x, t):
+            v, last["logits"] = model.head(x, t, enc, memory)
+            return self.schedule.x0_from_v(x, t, v)
+
+        x = self.schedule.sample(denoise, (b, SLOTS, 4), steps, generator)
+        logits = last["logits"]  # the group logits of the final step
         out = []
         for i in range(b):
             keep = x[i, :, 3] > 0

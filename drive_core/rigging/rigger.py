@@ -172,14 +172,14 @@ class Rigger:
         with torch.no_grad():
             rot, conf, probs = detect_orientation(self.models["orientation"], g.means[opaque], g.base_colors[opaque])
         if up is not None:  # keep the detected facing among those perpendicular to the given up
-            return axes_rotation(up, _closest_facing(rot, up)), float(conf)
+            return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf)
         if facing is not None:
-            return axes_rotation(_closest_up(rot, facing), facing), float(conf)
+            return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf)
         return rot, float(conf)
 
     # -- prediction -----------------------------------------------------------------------------
 
-    def _canonical_inputs(self, g: Gaussians, clock: _Clock, seed: int) -> tuple[Gaussians, RigInputs]:
+    def _canonical_inputs(self, g: Gaussians, clock: _Clock, seed: int) -> RigInputs:
         from drive_core.render.offscreen import render_images, to_uint8
         from drive_core.render.views import canonical_cameras
 
@@ -191,13 +191,11 @@ class Rigger:
         index = opaque_sample(g.subset(opaque))
         inputs = RigInputs.from_gaussians(g, views, opaque[index])
         clock.lap("sampling")
-        return g, inputs
+        return inputs
 
     def encodings(self, inputs: RigInputs) -> Encodings:
         """The stages' encoder outputs for one character's inputs (computed on first use)."""
-        tensors = (torch.from_numpy(inputs.points)[None], torch.from_numpy(inputs.colors)[None],
-                   torch.from_numpy(inputs.views)[None], torch.from_numpy(inputs.uv)[None])
-        return Encodings(self.models, tensors)
+        return Encodings(self.models, inputs.tensors())
 
     @torch.no_grad()
     def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
@@ -240,7 +238,7 @@ class Rigger:
                            torch.from_numpy(skeleton.parents.astype(np.int64)), torch.from_numpy(groups),
                            torch.from_numpy(points.astype(np.float32)), torch.from_numpy(uv))
 
-    def _frame(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
+    def canonical_transform(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
         """(file -> canonical (4, 4), rotation (3, 3), confidence)."""
         rot, conf = self.orientation(g, up, facing)
         r4 = np.eye(4)
@@ -258,10 +256,10 @@ class Rigger:
         both diffusion models (None: DEFAULT_STEPS). Another seed samples another skeleton."""
         _check_input(g)
         clock = _Clock(progress)
-        to_canonical, rot, conf = self._frame(g, up, facing)
+        to_canonical, rot, conf = self.canonical_transform(g, up, facing)
         clock.lap("orientation")
         gc = g.transformed(to_canonical)
-        _, inputs = self._canonical_inputs(gc, clock, seed)
+        inputs = self._canonical_inputs(gc, clock, seed)
         skeleton_c, enc = self.predict_canonical(inputs, steps, seed, clock)
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         pts_c = _apply(to_canonical, pts)
@@ -278,9 +276,9 @@ class Rigger:
         _check_input(g)
         if len(skeleton) == 0:
             raise DriveValueError("the skeleton has no joints")
-        to_canonical, _, _ = self._frame(g, up, facing)
+        to_canonical, _, _ = self.canonical_transform(g, up, facing)
         gc = g.transformed(to_canonical)
-        _, inputs = self._canonical_inputs(gc, _Clock(), 0)
+        inputs = self._canonical_inputs(gc, _Clock(), 0)
         enc = self.encodings(inputs)
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         index, weight = self.skin_canonical(enc, skeleton.transformed(to_canonical), _apply(to_canonical, pts))
@@ -327,23 +325,12 @@ def _humanoid_warnings(skeleton: Skeleton, points: np.ndarray, confidence: float
     return out
 
 
-def _closest_facing(rot: np.ndarray, up: str) -> str:
-    from drive_core.orientation import AXES
+def _closest_axis(detected: np.ndarray, perpendicular_to: str) -> str:
+    """The axis name nearest the detected direction (3,) (file axes) among those perpendicular
+    to the given axis: keeps the detected facing under a given up, or the detected up under a
+    given facing."""
+    from drive_core.orientation import AXES, axis_vector
 
-    facing_file = rot.T @ np.array([0.0, 0.0, 1.0])  # the detected facing in file axes
-    upv = np.array(AXES[_axis(up)], dtype=float)
-    best = max((a for a in AXES if abs(np.dot(AXES[a], upv)) < 0.5), key=lambda a: float(np.dot(AXES[a], facing_file)))
-    return best
-
-
-def _closest_up(rot: np.ndarray, facing: str) -> str:
-    from drive_core.orientation import AXES
-
-    up_file = rot.T @ np.array([0.0, 1.0, 0.0])
-    fv = np.array(AXES[_axis(facing)], dtype=float)
-    return max((a for a in AXES if abs(np.dot(AXES[a], fv)) < 0.5), key=lambda a: float(np.dot(AXES[a], up_file)))
-
-
-def _axis(name: str) -> str:
-    name = name.strip().upper()
-    return name if name[:1] in "+-" else "+" + name
+    given = axis_vector(perpendicular_to)
+    return max((a for a in AXES if abs(np.dot(AXES[a], given)) < 0.5),
+               key=lambda a: float(np.dot(AXES[a], detected)))
