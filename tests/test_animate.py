@@ -135,10 +135,37 @@ def test_bad_bvh_is_one_line(rigged, tmp_path, capsys):
     assert "bad.bvh" in err
 
 
-def test_mesh_input_is_one_line(rigged, tmp_path, capsys):
-    err = _one_line_error(capsys, ["animate", str(rigged.mesh), "--rig", str(rigged.mesh_rig), "--motion", str(WALK),
-                                   "-o", str(tmp_path / "a.mp4")])
-    assert "is a mesh" in err
+def test_mesh_input_poses_discs_with_their_triangles_weights(rigged):
+    """A mesh + its per-vertex rig: every disc carries the barycentric blend of its triangle's
+    corner weights, so a disc whose corners all follow one joint follows that joint alone."""
+    from drive_core.io.mesh import mesh_to_gaussians
+    from drive_core.rig import read_rig
+
+    character = load_character(rigged.mesh, rigged.mesh_rig)
+    sampled = mesh_to_gaussians(rigged.mesh)
+    vertex_skin = read_rig(rigged.mesh_rig).skin
+    np.testing.assert_allclose(character.skin.points, character.gaussians.means)
+
+    def dense(skin):
+        out = np.zeros((len(skin), len(character.skeleton)))
+        np.add.at(out, (np.arange(len(skin))[:, None], skin.joint_index), skin.joint_weight)
+        return out
+
+    expected = np.einsum("nk,nkj->nj", sampled.barycentric, dense(vertex_skin)[sampled.faces[sampled.face_index]])
+    got = dense(character.skin)
+    four = (expected > 0).sum(axis=1) <= 4  # where the blend has at most 4 joints it is kept exactly
+    assert four.mean() > 0.5
+    np.testing.assert_allclose(got[four], expected[four], atol=1e-5)
+    np.testing.assert_allclose(character.skin.joint_weight.sum(axis=1), 1.0, atol=1e-5)
+
+
+@pytest.mark.gl
+def test_mesh_input_animates(rigged, tmp_path, gl_ctx):
+    folder = tmp_path / "frames"
+    assert main(["animate", str(rigged.mesh), "--rig", str(rigged.mesh_rig), "--motion", str(WALK),
+                 "--frames", str(folder), "--size", "64", "64", "--fps", "4"]) == 0
+    frames = sorted(folder.glob("frame_*.png"))
+    assert len(frames) == read_bvh(WALK).resampled(4).frame_count
 
 
 def test_up_axis_turns_splats_and_rig_together(rigged):

@@ -213,3 +213,29 @@ def test_real_rigged_characters(path):
     assert m.face_index.min() >= 0 and m.face_index.max() < len(m.faces)
     assert_on_triangles(m)
     assert np.all((g.base_colors >= 0) & (g.base_colors <= 1))
+
+
+def test_skinned_gltf_is_sampled_at_its_bind_pose_with_the_importers_vertices(tmp_path):
+    """glTF ignores a skinned mesh node's transform (the builder offsets it by 100 along X), and
+    the vertices are the importer's, so a rig written by `drive import` skins them."""
+    from skinned_gltf_builder import VERTICES, build, write_glb
+
+    from drive_core.io.gltf import load_rigged
+
+    for variant in (build(), build(rotated_bind=True)):
+        path = write_glb(tmp_path / "ladder.glb", variant)
+        m = mesh_to_gaussians(path, n_splats=500)
+        np.testing.assert_allclose(m.vertices, load_rigged(path).vertices, atol=1e-6)
+        np.testing.assert_allclose(m.vertices, VERTICES, atol=1e-5)
+        lo, hi = VERTICES.min(axis=0), VERTICES.max(axis=0)
+        assert np.all((m.gaussians.means >= lo - 1e-5) & (m.gaussians.means <= hi + 1e-5))
+        assert_on_triangles(m)
+
+
+def test_real_fbx_conversion_keeps_its_metre_height():
+    """valid_Asian_F's mesh node scales by 0.01 (an FBX conversion): the bind pose is 1.7 m tall."""
+    path = RIGGED / "valid_Asian_F_1_Casual_plain.glb"
+    if not path.is_file():
+        pytest.skip("../shared/data is absent")
+    means = mesh_to_gaussians(path, n_splats=2000).gaussians.means
+    assert 1.5 < np.ptp(means[:, 1]) < 1.9

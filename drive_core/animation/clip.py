@@ -80,15 +80,15 @@ def is_mesh_file(path: str | os.PathLike) -> bool:
 
 def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, up: str = "+Y") -> Character:
     """Gaussians from `input_path` and their rig from `rig_path` (None: rigged now by the shipped
-    models), both turned from the file's `up` axis to +Y up."""
+    models), both turned from the file's `up` axis to +Y up. A mesh becomes discs on its surface
+    (its rig skins the vertices; see `_mesh_character`)."""
     from drive_core.io import load_gaussians
     from drive_core.orientation import up_axis_matrix
 
-    if is_mesh_file(input_path):
-        raise DriveFormatError(input_path, "is a mesh: posing needs the rigged splat file (`drive export glb` "
-                                           "takes a rigged mesh)")
-    g = load_gaussians(input_path)
     m = up_axis_matrix(up)
+    if is_mesh_file(input_path):
+        return _mesh_character(input_path, rig_path, m)
+    g = load_gaussians(input_path)
     if rig_path is None:
         g = g.transformed(m)
         rig = rig_automatically(g, input_path)
@@ -100,6 +100,25 @@ def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | 
         g, skeleton = g.transformed(m), skeleton.transformed(m)
         skin = SkinWeights(skin.points.astype(np.float64) @ m[:3, :3].T + m[:3, 3], skin.joint_index, skin.joint_weight)
     return Character(g, skeleton, skin)
+
+
+def _mesh_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, m: np.ndarray) -> Character:
+    """Discs sampled on a mesh (drive_core.io.mesh) and their rig, turned by `m` (4, 4). A rig file
+    skins the mesh's vertices; each disc takes its triangle's corner weights blended by its
+    barycentric coordinates. Without a rig the discs are rigged directly."""
+    from drive_core.io.mesh import mesh_to_gaussians
+    from drive_core.sparse_weights import barycentric_rows
+
+    sampled = mesh_to_gaussians(input_path)
+    g = sampled.gaussians.transformed(m)
+    if rig_path is None:
+        rig = rig_automatically(g, input_path)
+        return Character(g, rig.skeleton, rig.skin)
+    rig = read_rig(rig_path)
+    vertex_skin = skin_for(rig, rig_path, len(sampled.vertices), "mesh vertices")
+    index, weight = barycentric_rows(vertex_skin.joint_index, vertex_skin.joint_weight,
+                                     sampled.faces[sampled.face_index], sampled.barycentric, len(rig.skeleton))
+    return Character(g, rig.skeleton.transformed(m), SkinWeights(g.means, index, weight))
 
 
 def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | None = None,

@@ -5,11 +5,16 @@ triangle (two in-plane scales near the sample spacing, a tiny one along the face
 coloured from the base-colour texture, else vertex or face colours, else the material colour,
 else light grey. The triangle and barycentric coordinates of every sample are returned so
 labels on the mesh (skin weights) can be transferred to the splats.
+
+A skinned glTF/GLB/VRM file is sampled at its bind pose as `drive_core.io.gltf` imports it
+(`drive_core.io.gltf_scene`), and its `vertices` are the importer's: the points a rig made by
+`drive import` or `drive rig` for that file skins.
 """
 
 from __future__ import annotations
 
 import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,6 +84,22 @@ def _load_scene(source, path):
         with open(source, "rb") as f:
             return trimesh.load_scene(f, file_type=_FILE_TYPES[ext], process=False)
     return trimesh.load_scene(source, process=False)
+
+
+def _skinned_file(path: str | None):
+    """The imported RiggedMesh of a skinned glTF/GLB/VRM file at `path`, else None. Its bind pose
+    is the surface: trimesh would place a skinned mesh by its node's transform, which glTF says to
+    ignore. A skinned file the importer refuses is left to trimesh, with a warning."""
+    from drive_core.io.gltf import load_rigged
+    from drive_core.io.gltf_scene import has_skins
+
+    if path is None or not has_skins(path):
+        return None
+    try:
+        return load_rigged(path)
+    except DriveError as exc:
+        warnings.warn(f"{exc}; sampling the mesh as trimesh places it", stacklevel=3)
+        return None
 
 
 def _shading(geom, n_vertices: int, n_faces: int) -> dict:
@@ -163,8 +184,11 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
     if n_splats < 1:
         raise DriveValueError(f"n_splats must be at least 1, got {n_splats}")
     path = os.fspath(source) if isinstance(source, (str, os.PathLike)) else None
+    rigged = _skinned_file(path)
+    from drive_core.io.gltf_scene import bind_pose_scene
+
     try:
-        parts = _parts(_load_scene(source, path))
+        parts = _parts(_load_scene(source, path) if rigged is None else bind_pose_scene(rigged)[0])
     except DriveError:
         raise
     except Exception as exc:  # trimesh and PIL raise anything from KeyError to struct.error
@@ -219,6 +243,8 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
         opacity_logits=np.full(n_splats, np.log(DISC_OPACITY / (1.0 - DISC_OPACITY))),
         sh=rgb_to_sh_dc(np.clip(rgb, 0.0, 1.0))[:, None, :],
     )
+    if rigged is not None:  # the same triangles, indexed as the importer (and its rig files) list the vertices
+        vertices, faces = rigged.vertices, rigged.faces
     return MeshSplats(
         gaussians=gaussians,
         face_index=face_index.astype(np.int64),
