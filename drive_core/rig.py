@@ -1,7 +1,10 @@
 """Rig = Skeleton + sparse top-4 skin weights, and the rig file format (DESIGN §4).
 
-`NAME.rig.json` holds the joints; `NAME.rig.npz` (named by the JSON's "skin") holds
-points (N, 3) float32, joint_index (N, 4) int32 and joint_weight (N, 4) float32.
+`NAME.rig.json` holds the joints and, optionally, "springs": per-chain spring-bone settings
+{first joint name: {"stiffness", "drag", "gravity_power", "gravity_dir": [x, y, z], "hit_radius"}}
+(drive_core.animation.springs.SpringParams; chains without an entry use their group's defaults).
+`NAME.rig.npz` (named by the JSON's "skin") holds points (N, 3) float32, joint_index (N, 4)
+int32 and joint_weight (N, 4) float32.
 """
 
 from __future__ import annotations
@@ -9,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -85,13 +88,18 @@ class SkinWeights:
 
 @dataclass(frozen=True)
 class Rig:
-    """A skeleton with optional skinning. source: the file the rig belongs to (informational)."""
+    """A skeleton with optional skinning. source: the file the rig belongs to (informational).
+    springs: {chain's first joint name: SpringParams} overriding the group defaults."""
 
     skeleton: Skeleton
     skin: SkinWeights | None = None
     source: str = ""
+    springs: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        unknown = sorted(set(self.springs) - set(self.skeleton.names))
+        if unknown:
+            raise DriveValueError(f"spring settings for joints the skeleton lacks: {', '.join(unknown[:5])}")
         if self.skin is not None and len(self.skin) and self.skin.joint_index.max() >= len(self.skeleton):
             raise DriveValueError(
                 f"skin refers to joint {self.skin.joint_index.max()} but the skeleton has {len(self.skeleton)} joints")
@@ -114,6 +122,9 @@ def write_rig(path: str | os.PathLike, rig: Rig) -> None:
             for n, p, pos, g in zip(sk.names, sk.parents, sk.positions, sk.groups)
         ],
     }
+    if rig.springs:
+        doc["springs"] = {name: {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(p).items()}
+                          for name, p in rig.springs.items()}
     if rig.skin is not None:
         skin_path = _skin_path(path)
         doc["skin"] = skin_path.name
@@ -165,10 +176,33 @@ def read_rig(path: str | os.PathLike) -> Rig:
     skin = None
     if doc.get("skin") is not None:
         skin = _read_skin(path, doc["skin"])
+    springs = _read_springs(path, doc.get("springs", {}))
     try:
-        return Rig(skeleton, skin, str(doc.get("source", "")))
+        return Rig(skeleton, skin, str(doc.get("source", "")), springs)
     except DriveValueError as exc:
         raise DriveFormatError(path, str(exc)) from None
+
+
+def _read_springs(path: Path, entries) -> dict:
+    from drive_core.animation.springs import SpringParams
+
+    if not isinstance(entries, dict):
+        raise DriveFormatError(path, '"springs" must be an object of joint name -> settings')
+    keys = {"stiffness", "drag", "gravity_power", "gravity_dir", "hit_radius"}
+    out = {}
+    for name, values in entries.items():
+        if not isinstance(values, dict) or set(values) != keys:
+            raise DriveFormatError(path, f"springs of {name}: give exactly {', '.join(sorted(keys))}")
+        d = values["gravity_dir"]
+        numbers = [values[k] for k in keys - {"gravity_dir"}] + (list(d) if isinstance(d, list) else [None])
+        if not isinstance(d, list) or len(d) != 3 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
+            raise DriveFormatError(path, f"springs of {name}: values must be numbers, gravity_dir three of them")
+        try:
+            out[name] = SpringParams(**{**values, "gravity_dir": tuple(d)})
+        except DriveValueError as exc:
+            raise DriveFormatError(path, f"springs of {name}: {exc}") from None
+    return out
 
 
 def _check_hierarchy(path: Path, names: list[str], parents: list[int]) -> None:

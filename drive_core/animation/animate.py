@@ -107,7 +107,8 @@ def animate_file(input_path: str | os.PathLike, rig_path: str | os.PathLike | No
     if camera not in CAMERA_MODES:
         raise DriveValueError(f"unknown camera {camera!r}: use one of {', '.join(CAMERA_MODES)}")
     character = load_character(input_path, rig_path, up)
-    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place, points=character.skin.points)
+    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place, points=character.skin.points,
+                          springs=character.springs)
     frames = animation_frames(character, motion, camera, size, background, sort, progress)
     if frames_dir is not None:
         return write_png_sequence(frames_dir, frames)

@@ -8,7 +8,7 @@ the spring bones (colliders fitted to the skinned points), and resamples it.
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -26,11 +26,13 @@ NO_RIG = "this command needs a rig: pass --rig NAME.rig.json (make one with `dri
 @dataclass(frozen=True)
 class Character:
     """gaussians: N splats, +Y up. skeleton: the rig's joints in the same frame. skin: top-4
-    weights whose points (N, 3) are the splats' means, in the same frame."""
+    weights whose points (N, 3) are the splats' means, in the same frame. springs: the rig's
+    per-chain spring settings (gravity turned into the same frame)."""
 
     gaussians: Gaussians
     skeleton: Skeleton
     skin: SkinWeights
+    springs: dict = field(default_factory=dict)
 
 
 def require_rig(rig_path: str | os.PathLike | None) -> Rig:
@@ -99,7 +101,13 @@ def load_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | 
     if up != "+Y":
         g, skeleton = g.transformed(m), skeleton.transformed(m)
         skin = SkinWeights(skin.points.astype(np.float64) @ m[:3, :3].T + m[:3, 3], skin.joint_index, skin.joint_weight)
-    return Character(g, skeleton, skin)
+    return Character(g, skeleton, skin, turned_springs(rig.springs, m))
+
+
+def turned_springs(springs: dict, m: np.ndarray) -> dict:
+    """Per-chain spring settings with their gravity directions rotated by `m` (4, 4)."""
+    return {name: replace(p, gravity_dir=tuple(np.asarray(m)[:3, :3] @ np.asarray(p.gravity_dir)))
+            for name, p in springs.items()}
 
 
 def _mesh_character(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, m: np.ndarray) -> Character:
@@ -118,15 +126,16 @@ def _mesh_character(input_path: str | os.PathLike, rig_path: str | os.PathLike |
     vertex_skin = skin_for(rig, rig_path, len(sampled.vertices), "mesh vertices")
     index, weight = barycentric_rows(vertex_skin.joint_index, vertex_skin.joint_weight,
                                      sampled.faces[sampled.face_index], sampled.barycentric, len(rig.skeleton))
-    return Character(g, rig.skeleton.transformed(m), SkinWeights(g.means, index, weight))
+    return Character(g, rig.skeleton.transformed(m), SkinWeights(g.means, index, weight), turned_springs(rig.springs, m))
 
 
 def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | None = None,
-                 in_place: bool = False, points: np.ndarray | None = None) -> Motion:
+                 in_place: bool = False, points: np.ndarray | None = None, springs: dict | None = None) -> Motion:
     """The BVH at `bvh_path` retargeted onto `skeleton` (+Y up), with spring bones for the hair
     and cloth joints, resampled to `fps` (None: the clip's own rate). A Motion over the
     skeleton's joints. points: (N, 3) the rig's skinned points at rest, to fit the body
-    colliders' radii to the character (default: radii from its height)."""
+    colliders' radii to the character (default: radii from its height). springs: per-chain
+    SpringParams (Rig.springs; the others use their group's defaults)."""
     from drive_core.animation.colliders import body_colliders
     from drive_core.animation.retarget import retarget
     from drive_core.animation.springs import simulate
@@ -137,5 +146,5 @@ def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | N
         motion = retarget(source, skeleton, in_place=in_place).motion
     except DriveValueError as exc:
         raise DriveFormatError(bvh_path, f"cannot retarget onto the rig: {exc}") from None
-    motion = simulate(motion, skeleton, colliders=body_colliders(skeleton, points))
+    motion = simulate(motion, skeleton, springs, colliders=body_colliders(skeleton, points))
     return motion if fps is None else motion.resampled(fps)

@@ -20,7 +20,8 @@ def summary(rigged, output: str) -> str:
     groups = Counter(g for g in sk.groups if g != "body")
     secondary = ", ".join(f"{g} {groups[g]}" for g in ("hair", "cloth", "accessory") if groups[g]) or "none"
     return (f"wrote {output}: {len(sk)} joints, {body}, secondary joints: {secondary}; "
-            f"{len(rigged.vertices):,} vertices; body names from {rigged.naming}")
+            f"{len(rigged.vertices):,} vertices; body names from {rigged.naming}"
+            + (f"; spring settings for {len(rigged.springs)} chains" if rigged.springs else ""))
 
 
 def cmd_import(args) -> int:
@@ -28,7 +29,7 @@ def cmd_import(args) -> int:
     from drive_core.rig import Rig, write_rig
 
     rigged = load_rigged(args.file)
-    write_rig(args.output, Rig(rigged.skeleton, rigged.skin, source=Path(args.file).name))
+    write_rig(args.output, Rig(rigged.skeleton, rigged.skin, source=Path(args.file).name, springs=rigged.springs))
     print(summary(rigged, args.output))
     return 0
 

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -39,6 +39,7 @@ from scipy.spatial import cKDTree
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.io.gltf_document import MALFORMED, GltfDocument, read_gltf
 from drive_core.io.humanoid import body_names, facing_matrix
+from drive_core.io.vrm_springs import vrm_springs
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import CORE_BODY_JOINTS, Skeleton
 from drive_core.sparse_weights import top4_rows
@@ -72,7 +73,8 @@ class RiggedMesh:
     humanoid: every core body joint found except OPTIONAL_BODY_JOINTS; facing_matrix: (4, 4)
     float32 rotation file -> normalised frame; facing_rule: how it was chosen; naming: the
     source of the body names ("vrm0", "vrm1", "vroid", "mixamo", "fuzzy"); parts: MeshPart
-    per primitive.
+    per primitive; springs: the file's VRM spring settings ({chain's first joint: SpringParams},
+    drive_core.io.vrm_springs).
     """
 
     path: str
@@ -84,6 +86,7 @@ class RiggedMesh:
     facing_rule: str
     naming: str
     parts: tuple[MeshPart, ...]
+    springs: dict = field(default_factory=dict)
 
     @property
     def body_found(self) -> tuple[str, ...]:
@@ -462,10 +465,11 @@ def _load(doc: GltfDocument) -> RiggedMesh:
     point, joint, weight = (np.concatenate(part) for part in zip(*meshes.entries))
     index, weights = top4_rows(point, joint, weight, len(vertices), len(skeleton))
     matrix, rule = facing_matrix(skeleton.names, skeleton.positions, vrm_version)
+    springs = vrm_springs(doc.gltf.extensions, {node: skeleton.names[i] for node, i in final.items()}, str(doc.path))
     return RiggedMesh(
         path=str(doc.path), vertices=vertices, faces=np.concatenate(meshes.faces).astype(np.int64),
         skeleton=skeleton, skin=SkinWeights(vertices, index, weights), facing_matrix=matrix, facing_rule=rule,
-        naming=naming, parts=tuple(meshes.parts))
+        naming=naming, parts=tuple(meshes.parts), springs=springs)
 
 
 def load_rigged(path: str | os.PathLike) -> RiggedMesh:

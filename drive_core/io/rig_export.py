@@ -13,14 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.animation.clip import (clip_for_rig, is_mesh_file, load_character, require_rig, rig_automatically,
-                                       skin_for)
+                                       skin_for, turned_springs)
 from drive_core.rig import SkinWeights, read_rig
 from drive_core.skeleton import Skeleton
 
 
 def load_skinned_mesh(path: str | os.PathLike, rig_path: str | os.PathLike | None, up: str = "+Y"
-                      ) -> tuple[np.ndarray, np.ndarray, Skeleton, SkinWeights]:
-    """(vertices (V, 3) float32, faces (F, 3) int64, skeleton, skin) of a mesh and its rig, +Y up."""
+                      ) -> tuple[np.ndarray, np.ndarray, Skeleton, SkinWeights, dict]:
+    """(vertices (V, 3) float32, faces (F, 3) int64, skeleton, skin, spring settings) of a mesh and
+    its rig, +Y up."""
     from drive_core.io.mesh import mesh_to_gaussians
     from drive_core.orientation import up_axis_matrix
 
@@ -29,12 +30,12 @@ def load_skinned_mesh(path: str | os.PathLike, rig_path: str | os.PathLike | Non
         sampled = mesh_to_gaussians(path)
         vertices = (sampled.vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
         rig = rig_automatically(sampled.gaussians.transformed(m), path, skin_points=vertices)
-        return vertices, sampled.faces, rig.skeleton, rig.skin
+        return vertices, sampled.faces, rig.skeleton, rig.skin, {}
     rig = read_rig(rig_path)
     sampled = mesh_to_gaussians(path, n_splats=1)
     skin = skin_for(rig, rig_path, len(sampled.vertices), "mesh vertices")
     vertices = (sampled.vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
-    return vertices, sampled.faces, rig.skeleton.transformed(m), skin
+    return vertices, sampled.faces, rig.skeleton.transformed(m), skin, turned_springs(rig.springs, m)
 
 
 def export_glb(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, output: str | os.PathLike,
@@ -44,13 +45,14 @@ def export_glb(input_path: str | os.PathLike, rig_path: str | os.PathLike | None
     from drive_core.io.gltf_export import write_rigged_glb
 
     if is_mesh_file(input_path):
-        vertices, faces, skeleton, skin = load_skinned_mesh(input_path, rig_path, up)
+        vertices, faces, skeleton, skin, springs = load_skinned_mesh(input_path, rig_path, up)
         gaussians, mesh, kind, count = None, (vertices, faces), "mesh vertices", len(vertices)
     else:
         character = load_character(input_path, rig_path, up)
-        skeleton, skin = character.skeleton, character.skin
+        skeleton, skin, springs = character.skeleton, character.skin, character.springs
         gaussians, mesh, kind, count = character.gaussians, None, "splats", len(character.gaussians)
-    motion = clip_for_rig(skeleton, motion_path, points=skin.points) if motion_path is not None else None
+    motion = (clip_for_rig(skeleton, motion_path, points=skin.points, springs=springs)
+              if motion_path is not None else None)
     write_rigged_glb(output, skeleton, skin, gaussians=gaussians, mesh=mesh, motion=motion)
     return {"kind": kind, "count": count, "joints": len(skeleton), "frames": motion.frame_count if motion else 0}
 
@@ -63,7 +65,7 @@ def export_bvh(rig_path: str | os.PathLike | None, motion_path: str | os.PathLik
 
     rig = require_rig(rig_path)
     points = rig.skin.points if rig.skin is not None else None
-    motion = clip_for_rig(rig.skeleton, motion_path, fps=fps, in_place=in_place, points=points)
+    motion = clip_for_rig(rig.skeleton, motion_path, fps=fps, in_place=in_place, points=points, springs=rig.springs)
     write_bvh(output, motion)
     return motion.frame_count
 
@@ -79,7 +81,8 @@ def export_ply_sequence(input_path: str | os.PathLike, rig_path: str | os.PathLi
     from drive_core.progress import Progress
 
     character = load_character(input_path, rig_path, up)
-    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place, points=character.skin.points)
+    motion = clip_for_rig(character.skeleton, motion_path, fps=fps, in_place=in_place, points=character.skin.points,
+                          springs=character.springs)
     bones = skinning_matrices(motion, character.skeleton)
     out_dir = Path(out_dir)
     with Progress(len(bones), "Posing frames", enabled=progress) as bar:
