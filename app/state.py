@@ -1,10 +1,20 @@
 """What the studio is editing, with no GL and no imgui: the document, its orientation and its rig.
 
-The viewport notices changes through `AppState.revision` and re-uploads the splats, and
-through `AppState.rig_revision` and re-binds the skin.
+The viewport notices changes through `AppState.revision` and re-uploads the splats, through
+`AppState.rig_revision` (any change of the rig: a new rig, every edit, drag update, undo, redo,
+new skin) and redraws the joints, and through `AppState.skin_revision` and re-binds the skin.
 
 A predicted rig (app/rigging.py) is made from the shown Gaussians, in the studio's frame;
 `accept_predicted_rig` maps it back to the file's frame, like every rig the state holds.
+
+Editing: whenever there is a rig, `state.editor` is its RigEditor (app/editing.py) and
+`state.rig` is `state.editor.rig`. Edit through `state.edit("move", joint, position, mirror=True)`
+(any RigEditor method by name; it sets the status line to the step's label) or call
+`state.editor` directly: either way `rig_revision` follows. Positions are in the file's frame:
+`to_file` / `to_studio` convert points from and to what the viewport shows. `undo()` / `redo()`
+report "Undid Move X" in the status. While the skin is stale, `skin_request()` gives what to
+hand a ReskinJob, and `apply_skin(revision, skin)` installs its result if the rig has not changed
+since. `project_snapshot` / `open_project` go to and from app/project.py's Project.
 """
 
 from __future__ import annotations
@@ -16,11 +26,15 @@ import os
 
 import numpy as np
 
+from app.editing import RigEditor
+from app.project import Project, SourceInfo, clear_recovery, save_project
 from drive_core.animation.clip import skin_for
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
+from drive_core.io import load_gaussians
 from drive_core.rig import Rig, SkinWeights, read_rig, write_rig
 from drive_core.rotation import axis_angle_matrix
+from drive_core.skeleton import Skeleton
 
 AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
@@ -89,9 +103,12 @@ class AppState:
     """The studio's document plus user-facing messages.
 
     revision: increases whenever `document.gaussians` changes (new file or new orientation).
-    rig: the rig skinning the document's splats (in the file's frame), or None; rig_path its file;
-    rig_revision increases whenever it changes (a new document drops it). rig_path is None for a
-    predicted rig not saved yet; rig_info says how a predicted rig was made (None otherwise).
+    rig: the rig skinning the document's splats (in the file's frame), or None: `editor.rig`;
+    editor: the RigEditor of the rig (None without one). rig_path: the rig's file.
+    rig_revision increases whenever the rig changes (a new rig, every edit; a new document
+    drops it); skin_revision whenever its skin weights change. rig_path is None for a predicted
+    rig not saved yet; rig_info says how a predicted rig was made (None otherwise).
+    project_path: the .drive file the work was opened from or saved to (None: not yet).
     document_serial: increases with every opened file (not with orientation changes).
     status: one line for the status bar. error: the last error a user should see, or None;
     error_title: the kind of failure, for the popup's title.
@@ -101,23 +118,50 @@ class AppState:
         self.document: Document | None = None
         self.revision = 0
         self.document_serial = 0
-        self.rig: Rig | None = None
+        self.editor: RigEditor | None = None
         self.rig_path: Path | None = None
         self.rig_info: RigInfo | None = None
-        self.rig_revision = 0
+        self.project_path: Path | None = None
+        self._rig_base = 0  # rig_revision = _rig_base + editor.revision
+        self._skin_base = 0  # skin_revision = _skin_base + editor.skin_revision
+        self._saved: tuple[int, int] | None = None  # (revision, rig_revision) at the last save or open
         self.status = "No file open"
         self.error: str | None = None
         self.error_title = "Cannot open file"
 
+    @property
+    def rig(self) -> Rig | None:
+        return None if self.editor is None else self.editor.rig
+
+    @property
+    def rig_revision(self) -> int:
+        return self._rig_base + (0 if self.editor is None else self.editor.revision)
+
+    @property
+    def skin_revision(self) -> int:
+        return self._skin_base + (0 if self.editor is None else self.editor.skin_revision)
+
+    @property
+    def modified(self) -> bool:
+        """Whether the document or rig changed since the project was last saved or opened."""
+        return self.document is not None and self._saved != (self.revision, self.rig_revision)
+
+    def _install(self, editor: RigEditor | None, path: Path | None = None, info: RigInfo | None = None) -> None:
+        """Make `editor` (None: no rig) the rig's editor; rig_revision and skin_revision move on."""
+        rig_base, skin_base = self.rig_revision + 1, self.skin_revision + 1
+        self.editor, self.rig_path, self.rig_info = editor, path, info
+        self._rig_base, self._skin_base = rig_base, skin_base
+
     def open_document(self, source: Path, gaussians: Gaussians) -> None:
-        """Replace the document; raises DriveValueError (and keeps the old one) for an empty set."""
+        """Replace the document (a new, unsaved project); raises DriveValueError (and keeps the
+        old one) for an empty set."""
         self.document = Document.from_file_data(source, gaussians)
         self.revision += 1
         self.document_serial += 1
+        self.project_path, self._saved = None, None
         self.status = f"Opened {source.name}: {len(gaussians):,} splats"
-        if self.rig is not None:
-            self.rig, self.rig_path, self.rig_info = None, None, None
-            self.rig_revision += 1
+        if self.editor is not None:
+            self._install(None)
 
     def load_rig(self, path: str | os.PathLike) -> None:
         """Read a rig and check it skins the document's splats; raises DriveError (keeping the
@@ -127,8 +171,7 @@ class AppState:
             raise DriveValueError("open the splats before loading their rig")
         rig = read_rig(path)
         skin_for(rig, path, len(self.document.original), "splats")
-        self.rig, self.rig_path, self.rig_info = rig, path, None
-        self.rig_revision += 1
+        self._install(RigEditor(rig), path)
         self.status = f"Rig {path.name}: {len(rig.skeleton)} joints skinning {len(rig.skin):,} splats"
 
     # ------------------------------------------------------------------ predicted rigs
@@ -159,10 +202,8 @@ class AppState:
                                   f"not the document's {len(doc.original):,} splats")
         to_file = np.linalg.inv(request.orientation)
         skin = SkinWeights(doc.original.means, rig.skin.joint_index, rig.skin.joint_weight)
-        self.rig = Rig(rig.skeleton.transformed(to_file), skin, source=str(doc.source))
-        self.rig_path = None
-        self.rig_info = RigInfo(request.steps, request.seed, dict(timings or {}), tuple(warnings), load_seconds)
-        self.rig_revision += 1
+        info = RigInfo(request.steps, request.seed, dict(timings or {}), tuple(warnings), load_seconds)
+        self._install(RigEditor(Rig(rig.skeleton.transformed(to_file), skin, source=str(doc.source))), None, info)
         self.status = (f"Predicted a rig (seed {request.seed}): {len(self.rig.skeleton)} joints skinning "
                        f"{len(skin):,} splats in {sum(self.rig_info.timings.values()):.2f} s")
         return True
@@ -177,8 +218,111 @@ class AppState:
             path = path.with_name(path.name.removesuffix(".json").removesuffix(".rig") + ".rig.json")
         write_rig(path, self.rig)
         self.rig_path = path
-        self.status = f"Saved the rig to {path}"
+        stale = " (its skin weights are not updated for the edits yet)" if self.editor.skin_stale else ""
+        self.status = f"Saved the rig to {path}{stale}"
         return path
+
+    # ------------------------------------------------------------------ editing
+    def edit(self, name: str, *args, **kwargs):
+        """Run the RigEditor edit `name` (move, begin_drag, drag_to, end_drag, cancel_drag,
+        snap_to_section, rename, set_group, reparent, add_child, insert_in_bone, delete,
+        set_spring_params) with these arguments and return its result; a step sets the status to
+        its label. DriveValueError (nothing changes) for a refused edit or no rig."""
+        if self.editor is None:
+            raise DriveValueError("there is no rig to edit")
+        if name not in _EDITS:
+            raise DriveValueError(f"unknown rig edit {name!r}: use one of {', '.join(_EDITS)}")
+        before = self.editor.revision
+        result = getattr(self.editor, name)(*args, **kwargs)
+        if name == "cancel_drag":
+            self.status = "Cancelled the move"
+        elif self.editor.revision != before and self.editor.undo_label():
+            self.status = self.editor.undo_label()
+        return result
+
+    def undo(self) -> str | None:
+        """Undo the last rig edit; returns its label (None: nothing to undo)."""
+        label = None if self.editor is None else self.editor.undo()
+        self.status = f"Undid {label}" if label else "Nothing to undo"
+        return label
+
+    def redo(self) -> str | None:
+        label = None if self.editor is None else self.editor.redo()
+        self.status = f"Redid {label}" if label else "Nothing to redo"
+        return label
+
+    def skin_request(self) -> tuple[Gaussians, Skeleton, int] | None:
+        """(document.original, the file-frame skeleton, rig_revision) to hand ReskinJob.request
+        while the skin is stale and no joint is being dragged; None otherwise."""
+        ed = self.editor
+        if ed is None or self.document is None or not ed.skin_stale or ed.dragging:
+            return None
+        return self.document.original, ed.skeleton, self.rig_revision
+
+    def apply_skin(self, revision: int, skin: SkinWeights) -> bool:
+        """Install skin weights computed for `revision` (a skin_request's); returns False (and
+        changes nothing) when the rig changed since or a joint is being dragged."""
+        ed = self.editor
+        if ed is None or revision != self.rig_revision or ed.dragging:
+            return False
+        ed.set_skin(skin)
+        self.status = f"Updated the skin weights of {len(skin):,} splats"
+        return True
+
+    def to_file(self, points) -> np.ndarray:
+        """(..., 3) float64 points shown in the viewport (studio frame) in the file's frame."""
+        return _apply(np.linalg.inv(self._orientation()), points)
+
+    def to_studio(self, points) -> np.ndarray:
+        """(..., 3) float64 file-frame points (joints, splat means) as the viewport shows them."""
+        return _apply(self._orientation(), points)
+
+    def _orientation(self) -> np.ndarray:
+        return np.eye(4) if self.document is None else self.document.orientation
+
+    # ------------------------------------------------------------------ projects
+    def project_snapshot(self, camera: dict, motion: str | os.PathLike | None) -> Project:
+        """The work as a Project (camera: the UI's JSON-able view; motion: the chosen motion file
+        or None); DriveValueError with no document or an unreadable source file."""
+        if self.document is None:
+            raise DriveValueError("open a file before saving a project")
+        ed = self.editor
+        return Project(SourceInfo.of(self.document.source), self.document.orientation, self.rig,
+                       ed is not None and ed.skin_stale, None if motion is None else Path(motion).absolute(),
+                       {} if ed is None else ed.spring_overrides, camera, self.project_path)
+
+    def save_project(self, path: str | os.PathLike, camera: dict, motion: str | os.PathLike | None) -> Path:
+        """Write the work to `path` (.drive added when missing), remember it as project_path and
+        clear the recovery copies; returns the path written."""
+        path = save_project(path, self.project_snapshot(camera, motion))
+        self.project_path, self._saved = path, (self.revision, self.rig_revision)
+        clear_recovery()
+        self.status = f"Saved the project to {path}"
+        return path
+
+    def open_project(self, project: Project, gaussians: Gaussians | None = None) -> None:
+        """Make `project` the work: its source (`gaussians`, read from the project's source path
+        when None), orientation, rig and spring settings. Raises DriveError, keeping the current
+        work, when the source is missing or unreadable or the rig does not skin it."""
+        where = project.path or project.source.path
+        if project.source_missing:
+            raise DriveValueError(f"{where}: the project's source {project.source.path} is missing: locate it first")
+        if gaussians is None:
+            gaussians = load_gaussians(project.source.path)
+        document = Document.from_file_data(project.source.path, gaussians).reoriented(project.orientation)
+        editor = None
+        if project.rig is not None:
+            if project.rig.skin is not None:
+                skin_for(project.rig, where, len(gaussians), "splats")
+            editor = RigEditor(project.rig, spring_overrides=project.springs, skin_stale=project.skin_stale)
+        self.document = document
+        self.revision += 1
+        self.document_serial += 1
+        self._install(editor)
+        self.project_path = project.path
+        self._saved = None if project.recovered else (self.revision, self.rig_revision)
+        self.status = f"Opened the project {where.name}: {len(gaussians):,} splats" + (
+            f", {len(editor.skeleton)} joints" if editor is not None else "")
 
     def rotate(self, axis: str, degrees: float) -> None:
         """Turn the document about a world axis ("X", "Y", "Z") by `degrees`."""
@@ -202,3 +346,13 @@ class AppState:
 
     def clear_error(self) -> None:
         self.error = None
+
+
+#: RigEditor methods `AppState.edit` runs.
+_EDITS = ("move", "begin_drag", "drag_to", "end_drag", "cancel_drag", "snap_to_section", "rename", "set_group",
+          "reparent", "add_child", "insert_in_bone", "delete", "set_spring_params")
+
+
+def _apply(matrix: np.ndarray, points) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    return p @ matrix[:3, :3].T + matrix[:3, 3]
