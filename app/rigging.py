@@ -2,7 +2,8 @@
 and cancel go through the rigger's progress callback; the main thread polls for the result.
 
 No GL on the main thread and no imgui here. The rigger renders its four canonical views with
-its own headless (EGL) context, created on the worker thread.
+its own headless (EGL) context, which is current only on the thread that created it: every use
+of the rigger (prediction here, re-skinning in app/reskin.py) runs on the one `model_thread()`.
 """
 
 from __future__ import annotations
@@ -11,7 +12,9 @@ import os
 import sys
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cache
 from typing import Any, Callable
 
 from app.state import RigRequest
@@ -38,8 +41,16 @@ def lower_thread_priority(niceness: int = WORKER_NICENESS) -> None:
         pass
 
 
+@cache
+def model_thread() -> ThreadPoolExecutor:
+    """The one low-priority thread that runs the rigger, shared by every job that uses it."""
+    return ThreadPoolExecutor(max_workers=1, thread_name_prefix="drive-model", initializer=lower_thread_priority)
+
+
+@cache
 def load_pretrained():
-    """The shipped Rigger (imports torch: call it on the worker)."""
+    """The shipped Rigger, loaded once per process (imports torch: call it on `model_thread()`;
+    a failed load is tried again next time)."""
     from drive_core.rigging.rigger import Rigger
 
     return Rigger.from_pretrained(threads=default_threads())
@@ -77,7 +88,7 @@ class RigJob:
     def __init__(self, load: Callable[[], Any] = load_pretrained):
         self._load = load
         self._rigger = None
-        self._task = BackgroundTask("drive-rig")
+        self._task = BackgroundTask("drive-rig", executor=model_thread())
         self._cancel = threading.Event()
         self.request: RigRequest | None = None
         self.progress: tuple[str, float] = ("", 0.0)
@@ -132,7 +143,6 @@ class RigJob:
         self._stages = STAGES
         load_seconds = 0.0
         if self._rigger is None:
-            lower_thread_priority()  # the worker thread lives on: once is enough
             start = time.perf_counter()
             self._rigger = self._load()
             load_seconds = time.perf_counter() - start

@@ -35,10 +35,14 @@ def _run(label: str, fn: Callable[[], Any]) -> TaskResult:
 
 class BackgroundTask:
     """One task at a time. `fn()` raises DriveError for bad input (reported as `error`); any other
-    exception is a bug and is re-raised by `poll` on the main thread."""
+    exception is a bug and is re-raised by `poll` on the main thread.
 
-    def __init__(self, name: str = "drive-task"):
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+    executor: run on this shared executor (its owner shuts it down) instead of a thread of its own.
+    """
+
+    def __init__(self, name: str = "drive-task", executor: ThreadPoolExecutor | None = None):
+        self._own = executor is None
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name) if executor is None else executor
         self._future: Future[TaskResult] | None = None
         self.label = ""
 
@@ -62,4 +66,8 @@ class BackgroundTask:
         return future.result()
 
     def shutdown(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Stop accepting work without waiting (a shared executor only drops this task's queued run)."""
+        if self._own:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        elif self._future is not None:
+            self._future.cancel()
