@@ -13,14 +13,12 @@ from pathlib import Path
 from imgui_bundle import hello_imgui, imgui
 
 from app import panels
+from app.preferences import layout_path
 from app.studio import Studio
 
 WINDOW_SIZE = (1280, 720)
-SIDE_PANEL_RATIO = 0.26  # of the window width
-MOTION_PANEL_RATIO = 0.30  # of what the side panel leaves
-RIG_PANEL_RATIO = 0.54  # of the right-hand column's height, above the Motion panel
-
-
+SIDE_PANEL_RATIO = 0.24  # of the window width
+RIGHT_PANEL_RATIO = 0.30  # of what the side panel leaves
 def _dockable(label: str, space: str, gui, call_begin_end: bool = True) -> hello_imgui.DockableWindow:
     w = hello_imgui.DockableWindow()
     w.label, w.dock_space_name, w.gui_function, w.call_begin_end = label, space, gui, call_begin_end
@@ -38,7 +36,8 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     """HelloImGui parameters for `studio`: GLFW + an OpenGL 4.3 core context (moderngl's compute
     shaders need it), a full-window dock space with the viewport and a side panel.
 
-    ini_disable: don't read or write the layout file (tests, screenshots).
+    ini_disable: don't read or write the layout file (tests, screenshots); otherwise it lives in the
+    user config folder (app/preferences.py).
     idling: let HelloImGui lower the frame rate while nothing happens."""
     rp = hello_imgui.RunnerParams()
     rp.app_window_params.window_title = "DRiVE Studio"
@@ -50,8 +49,8 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     rp.renderer_backend_options.open_gl_options = gl
     rp.fps_idling.enable_idling = idling
     rp.ini_disable = ini_disable
-    rp.ini_folder_type = hello_imgui.IniFolderType.app_user_config_folder
-    rp.ini_filename = "drive-studio/drive-studio.ini"
+    rp.ini_folder_type = hello_imgui.IniFolderType.absolute_path
+    rp.ini_filename = str(layout_path())  # the user config folder (DRIVE_STUDIO_CONFIG_DIR), never the cwd
 
     rp.callbacks.post_init = studio.post_init
     rp.callbacks.before_exit = studio.before_exit
@@ -66,19 +65,23 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     win.show_menu_app = False
     win.show_menu_view = False  # panels.main_menus draws it after "File"
     win.show_status_bar = True
+    # left: File over the Outliner over View | Stats; right: Rig over the Inspector over Motion
     rp.docking_params.docking_splits = [
         _split("MainDockSpace", "SidePanel", imgui.Dir.left, SIDE_PANEL_RATIO),
-        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.40),
-        _split("SidePanel", "SidePanelMiddle", imgui.Dir.down, 0.62),
-        _split("MainDockSpace", "MotionPanel", imgui.Dir.right, MOTION_PANEL_RATIO),
-        _split("MotionPanel", "RigPanel", imgui.Dir.up, RIG_PANEL_RATIO),
+        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.32),
+        _split("SidePanel", "OutlinerPanel", imgui.Dir.down, 0.55),
+        _split("MainDockSpace", "RightPanel", imgui.Dir.right, RIGHT_PANEL_RATIO),
+        _split("RightPanel", "MotionPanel", imgui.Dir.down, 0.36),
+        _split("RightPanel", "InspectorPanel", imgui.Dir.down, 0.42),
     ]
     rp.docking_params.dockable_windows = [
         _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
         _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
-        _dockable("View", "SidePanelMiddle", lambda: panels.view_panel(studio)),
+        _dockable("Outliner", "OutlinerPanel", lambda: studio.outliner.draw(studio)),
         _dockable("Stats", "SidePanelBottom", lambda: panels.stats_panel(studio)),
-        _dockable("Rig", "RigPanel", lambda: panels.rig_panel(studio)),
+        _dockable("View", "SidePanelBottom", lambda: panels.view_panel(studio)),
+        _dockable("Rig", "RightPanel", lambda: panels.rig_panel(studio)),
+        _dockable("Inspector", "InspectorPanel", lambda: studio.inspector.draw(studio)),
         _dockable("Motion", "MotionPanel", lambda: panels.motion_panel(studio)),
     ]
     return rp
@@ -118,10 +121,10 @@ def _report(studio: Studio) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig)
+    smoke = args.frames is not None
+    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig, persist=not smoke)
     if studio.initial_path is None and studio.demo_path is not None:
         studio.initial_path = studio.demo_path
-    smoke = args.frames is not None
     hello_imgui.run(build_runner_params(studio, tuple(args.size), ini_disable=smoke, idling=not smoke))
     if smoke:
         print(_report(studio))

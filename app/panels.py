@@ -1,4 +1,4 @@
-"""The side panels (File, View, Stats, Motion, Rig), the menu bar, the status bar and the error popup.
+"""The side panels (File, View, Stats, Motion, Rig), the menu bar (File, Edit), the status bar and the error popup.
 
 Each function draws inside the current imgui window and acts on a `Studio`
 (app/studio.py); none touches GL directly.
@@ -25,17 +25,69 @@ SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
 
 
 def main_menus(studio: "Studio") -> None:
-    """The main menu bar: "File", then HelloImGui's "View" (window visibility, themes)."""
+    """The main menu bar: "File", "Edit", then HelloImGui's "View" (window visibility, themes)."""
+    busy = studio.loader.busy
+    files = studio.files
     if imgui.begin_menu("File"):
-        if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not studio.loader.busy):
+        if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not busy):
             studio.browse()
-        if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not studio.loader.busy):
+        recent = files.prefs.recent_files + files.prefs.recent_projects
+        if imgui.begin_menu("Open recent", enabled=bool(recent) and not busy):
+            for path in recent:
+                if imgui.menu_item_simple(f"{Path(path).name}##{path}"):
+                    studio.open(path)
+                imgui.set_item_tooltip(path)
+            imgui.end_menu()
+        if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not busy):
             studio.open(studio.demo_path)
+        imgui.separator()
+        if imgui.menu_item_simple("Open project...", enabled=not busy):
+            studio.browse_project("open")
+        has_doc = studio.state.document is not None
+        if imgui.menu_item_simple("Save project", "Ctrl+S", enabled=has_doc):
+            files.save_project()
+        if imgui.menu_item_simple("Save project as...", enabled=has_doc):
+            studio.browse_project("save")
+        imgui.separator()
+        if imgui.menu_item_simple("Export...", enabled=has_doc):
+            studio.export_dialog.show(studio)
         imgui.separator()
         if imgui.menu_item_simple("Quit"):
             hello_imgui.get_runner_params().app_shall_exit = True
         imgui.end_menu()
+    edit_menu(studio)
     hello_imgui.show_view_menu(hello_imgui.get_runner_params())
+
+
+def edit_menu(studio: "Studio") -> None:
+    """Undo / Redo with the step they undo or redo, and the selected joint's edits."""
+    if not imgui.begin_menu("Edit"):
+        return
+    editor = studio.state.editor
+    undo = editor.undo_label() if editor is not None and editor.can_undo() else None
+    redo = editor.redo_label() if editor is not None and editor.can_redo() else None
+    if imgui.menu_item_simple(f"Undo {undo}" if undo else "Undo", "Ctrl+Z", enabled=undo is not None):
+        studio.undo()
+    if imgui.menu_item_simple(f"Redo {redo}" if redo else "Redo", "Ctrl+Shift+Z", enabled=redo is not None):
+        studio.redo()
+    imgui.separator()
+    joint, sk = studio.selected_joint, studio.skeleton()
+    has = joint is not None and editor is not None and sk is not None
+    has_parent = has and sk.parents[joint] >= 0
+    if imgui.menu_item_simple("Add child joint", enabled=has):
+        studio.add_child(joint)
+    if imgui.menu_item_simple("Insert joint in bone", enabled=has_parent):
+        studio.insert_in_bone(joint)
+    if imgui.menu_item_simple("Snap to cross-section", enabled=has):
+        studio.snap_to_section(joint)
+    mirror = studio.mirror_of(joint) if has else None
+    if imgui.menu_item_simple("Select mirror", enabled=mirror is not None):
+        studio.select(mirror)
+    if imgui.menu_item_simple("Delete joint", "Del", enabled=has_parent):
+        studio.delete_joint(joint)
+    imgui.separator()
+    _, studio.mirror_edits = imgui.menu_item("Mirror edits", "", studio.mirror_edits)
+    imgui.end_menu()
 
 
 def file_panel(studio: "Studio") -> None:
@@ -153,6 +205,11 @@ def rig_panel(studio: "Studio") -> None:
     _, studio.xray = imgui.checkbox("X-ray", studio.xray)
     imgui.set_item_tooltip("On: the whole skeleton. Off: hide joints and bones behind the splats")
     imgui.end_disabled()
+    _, studio.show_weights = imgui.checkbox("Weights", studio.show_weights)
+    imgui.set_item_tooltip("Colour the splats by the selected joint's skinning weight (blue 0 ... red 1)")
+    imgui.same_line()
+    _, studio.show_points = imgui.checkbox("Splat centres", studio.show_points)
+    imgui.set_item_tooltip("Show each splat as a dot at its centre")
     imgui.separator_text("Save")
     style = imgui.get_style()
     buttons = [b for b in ("Save rig", "Save as..." if studio.native_dialog else None) if b]
@@ -204,7 +261,7 @@ def _rig_report(info) -> None:
 
 
 def motion_panel(studio: "Studio") -> None:
-    """Clip list (bundled + typed BVH), play/pause, frame scrub, loop, speed, reset to rest."""
+    """Clip library (bundled + the user's BVH files), play/pause, frame scrub, loop, speed, reset to rest."""
     if studio.state.rig is None:
         imgui.text_disabled("Load a rig (File panel) to play motions")
         return
@@ -213,13 +270,27 @@ def motion_panel(studio: "Studio") -> None:
     imgui.separator_text("Clips")
     imgui.begin_disabled(busy)
     current = pb.clip.path if pb.clip is not None else None
-    for path in studio.clips:
+    user = studio.files.user_clips()
+    for path in studio.clip_library():
         if imgui.selectable(path.stem, current == path)[0]:
             studio.bake(path)
+        imgui.set_item_tooltip(str(path))
+        if path in user and imgui.begin_popup_context_item(f"##clip-menu-{path}"):
+            if imgui.menu_item_simple("Remove from the library"):
+                studio.files.remove_clip(path)
+            imgui.end_popup()
     imgui.end_disabled()
+    style = imgui.get_style()
+    browse_w = imgui.calc_text_size("Add...").x + 2 * style.frame_padding.x + style.item_spacing.x
     studio.typed_bvh, fired = _path_row("BVH", studio.typed_bvh, "Bake", not busy)
     if fired:
+        studio.files.add_clip(studio.typed_bvh.strip())
         studio.bake(studio.typed_bvh.strip())
+    imgui.set_item_tooltip("Add the typed BVH to the clip library and bake it (or drop .bvh files on the window)")
+    if studio.native_dialog:
+        imgui.same_line(imgui.get_content_region_max().x - browse_w)
+        if imgui.button("Add..."):
+            studio.browse_clip()
     if busy:
         imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(studio.baker.label).name}...")
     imgui.separator_text(pb.clip.path.stem if pb.clip is not None else "No clip")
@@ -235,7 +306,8 @@ def motion_panel(studio: "Studio") -> None:
     imgui.end_disabled()
     imgui.same_line()
     if imgui.button("Reset to rest"):
-        pb.reset()
+        studio.reset_pose()
+    imgui.set_item_tooltip("Stop, show the rest pose, and drop the pose preview")
     last = pb.clip.frames - 1 if pb.clip is not None else 0
     imgui.set_next_item_width(-imgui.calc_text_size("Speed").x - imgui.get_style().item_inner_spacing.x)
     changed, frame = imgui.slider_int("Frame", pb.frame, 0, last)
@@ -246,7 +318,10 @@ def motion_panel(studio: "Studio") -> None:
     changed, speed = imgui.slider_float("Speed", pb.speed, *SPEED_RANGE, "%.2fx")
     if changed:
         pb.set_speed(speed)
-    imgui.text_disabled("rest pose" if pb.at_rest else f"frame {pb.frame} / {last}")
+    if pb.at_rest:
+        imgui.text_disabled("rest pose")
+    else:
+        imgui.text_disabled(f"frame {pb.frame} / {last}" + ("" if studio.preview.empty else ", pose preview"))
     imgui.end_disabled()
 
 
@@ -302,8 +377,13 @@ def status_bar(studio: "Studio") -> None:
     elif studio.rigging.busy:
         stage, fraction = studio.rigging.progress
         imgui.text(f"{spinner} Rigging: {stage} ({fraction:.0%})")
+    elif studio.exporter.busy:
+        imgui.text(f"{spinner} Exporting {Path(studio.exporter.label).name}: {studio.exporter.progress:.0%}")
     else:
         imgui.text(studio.state.status)
+    if studio.reskin.busy:
+        imgui.same_line()
+        imgui.text_colored(WARNING_COLOR, f"  {spinner} re-skinning\u2026")
 
 
 def error_popup(studio: "Studio") -> None:

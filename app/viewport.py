@@ -42,6 +42,8 @@ OCCLUSION_MIN_OPACITY = 0.5
 OCCLUSION_CELL = 8.0  # logical pixels per cell of the surface depth grid
 OCCLUSION_TOLERANCE = 0.01  # of the scene's bounding-box diagonal
 BONE_PIECES = 8  # a bone is hidden piece by piece with X-ray off
+SELECTED_COLOR = (255, 235, 60)  # rgb of the selected joint's ring
+CLICK_SLOP_PX = 4.0  # a press released within this distance is a click (a pick), not an orbit
 
 
 class TimingHistory:
@@ -103,6 +105,10 @@ class Viewport:
         self._occlusion: tuple | None = None  # (key, depth grid)
         self.overlay_stats = {"joints": 0, "joints_drawn": 0, "bone_pieces_drawn": 0}
         self.overlay_pixels: np.ndarray | None = None  # (J, 2) screen positions of the last overlay's joints
+        self.overlay_positions: np.ndarray | None = None  # (J, 3) the joints drawn last, posed, in the splats' frame
+        self.clicked: tuple[float, float] | None = None  # a left click this frame, pixels relative to the image
+        self._press: tuple[float, float] | None = None
+        self._view_active = False  # the view's button was held last frame
 
     # ------------------------------------------------------------------ data
     @property
@@ -133,6 +139,13 @@ class Viewport:
         self._occluder_index, self._occluder_means = opaque, g.means[opaque].astype(np.float64)
         self._occlusion_serial += 1
         self.frame()
+
+    def show_variant(self, g: Gaussians) -> None:
+        """Show another version of the uploaded splats (same count and order: recoloured for a
+        heat map, shrunk to points), keeping the camera, the skin and the pose."""
+        self.renderer.set_gaussians(g)  # drops the skin binding: the next set_pose binds it again
+        self._skin_bound, self.pose_key = False, ("re-upload",)
+        self._rendered_key = None
 
     def set_skin(self, joint_index: np.ndarray | None, joint_weight: np.ndarray | None = None) -> None:
         """The top-4 skin of the uploaded splats (None: no rig); shows the rest pose until `set_pose`."""
@@ -165,21 +178,30 @@ class Viewport:
             self.controller = OrbitController.framing(*self._bounds, fov_y=self.controller.fov_y)
 
     # ------------------------------------------------------------------ frame
-    def draw(self, measure: bool) -> None:
+    def draw(self, measure: bool, interactive: bool = True) -> None:
         """Inside an imgui window: handle the mouse, render at the content area's size when the
         view changed (at `motion_scale` of it while the camera moves), and show the image.
 
-        measure: time the render stages (adds GPU syncs) into `timings`."""
+        measure: time the render stages (adds GPU syncs) into `timings`.
+        interactive: False leaves the mouse to something drawn over the view (the gizmo).
+        A left press released without moving sets `clicked` for this frame."""
         avail = imgui.get_content_region_avail()
         w_logical, h_logical = max(avail.x, 1.0), max(avail.y, 1.0)
         origin = imgui.get_cursor_screen_pos()
-        imgui.invisible_button(
-            "##view", (w_logical, h_logical),
-            imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right
-            | imgui.ButtonFlags_.mouse_button_middle,
-        )
-        if self._handle_mouse():
-            self._last_motion = time.perf_counter()
+        self.clicked = None
+        if interactive or self._view_active:  # (an orbit started elsewhere goes on over the gizmo)
+            imgui.invisible_button(
+                "##view", (w_logical, h_logical),
+                imgui.ButtonFlags_.mouse_button_left | imgui.ButtonFlags_.mouse_button_right
+                | imgui.ButtonFlags_.mouse_button_middle,
+            )
+            self._view_active = imgui.is_item_active()
+            self._detect_click((origin.x, origin.y))
+            if self._handle_mouse():
+                self._last_motion = time.perf_counter()
+        else:
+            imgui.dummy((w_logical, h_logical))
+            self._press, self._view_active = None, False
         moving = time.perf_counter() - self._last_motion < SETTLE_SECONDS
         scale = imgui.get_io().display_framebuffer_scale
         factor = self.motion_scale if moving else 1.0
@@ -195,10 +217,11 @@ class Viewport:
 
     # ------------------------------------------------------------------ skeleton overlay
     def draw_skeleton(self, positions: np.ndarray, parents: np.ndarray, groups: tuple[str, ...],
-                      xray: bool = True) -> None:
+                      xray: bool = True, selected: int | None = None) -> None:
         """Right after `draw`, in the same window: the skeleton over the image. positions: (J, 3)
         rest joint heads in the frame of the uploaded splats; moved by `pose_matrices` when posed.
-        xray: draw everything; off: hide what lies behind the splats (see the module notes)."""
+        xray: draw everything; off: hide what lies behind the splats (see the module notes).
+        selected: a joint drawn larger with a ring (always, even behind the splats)."""
         if self.image_rect is None or len(positions) == 0:
             return
         (ox, oy), (w, h) = self.image_rect
@@ -221,6 +244,7 @@ class Viewport:
         j = len(heads)
         joint_pix, joint_shown = pix[:j], shown[:j]
         self.overlay_pixels = joint_pix.copy()
+        self.overlay_positions = heads.copy()
         bone_pix = pix[j:].reshape(len(child), BONE_PIECES + 1, 2)
         bone_front = front[j:].reshape(len(child), BONE_PIECES + 1)
         mid_shown = shown[j:].reshape(len(child), BONE_PIECES + 1)
@@ -244,6 +268,11 @@ class Viewport:
             center = tuple(joint_pix[i])
             dl.add_circle_filled(center, JOINT_RADIUS + 1.5, outline)
             dl.add_circle_filled(center, JOINT_RADIUS, colors[groups[i]])
+        if selected is not None and 0 <= selected < j and front[selected]:
+            center = tuple(joint_pix[selected])
+            dl.add_circle_filled(center, JOINT_RADIUS + 5.0, outline)
+            dl.add_circle(center, JOINT_RADIUS + 4.0, imgui.IM_COL32(*SELECTED_COLOR, 255), 0, 2.5)
+            dl.add_circle_filled(center, JOINT_RADIUS + 1.0, colors[groups[selected]])
         self.overlay_stats = {"joints": j, "joints_drawn": int(joint_shown.sum()), "bone_pieces_drawn": pieces // 2}
         self._draw_legend(sorted(set(groups), key=list(GROUP_COLORS).index), colors, outline, (ox, oy + h))
 
@@ -317,6 +346,16 @@ class Viewport:
             self._capture_requested = False
         self.ctx.screen.use()
         self.ctx.viewport = screen_viewport
+
+    def _detect_click(self, origin: tuple[float, float]) -> None:
+        """After the view's button: a left press released within CLICK_SLOP_PX is a click."""
+        mouse = imgui.get_mouse_pos()
+        if imgui.is_item_activated() and imgui.is_mouse_down(imgui.MouseButton_.left) and not imgui.get_io().key_shift:
+            self._press = (mouse.x, mouse.y)
+        if imgui.is_item_deactivated() and self._press is not None:
+            if np.hypot(mouse.x - self._press[0], mouse.y - self._press[1]) <= CLICK_SLOP_PX:
+                self.clicked = (self._press[0] - origin[0], self._press[1] - origin[1])
+            self._press = None
 
     def _handle_mouse(self) -> bool:
         """Left-drag orbits; right-, middle- or shift+left-drag pans; the wheel zooms.
