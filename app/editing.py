@@ -5,8 +5,8 @@ plane, or dragged: a whole drag is one undo step), renames, regroups, reparents,
 and deletes joints, snaps a joint to the centre of the body's cross-section, and keeps per-chain
 spring settings. As in Blender's edit mode, moving a joint moves only that joint.
 
-Every edit builds a new immutable `_State` (rig, skin_stale, spring overrides); the undo and redo
-stacks hold whole states, which share the arrays an edit did not change, so a step costs a
+Every edit builds a new immutable `_State` (the rig, with its spring settings, and skin_stale);
+the undo and redo stacks hold whole states, which share the arrays an edit did not change, so a step costs a
 skeleton unless it re-indexes the skin (reparent, insert, delete). A failed edit raises
 DriveValueError and changes nothing.
 
@@ -14,9 +14,10 @@ Edits that change positions, structure or groups leave the skin weights of the p
 (re-indexed to the new joint order) and mark them stale; `set_skin` installs recomputed weights
 (not an undo step: undo returns to the skin that went with the earlier state).
 
-Spring overrides are keyed by the name of a chain's first joint (`find_chains`), the key
-`SpringRig` and `simulate` read; they follow renames and structural edits to the chain that now
-holds their joint.
+Spring settings are the rig's own (`Rig.springs`, written to rig files): SpringParams keyed by
+the name of a chain's first joint (`find_chains`), the key `SpringRig` and `simulate` read, with
+gravity_dir in the file's frame. They follow renames and structural edits to the chain that now
+holds their joint; entries on joints that start no chain (as imported) are kept as they are.
 """
 
 from __future__ import annotations
@@ -99,11 +100,10 @@ def fresh_name(base: str, taken) -> str:
 
 @dataclass(frozen=True)
 class _State:
-    """One point of the history. springs: chain root name -> SpringParams (not mutated)."""
+    """One point of the history."""
 
     rig: Rig
     skin_stale: bool
-    springs: Mapping[str, SpringParams]
 
 
 @dataclass(frozen=True)
@@ -118,23 +118,18 @@ class RigEditor:
     """Edits `rig` (file frame) with undo/redo.
 
     mirror_plane: (point (3,), normal (3,)) of the character's sagittal plane in the file frame
-    (default `default_mirror_plane`). spring_overrides: chain root name -> SpringParams to start
-    with. skin_stale: whether the rig's skin is already out of date (always so without a skin).
+    (default `default_mirror_plane`). skin_stale: whether the rig's skin is already out of date
+    (always so without a skin).
     """
 
-    def __init__(self, rig: Rig, mirror_plane=None, spring_overrides: Mapping[str, SpringParams] | None = None,
-                 skin_stale: bool = False):
+    def __init__(self, rig: Rig, mirror_plane=None, skin_stale: bool = False):
         point, normal = default_mirror_plane(rig.skeleton) if mirror_plane is None else mirror_plane
         point, normal = np.asarray(point, dtype=np.float64), np.asarray(normal, dtype=np.float64)
         if point.shape != (3,) or normal.shape != (3,) or not np.isfinite([*point, *normal]).all() \
                 or np.linalg.norm(normal) < 1e-9:
             raise DriveValueError("mirror_plane must be a point (3,) and a non-zero normal (3,)")
         self.mirror_point, self.mirror_normal = point, normal / np.linalg.norm(normal)
-        springs = dict(spring_overrides or {})
-        unknown = sorted(set(springs) - set(_chain_roots(rig.skeleton).values()))
-        if unknown:
-            raise DriveValueError(f"spring settings for joints that start no chain: {', '.join(unknown)}")
-        self._state = _State(rig, skin_stale or rig.skin is None, springs)
+        self._state = _State(rig, skin_stale or rig.skin is None)
         self._undo: list[tuple[str, _State]] = []
         self._redo: list[tuple[str, _State]] = []
         self._drag: _Drag | None = None
@@ -205,13 +200,14 @@ class RigEditor:
         """The spring settings of the chain holding `chain_root` (any of its joints): the override,
         else `default_params` of the chain's group."""
         root = self._chain(chain_root)
-        params = self._state.springs.get(self.skeleton.names[root])
+        params = self.rig.springs.get(self.skeleton.names[root])
         return params if params is not None else default_params(self.skeleton.groups[root])
 
     @property
     def spring_overrides(self) -> dict[str, SpringParams]:
-        """Chain root name -> SpringParams, the `params` mapping of SpringRig / simulate."""
-        return dict(self._state.springs)
+        """Chain root name -> SpringParams (gravity_dir in the file's frame): `rig.springs`, the
+        `params` mapping of SpringRig / simulate."""
+        return dict(self.rig.springs)
 
     # ------------------------------------------------------------------ history
     def undo(self) -> str | None:
@@ -241,7 +237,7 @@ class RigEditor:
         old = self.rig.skin
         if old is not None and len(skin) != len(old):
             raise DriveValueError(f"the new skin covers {len(skin):,} points, the rig's {len(old):,}")
-        self._set(replace(self._state, rig=Rig(self.skeleton, skin, self.rig.source), skin_stale=False))
+        self._set(_State(replace(self.rig, skin=skin), False))
 
     # ------------------------------------------------------------------ moving
     def move(self, joint: int, position, mirror: bool = False) -> None:
@@ -319,9 +315,8 @@ class RigEditor:
         old = sk.names[j]
         names = sk.names[:j] + (name,) + sk.names[j + 1:]
         skeleton = Skeleton(names, sk.parents, sk.positions, sk.groups)
-        springs = _rekey(self._state.springs, skeleton, {old: name})
-        self._commit(f"Rename {old} to {name}", replace(self._state, rig=Rig(skeleton, self.rig.skin, self.rig.source),
-                                                         springs=springs))
+        rig = Rig(skeleton, self.rig.skin, self.rig.source, _rekey(self.rig.springs, sk, skeleton, {old: name}))
+        self._commit(f"Rename {old} to {name}", replace(self._state, rig=rig))
 
     def set_group(self, joint: int, group: str) -> None:
         """Change a joint's group (GROUPS); the skinning depends on groups, so the skin goes stale."""
@@ -347,8 +342,8 @@ class RigEditor:
         if params == self.spring_params(root):
             return
         name = self.skeleton.names[root]
-        springs = {**self._state.springs, name: params}
-        self._commit(f"Spring settings of {name}", replace(self._state, springs=springs))
+        rig = replace(self.rig, springs={**self.rig.springs, name: params})
+        self._commit(f"Spring settings of {name}", replace(self._state, rig=rig))
 
     # ------------------------------------------------------------------ structure
     def reparent(self, joint: int, new_parent: int) -> None:
@@ -455,12 +450,12 @@ class RigEditor:
         label = f"Move {sk.names[j]}" + (f" and {sk.names[other]}" if other is not None else "")
         if np.array_equal(pos, sk.positions):
             return label, state
-        skeleton = Skeleton(sk.names, sk.parents, pos, sk.groups)
-        return label, replace(state, rig=Rig(skeleton, state.rig.skin, state.rig.source), skin_stale=True)
+        return label, _State(replace(state.rig, skeleton=Skeleton(sk.names, sk.parents, pos, sk.groups)), True)
 
     def _restated(self, skeleton: Skeleton, skin: SkinWeights | None, carry: Mapping[str, str] | None = None) -> _State:
-        """The current state with a new skeleton and skin (stale), spring overrides re-keyed."""
-        return _State(Rig(skeleton, skin, self.rig.source), True, _rekey(self._state.springs, skeleton, carry or {}))
+        """The current state with a new skeleton and skin (stale), spring settings re-keyed."""
+        springs = _rekey(self.rig.springs, self.skeleton, skeleton, carry or {})
+        return _State(Rig(skeleton, skin, self.rig.source, springs), True)
 
     def _rebuilt(self, names: list[str], parent_names: list[str | None], positions, groups: list[str],
                  weights_to: list[str], carry: Mapping[str, str] | None = None) -> _State:
@@ -501,16 +496,20 @@ def _chain_roots(skeleton: Skeleton) -> dict[str, str]:
     return out
 
 
-def _rekey(springs: Mapping[str, SpringParams], skeleton: Skeleton, carry: Mapping[str, str]) -> dict:
-    """Overrides keyed by the root of the chain that now holds each key's joint (renamed or
-    replaced by `carry`); those whose joint is gone or in the body are dropped, and of two
-    landing on one chain the first is kept."""
-    roots = _chain_roots(skeleton)
+def _rekey(springs: Mapping[str, SpringParams], old: Skeleton, new: Skeleton, carry: Mapping[str, str]) -> dict:
+    """Spring settings for `new`, made from `old`'s: an entry on a chain root goes to the root of
+    the chain that now holds its joint (renamed or replaced by `carry`: old name -> new name),
+    or is dropped when that joint is gone or in the body; other entries (inert) stay on their
+    joint while it exists. Of two landing on one key, the chain root's (then the first) is kept."""
+    old_roots = set(_chain_roots(old).values())
+    new_roots = _chain_roots(new)
     out: dict[str, SpringParams] = {}
     for name, params in springs.items():
-        root = roots.get(carry.get(name, name))
-        if root is not None:
-            out.setdefault(root, params)
+        if name in old_roots and new_roots.get(carry.get(name, name)) is not None:
+            out.setdefault(new_roots[carry.get(name, name)], params)
+    for name, params in springs.items():
+        if name not in old_roots and carry.get(name, name) in new.names:
+            out.setdefault(carry.get(name, name), params)
     return out
 
 

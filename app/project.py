@@ -1,9 +1,9 @@
 """`.drive` project files: what the studio needs to resume work on a character.
 
 `NAME.drive` (JSON) holds the source file (absolute path, path relative to the project file,
-SHA-256 and size), the orientation, the rig's joints in the rig format's layout (DESIGN §4, file
-frame), whether its skin is stale, the chosen motion, the spring overrides (chain root name ->
-SpringParams fields), the camera (any JSON object the UI gives) and the format version.
+SHA-256 and size), the orientation, the rig in the rig format's layout (DESIGN §4, file frame:
+joints, and "springs": chain root name -> SpringParams fields), whether its skin is stale, the
+chosen motion, the camera (any JSON object the UI gives) and the format version.
 `NAME.drive.npz` beside it holds the skin in the rig format's arrays: points (N, 3) float32,
 joint_index (N, 4) int32, joint_weight (N, 4) float32. Both are written atomically, the npz first.
 
@@ -40,7 +40,7 @@ FORMAT = "drive-project"
 VERSION = 1
 SUFFIX = ".drive"
 CLEAN_EXIT_MARKER = "clean-exit"
-_KEYS = ("source", "orientation", "rig", "motion", "springs", "camera")
+_KEYS = ("source", "orientation", "rig", "motion", "camera")
 
 
 class ProjectFileError(DriveFormatError, DriveValueError):
@@ -68,8 +68,8 @@ class SourceInfo:
 class Project:
     """source: the recorded source (its path is where it was found on opening, when it was).
     orientation: (4, 4) file -> studio rotation. rig: file-frame rig (skin over the source's
-    splats) or None; skin_stale: its skin awaits recomputation. motion: the chosen motion file
-    or None. springs: chain root name -> SpringParams. camera: JSON-able dict from the UI.
+    splats; its springs are the spring overrides) or None; skin_stale: its skin awaits
+    recomputation. motion: the chosen motion file or None. camera: JSON-able dict from the UI.
     path: the .drive file this project belongs to (None: not saved yet; not written to the file).
     source_missing / source_changed: set on opening when no file was found at any candidate
     path, or the file found differs from the recorded hash. recovered: read from a recovery copy
@@ -80,7 +80,6 @@ class Project:
     rig: Rig | None = None
     skin_stale: bool = False
     motion: Path | None = None
-    springs: Mapping[str, SpringParams] = field(default_factory=dict)
     camera: Mapping[str, Any] = field(default_factory=dict)
     path: Path | None = None
     source_missing: bool = False
@@ -92,7 +91,6 @@ class Project:
         if orientation.shape != (4, 4) or not np.isfinite(orientation).all():
             raise DriveValueError(f"a project's orientation must be a finite (4, 4) matrix, got {orientation.shape}")
         object.__setattr__(self, "orientation", orientation)
-        object.__setattr__(self, "springs", dict(self.springs))
         object.__setattr__(self, "camera", dict(self.camera))
 
     def with_source(self, path: str | os.PathLike) -> "Project":
@@ -150,14 +148,14 @@ def _write(path: Path, project: Project, base: Path, compress: bool, recovery: b
         "orientation": project.orientation.tolist(),
         "rig": None,
         "motion": None if project.motion is None else _path_entry(project.motion, base),
-        "springs": {name: dataclasses.asdict(p) for name, p in project.springs.items()},
         "camera": project.camera,
     }
     if rig is not None:
         sk = rig.skeleton
         doc["rig"] = {"source": rig.source, "skin_stale": bool(project.skin_stale), "skin": None, "joints": [
             {"name": n, "parent": int(p), "position": [float(v) for v in pos], "group": g}
-            for n, p, pos, g in zip(sk.names, sk.parents, sk.positions, sk.groups)]}
+            for n, p, pos, g in zip(sk.names, sk.parents, sk.positions, sk.groups)],
+            "springs": {name: dataclasses.asdict(p) for name, p in rig.springs.items()}}
         if rig.skin is not None:
             npz = skin_path(path)
             doc["rig"]["skin"] = npz.name
@@ -196,7 +194,8 @@ def load_project(path: str | os.PathLike) -> Project:
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise ProjectFileError(path, f'not a DRiVE project (expected "format": "{FORMAT}")')
     if doc.get("version") != VERSION:
-        raise ProjectFileError(path, f"unsupported project version {doc.get('version')!r} (this reader knows {VERSION})")
+        raise ProjectFileError(path, f"unsupported project version {doc.get('version')!r} "
+                                     f"(this reader knows {VERSION})")
     absent = [k for k in _KEYS if k not in doc]
     if absent:
         raise ProjectFileError(path, f"missing {', '.join(repr(k) for k in absent)}")
@@ -206,10 +205,8 @@ def load_project(path: str | os.PathLike) -> Project:
         base = (owner or path).parent
         source, missing, changed = _source(doc["source"], base)
         rig, stale = _rig(doc["rig"], path)
-        springs = {str(k): SpringParams(**{**v, "gravity_dir": tuple(v["gravity_dir"])})
-                   for k, v in _obj(doc["springs"], "springs").items()}
         motion = None if doc["motion"] is None else _resolve(_obj(doc["motion"], "motion"), base)[0]
-        return Project(source, doc["orientation"], rig, stale, motion, springs, _obj(doc["camera"], "camera"),
+        return Project(source, doc["orientation"], rig, stale, motion, _obj(doc["camera"], "camera"),
                        project_path, missing, changed, "recovery_of" in doc)
     except ProjectFileError:
         raise
@@ -262,7 +259,9 @@ def _rig(entry, path: Path) -> tuple[Rig | None, bool]:
     skeleton = Skeleton(tuple(names), np.array(parents, dtype=np.int32),
                         np.array(positions, dtype=np.float64).reshape(-1, 3), tuple(groups))
     skin = None if entry["skin"] is None else _read_skin(path, entry["skin"])
-    return Rig(skeleton, skin, str(entry.get("source", ""))), bool(entry.get("skin_stale", False))
+    springs = {str(k): SpringParams(**{**v, "gravity_dir": tuple(v["gravity_dir"])})
+               for k, v in _obj(entry["springs"], "rig.springs").items()}
+    return Rig(skeleton, skin, str(entry["source"]), springs), bool(entry["skin_stale"])
 
 
 def _read_skin(path: Path, name) -> SkinWeights:

@@ -289,7 +289,7 @@ class AppState:
         ed = self.editor
         return Project(SourceInfo.of(self.document.source), self.document.orientation, self.rig,
                        ed is not None and ed.skin_stale, None if motion is None else Path(motion).absolute(),
-                       {} if ed is None else ed.spring_overrides, camera, self.project_path)
+                       camera, self.project_path)
 
     def save_project(self, path: str | os.PathLike, camera: dict, motion: str | os.PathLike | None) -> Path:
         """Write the work to `path` (.drive added when missing), remember it as project_path and
@@ -302,7 +302,7 @@ class AppState:
 
     def open_project(self, project: Project, gaussians: Gaussians | None = None) -> None:
         """Make `project` the work: its source (`gaussians`, read from the project's source path
-        when None), orientation, rig and spring settings. Raises DriveError, keeping the current
+        when None), orientation and rig (with its spring settings). Raises DriveError, keeping the current
         work, when the source is missing or unreadable or the rig does not skin it."""
         where = project.path or project.source.path
         if project.source_missing:
@@ -314,7 +314,7 @@ class AppState:
         if project.rig is not None:
             if project.rig.skin is not None:
                 skin_for(project.rig, where, len(gaussians), "splats")
-            editor = RigEditor(project.rig, spring_overrides=project.springs, skin_stale=project.skin_stale)
+            editor = RigEditor(project.rig, skin_stale=project.skin_stale)
         self.document = document
         self.revision += 1
         self.document_serial += 1

@@ -328,9 +328,24 @@ def test_spring_params_default_by_group_are_undoable_and_feed_the_spring_rig():
     assert ed.spring_overrides == {"J_Sec_Hair9_01": soft}
     ed.delete(25)  # the chain's next joint becomes its root and keeps the setting
     assert ed.spring_overrides == {"J_Sec_Hair1_02": soft}
+    assert ed.rig.springs == ed.spring_overrides  # the rig carries them (rig files, animate, export)
     ed.undo()
     ed.undo()
     assert ed.undo() == "Spring settings of J_Sec_Hair1_01" and ed.spring_overrides == {}
+
+
+def test_spring_settings_of_an_imported_rig_follow_edits_and_inert_entries_stay():
+    sk = vroid_skeleton()
+    stiff, inert = SpringParams(stiffness=3.0), SpringParams(drag=0.9)
+    ed = RigEditor(Rig(sk, nearest_two_skin(sk), springs={"J_Sec_Hair1_01": stiff, "J_Bip_C_Head": inert}))
+    assert ed.spring_params(27) == stiff
+    new = ed.insert_in_bone(25)  # a hair joint between the head and the chain: the chain's new root
+    assert ed.skeleton.groups[new] == "hair" and ed.chain_root_of(ed.skeleton.index("J_Sec_Hair1_03")) == new
+    assert ed.spring_overrides == {ed.skeleton.names[new]: stiff, "J_Bip_C_Head": inert}
+    ed.rename(J("J_Bip_C_Head"), "Head")
+    assert ed.spring_overrides["Head"] == inert
+    ed.set_group(new, "body")  # the old root starts the chain again, but the entry was the new root's
+    assert ed.spring_overrides == {"Head": inert}
 
 
 # ---------------------------------------------------------------------- AppState
