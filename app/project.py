@@ -325,7 +325,8 @@ def find_recovery() -> Path | None:
 
 
 def clear_recovery() -> None:
-    """After a clean save or exit: remove the recovery copies and touch the clean-exit marker."""
+    """After a clean save or exit: remove the recovery copies and touch the clean-exit marker
+    (OSError when the state folder cannot be written)."""
     folder = state_dir() / "recovery"
     for p in folder.glob(f"*{SUFFIX}*") if folder.is_dir() else ():
         p.unlink(missing_ok=True)

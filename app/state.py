@@ -296,8 +296,11 @@ class AppState:
         clear the recovery copies; returns the path written."""
         path = save_project(path, self.project_snapshot(camera, motion))
         self.project_path, self._saved = path, (self.revision, self.rig_revision)
-        clear_recovery()
         self.status = f"Saved the project to {path}"
+        try:
+            clear_recovery()
+        except OSError as exc:
+            self.status += f" (old recovery copies not removed: {exc.strerror or exc})"
         return path
 
     def open_project(self, project: Project, gaussians: Gaussians | None = None) -> None:

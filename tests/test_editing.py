@@ -445,8 +445,12 @@ def test_reskin_waits_for_quiet_returns_revisions_and_reports_errors():
 
 def test_reskin_with_the_shipped_models_gives_valid_top4_rows():
     from drive_core.data.synthetic import generate_character
+    from drive_core.render.offscreen import render_images
+    from drive_core.render.views import canonical_cameras
 
     c = generate_character(0, n_splats=2000)
+    # this thread renders first (as other tests and the CLI do): the model thread needs a GL context of its own
+    assert render_images(c.gaussians, [canonical_cameras(32, 32)["front"]])[0][..., 3].max() > 0
     ed = RigEditor(Rig(c.skeleton, c.skin))
     ed.move(1, ed.skeleton.positions[1] + [0.0, 0.02, 0.0])
     job = ReskinJob()
