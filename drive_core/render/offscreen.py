@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from functools import cache
+import threading
 
 import moderngl
 import numpy as np
@@ -25,10 +25,17 @@ def create_headless_context() -> moderngl.Context:
         ) from None
 
 
-@cache
+_PER_THREAD = threading.local()
+
+
 def shared_headless_context() -> moderngl.Context:
-    """One headless context per process, created on first use (CLI, rigger views, tests)."""
-    return create_headless_context()
+    """One headless context per thread, created on first use (CLI, rigger views, tests). A GL
+    context is current only on the thread that created it, so a worker thread that renders (the
+    studio's rigging) gets its own rather than one another thread made."""
+    ctx = getattr(_PER_THREAD, "ctx", None)
+    if ctx is None:
+        ctx = _PER_THREAD.ctx = create_headless_context()
+    return ctx
 
 
 class OffscreenTarget:
