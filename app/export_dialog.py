@@ -71,8 +71,7 @@ class ExportDialog:
     def draw(self, studio: "Studio") -> None:
         if not self.open:
             return
-        imgui.set_next_window_size((460, 0), imgui.Cond_.first_use_ever)
-        visible, self.open = imgui.begin(WINDOW, self.open)
+        visible, self.open = imgui.begin(WINDOW, self.open, imgui.WindowFlags_.always_auto_resize)
         if visible:
             job = studio.exporter
             ready = studio.state.rig is not None and studio.state.document is not None
@@ -80,19 +79,28 @@ class ExportDialog:
                 imgui.text_disabled("Open splats and predict or load a rig to export")
             imgui.begin_disabled(not ready or job.busy)
             self._video(studio)
+            imgui.end_disabled()
+            self._progress(job)
+            imgui.begin_disabled(not ready or job.busy)
             imgui.separator_text("Rig")
             self._rig(studio)
             imgui.end_disabled()
-            if job.busy:
-                imgui.separator()
-                text = "cancelling..." if job.cancelling else f"{Path(job.label).name}: {job.progress:.0%}"
-                imgui.progress_bar(job.progress if job.progress > 0 else -imgui.get_time(), (-90.0, 0.0), text)
-                imgui.same_line()
-                imgui.begin_disabled(job.cancelling)
-                if imgui.button("Cancel##export"):
-                    job.cancel()
-                imgui.end_disabled()
         imgui.end()
+
+    @staticmethod
+    def _progress(job) -> None:
+        """The export in flight: what, how far, and Cancel (under the Export video button)."""
+        if not job.busy:
+            return
+        text = "cancelling..." if job.cancelling else f"{Path(job.label).name}: {job.progress:.0%}"
+        cancel_w = imgui.calc_text_size("Cancel").x + 2 * imgui.get_style().frame_padding.x
+        imgui.progress_bar(job.progress if job.progress > 0 else -imgui.get_time(),
+                           (-cancel_w - imgui.get_style().item_spacing.x, 0.0), text)
+        imgui.same_line()
+        imgui.begin_disabled(job.cancelling)
+        if imgui.button("Cancel##export"):
+            job.cancel()
+        imgui.end_disabled()
 
     def _video(self, studio) -> None:
         imgui.separator_text("Video")

@@ -22,7 +22,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from drive_core.animation.animate import CAMERA_MODES, camera_path, hips_path
-from drive_core.animation.clip import Character, clip_for_rig
+from drive_core.animation.clip import Character, clip_for_rig, turned_springs
 from drive_core.errors import DriveError, DriveValueError
 from drive_core.rig import Rig, SkinWeights, write_rig
 
@@ -70,7 +70,7 @@ def character_as_shown(gaussians, rig: Rig, orientation: np.ndarray) -> Characte
     if rig.skin is None or len(rig.skin) != len(gaussians):
         raise DriveValueError("the rig has no skin for these splats: predict or load a rig first")
     skin = SkinWeights(gaussians.means, rig.skin.joint_index, rig.skin.joint_weight)
-    return Character(gaussians, rig.skeleton.transformed(orientation), skin)
+    return Character(gaussians, rig.skeleton.transformed(orientation), skin, turned_springs(rig.springs, orientation))
 
 
 def render_frames(ctx, character: Character, matrices: np.ndarray, cameras, background_rgba) -> Iterator[np.ndarray]:
@@ -119,7 +119,8 @@ def export_video(ctx, character: Character, settings: VideoSettings,
     from drive_core.animation.pose import skinning_matrices
     from drive_core.io.video import write_video
 
-    motion = clip_for_rig(character.skeleton, settings.clip, fps=settings.fps, points=character.skin.points)
+    motion = clip_for_rig(character.skeleton, settings.clip, fps=settings.fps, points=character.skin.points,
+                          springs=character.springs)
     if settings.seconds is not None:
         motion = motion.subclip(0, max(1, min(motion.frame_count, round(settings.seconds * settings.fps))))
     matrices = skinning_matrices(motion, character.skeleton)
@@ -155,7 +156,8 @@ def export_glb(character: Character, path: Path, clip: Path | None = None) -> di
     """A rigged GLB of the splats (KHR_gaussian_splatting), with the clip retargeted when given."""
     from drive_core.io.gltf_export import write_rigged_glb
 
-    motion = clip_for_rig(character.skeleton, clip, points=character.skin.points) if clip is not None else None
+    motion = (clip_for_rig(character.skeleton, clip, points=character.skin.points, springs=character.springs)
+              if clip is not None else None)
     write_rigged_glb(path, character.skeleton, character.skin, gaussians=character.gaussians, motion=motion)
     return {"joints": len(character.skeleton), "frames": motion.frame_count if motion is not None else 0}
 
@@ -164,7 +166,7 @@ def export_bvh(character: Character, path: Path, clip: Path, fps: float | None =
     """The clip retargeted onto the rig's skeleton (+Y up), as BVH; the frame count."""
     from drive_core.io.bvh import write_bvh
 
-    motion = clip_for_rig(character.skeleton, clip, fps=fps, points=character.skin.points)
+    motion = clip_for_rig(character.skeleton, clip, fps=fps, points=character.skin.points, springs=character.springs)
     write_bvh(path, motion)
     return motion.frame_count
 

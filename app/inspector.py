@@ -41,6 +41,7 @@ class Inspector:
         self._name_for: tuple | None = None  # (joint, name) the field was filled from
         self._dragging = False
         self._spring_edit: tuple[int, object] | None = None  # (chain root, params) while a slider is held
+        self.position_rect: tuple[tuple[float, float], tuple[float, float]] | None = None  # screen min, max
 
     def draw(self, studio: "Studio") -> None:
         editor, skeleton = studio.state.editor, studio.skeleton()
@@ -80,8 +81,11 @@ class Inspector:
     def _position(self, studio, skeleton, joint: int) -> None:
         state = studio.state
         shown = state.to_studio(skeleton.positions[joint].astype(np.float64))
+        width = imgui.calc_item_width()
         changed, values = imgui.drag_float3(POSITION_FIELD, [float(v) for v in shown], POSITION_SPEED,
                                             format="%.4f")
+        lo = imgui.get_item_rect_min()
+        self.position_rect = ((lo.x, lo.y), (lo.x + width, imgui.get_item_rect_max().y))  # the three fields
         imgui.set_item_tooltip("Drag, or Ctrl+click to type (metres, as shown in the viewport)")
         editor = state.editor
         if editor is None:

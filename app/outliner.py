@@ -54,6 +54,7 @@ class Outliner:
         needle = self.filter.strip().lower()
         path = set(self._ancestors(skeleton, self._scroll_to)) if self._scroll_to is not None else set()
         imgui.begin_child("##joints")
+        imgui.push_style_var(imgui.StyleVar_.indent_spacing, imgui.get_font_size() * 0.8)  # deep chains stay readable
         for group in GROUPS:
             members = [j for j, g in enumerate(skeleton.groups) if g == group]
             if not members:
@@ -77,6 +78,7 @@ class Outliner:
                 for j in roots:
                     self._subtree(studio, skeleton, j, children, path)
                 imgui.tree_pop()
+        imgui.pop_style_var()
         imgui.end_child()
         self._scroll_to = None
 

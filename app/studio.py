@@ -10,8 +10,8 @@ unsaved rig work as a recovery copy.
 Editing goes through `AppState.edit` (the RigEditor, app/editing.py) via `Studio.edit`, which
 shows a refused edit in the error popup and keeps going. After an edit the skin is stale: a
 ReskinJob (app/reskin.py) recomputes it in the background, debounced, and `AppState.apply_skin`
-installs it. A baked clip belongs to the skeleton it was baked for: after an edit it is dropped
-and baked again once the skeleton stops changing.
+installs it. A baked clip belongs to the skeleton and spring settings it was baked for: after an edit it
+is dropped and baked again once they stop changing.
 """
 
 from __future__ import annotations
@@ -62,6 +62,16 @@ EXPORT_ERROR = "Cannot export"
 REBAKE_AFTER_S = 0.5  # a clip is baked again once the skeleton stayed unchanged this long
 
 
+def motion_key(rig) -> tuple:
+    """What a baked clip depends on: the skeleton (by identity: edits make new ones, a new skin
+    does not) and the spring settings."""
+    return rig.skeleton, tuple(sorted(rig.springs.items()))
+
+
+def same_motion_rig(a: tuple | None, b: tuple | None) -> bool:
+    return a is not None and b is not None and a[0] is b[0] and a[1] == b[1]
+
+
 def native_dialog_available() -> bool:
     """portable-file-dialogs needs a helper program on Linux; Windows and macOS always have one."""
     return sys.platform in ("win32", "darwin") or any(shutil.which(h) for h in LINUX_DIALOG_HELPERS)
@@ -107,12 +117,12 @@ class Studio:
         self.gizmo, self.preview = JointGizmo(), PosePreview()
         self.base_matrices = None  # (J, 4, 4) the shown clip frame's matrices before the pose preview
         self.typed_save = ""
-        self._bake_skeleton = None  # the skeleton a bake in flight was made for
+        self._bake_key: tuple | None = None  # motion_key of the rig a bake in flight was made for
         self._overlay: tuple | None = None  # (key, skeleton in the studio's frame)
         self.playback = Playback()
         self.last_clip: Path | None = None  # the clip last baked (baked again after edits)
         self._rebake = False  # the clip was dropped by an edit: bake it again once edits pause
-        self._seen_skeleton = None
+        self._seen_key: tuple | None = None
         self._skeleton_changed_at = 0.0
         self.initial_rig = initial_rig  # loaded once the initial file has opened
         self.typed_rig = ""
@@ -132,7 +142,7 @@ class Studio:
         self.last_timings: dict[str, float] | None = None  # median stage ms at exit, when measured
         self._uploaded_revision = 0
         self._bound_skin_revision = -1
-        self._clip_skeleton = None  # the skeleton the shown clip was baked for
+        self._clip_key: tuple | None = None  # motion_key of the rig the shown clip was baked for
         self._variant_key: tuple | None = None
         self._variant_shown = False
         self._dropped: list[str] = []
@@ -172,7 +182,7 @@ class Studio:
             return
         path = Path(bvh_path).expanduser()
         if self.baker.start(str(path), lambda: bake_clip(rig, path)):
-            self._bake_skeleton = rig.skeleton
+            self._bake_key = motion_key(rig)
             self.last_clip = path
             self.state.status = f"Baking {path.name}..."
 
@@ -568,9 +578,9 @@ class Studio:
         rig = self.state.rig
         if result.error is not None:
             self.state.report_error(result.error, "Cannot bake motion")
-        elif rig is not None and rig.skeleton is self._bake_skeleton:
+        elif rig is not None and same_motion_rig(motion_key(rig), self._bake_key):
             self.playback.set_clip(result.value)
-            self._clip_skeleton = rig.skeleton
+            self._clip_key = motion_key(rig)
             self.preview.clear()
             self.state.status = f"Baked {Path(result.label).name}: {result.value.frames} frames in {result.seconds:.2f} s"
         elif rig is not None:  # edited while baking: the clip is stale
@@ -586,10 +596,11 @@ class Studio:
             self.viewport.set_skin(*((rig.skin.joint_index, rig.skin.joint_weight) if rig is not None
                                      and rig.skin is not None else (None,)))
             self._bound_skin_revision = self.state.skin_revision
-        if rig is not None and rig.skeleton is not self._seen_skeleton:
-            self._seen_skeleton, self._skeleton_changed_at = rig.skeleton, now
+        key = motion_key(rig) if rig is not None else None
+        if key is not None and not same_motion_rig(key, self._seen_key):
+            self._seen_key, self._skeleton_changed_at = key, now
         self._take_bake_result()
-        if self.playback.clip is not None and (rig is None or rig.skeleton is not self._clip_skeleton):
+        if self.playback.clip is not None and (key is None or not same_motion_rig(key, self._clip_key)):
             self.playback.clear()
             self.preview.clear()
             self._rebake = rig is not None

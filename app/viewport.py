@@ -200,6 +200,8 @@ class Viewport:
             if self._handle_mouse():
                 self._last_motion = time.perf_counter()
         else:
+            # no item at all: imgui counts even a disabled item as hovered, and ImGuizmo will
+            # not start a drag while any item was hovered in this frame or the last
             imgui.dummy((w_logical, h_logical))
             self._press, self._view_active = None, False
         moving = time.perf_counter() - self._last_motion < SETTLE_SECONDS

@@ -199,8 +199,12 @@ class WorkFiles:
         clear_recovery()
 
     def worth_recovering(self) -> bool:
+        """Unsaved rig work: edits, or a predicted rig not saved anywhere (a rig file loaded and
+        left as it is needs no recovery)."""
         state = self.studio.state
-        return state.document is not None and state.rig is not None and state.modified
+        if state.document is None or state.editor is None or not state.modified:
+            return False
+        return state.editor.can_undo() or state.rig_path is None
 
     def autosave(self, now: float | None = None, force: bool = False) -> Path | None:
         """Write a recovery copy every AUTOSAVE_S (or now, with force) while there is unsaved rig work."""

@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ pytestmark = pytest.mark.gui
 
 REPO = Path(__file__).resolve().parents[1]
 ARTIFACTS = REPO / "test-artifacts"
+SCREENSHOTS = REPO / "out" / "screenshots"
 SCENARIOS = REPO / "tests" / "gui_scenarios"
 SPLAT_COLOR = np.array([1.0, 0.55, 0.1])  # orange, far from the viewport's dark grey
 BACKGROUND_RGB = np.array([0.11, 0.11, 0.13]) * 255  # app.viewport.BACKGROUND
@@ -42,7 +44,10 @@ def run_scenario(name: str, *args: str, timeout: float = 90.0) -> subprocess.Com
     if xvfb is None:
         pytest.skip("xvfb-run is not on PATH (apt-get install xvfb xauth)")
     cmd = [xvfb, "-a", "-s", "-screen 0 1280x720x24", sys.executable, str(SCENARIOS / f"{name}.py"), *args]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    # preferences, layout and recovery copies go to a fresh folder, never the user's
+    home = Path(tempfile.mkdtemp(prefix=f"drive-studio-{name}-"))
+    env = dict(os.environ, PYTHONPATH=str(REPO), DRIVE_STUDIO_CONFIG_DIR=str(home / "config"),
+               DRIVE_STUDIO_STATE_DIR=str(home / "state"), OMP_NUM_THREADS="1")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
     assert proc.returncode == 0, f"scenario {name} failed ({proc.returncode}):\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
     return proc
@@ -177,3 +182,40 @@ def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
     posed = report["posed_overlay"]
     assert posed["pose_key"] is not None and posed["clip_error"] is None
     assert posed["moved_px_median"] > 1.0 and posed["max_error_px"] < 0.5
+
+
+def test_edit_select_drag_undo_play_and_export_the_demo():
+    """The demo character rigged by the shipped models, a joint picked in the viewport, moved with
+    the Inspector and the gizmo (each one undo step, Ctrl+Z puts it back exactly), the weights heat
+    map, the walk played, and a 1-second MP4 exported from the Export window."""
+    from drive_core.io.video import read_video_frames
+
+    out = ARTIFACTS / "gui"
+    for stale in ("edit.json", "edit_export.mp4"):
+        (out / stale).unlink(missing_ok=True)
+    proc = run_scenario("edit", str(out), str(SCREENSHOTS), timeout=420.0)
+    report = json.loads((out / "edit.json").read_text())
+    print(proc.stdout.strip().splitlines()[-1])  # {"worst_frame_ms_while_rigging": ..., "playback_fps": ...}
+
+    assert report["rig"]["error"] is None and report["rig"]["joints"] >= 25
+    assert report["rig"]["frames"] >= 3 and report["rig"]["worst_frame_ms"] > 0  # the UI drew while rigging
+    assert report["selected_name"] == "J_Bip_L_LowerArm"  # picked by clicking its projection
+    drag = report["inspector_drag"]
+    assert drag["moved_m"] > 0.02 and drag["moved_in_view_x"] > 0.02 and not drag["dragging_after"]
+    assert drag["undo_label"] == "Move J_Bip_L_LowerArm" and drag["skin_stale"]
+    assert report["inspector_undo"]["exactly_back"] and report["inspector_undo"]["redo_label"] == drag["undo_label"]
+    assert report["gizmo_hovered"] and report["gizmo_drag"]["moved_m"] > 0.02
+    assert report["gizmo_drag"]["undo_label"] == "Move J_Bip_L_LowerArm" and not report["gizmo_drag"]["dragging_after"]
+    assert report["gizmo_undo"]["exactly_back"]
+    assert report["heat_map_shown"]
+    play = report["playback"]
+    assert play["playing"] and play["distinct_poses"] >= 3 and play["clip_seconds_advanced"] > 0.5 and play["fps"] > 0
+    export = report["export"]
+    assert report["export_busy_after_click"] and export["error"] is None, export
+    frames = read_video_frames(export["path"])
+    assert abs(len(frames) - export["fps"]) <= 1, f"{len(frames)} frames for 1 s at {export['fps']} fps"
+    assert frames[0].shape == (export["size"][1], export["size"][0], 3)
+    assert max(f.max() for f in frames) > 100  # the character, not a black clip
+    for name in ("edit_window_selected", "outliner", "inspector", "edit_weights_heat_map", "motion", "export",
+                 "edit_window_final", "rig_panel"):
+        assert (SCREENSHOTS / f"{name}.png").stat().st_size > 2_000, name
