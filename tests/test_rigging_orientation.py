@@ -114,3 +114,16 @@ def test_stage_loss_decreases_on_real_rows():
         metrics = stage.validate(model, {k: v[:2] for k, v in batch.items()})
     assert set(metrics) == {"accuracy", "left_right_swaps"}
     assert all(len(v) == 2 and all(0.0 <= x <= 1.0 for x in v) for v in metrics.values())
+
+
+def test_random_colours_restyle_rows_within_range():
+    from drive_core.rigging.orientation_stage import FLAT_SHARE, GREY_SHARE, random_colours
+
+    colors = torch.rand(400, 50, 3)
+    out = random_colours(colors, torch.Generator().manual_seed(0))
+    assert out.shape == colors.shape and out.min() >= 0 and out.max() <= 1
+    grey = (out.std(dim=2) < 1e-6).all(dim=1)  # equal channels: grey or flat rows
+    flat = grey & (out.std(dim=(1, 2)) < 1e-6)
+    assert abs(grey.float().mean() - GREY_SHARE - FLAT_SHARE) < 0.08
+    assert abs(flat.float().mean() - FLAT_SHARE) < 0.05
+    assert not torch.allclose(out[~grey], colors[~grey])  # the rest are restyled, not copied

@@ -12,6 +12,25 @@ from drive_core.rigging.orientation_net import ORIENTATION_POINTS, OrientationNe
 
 #: The largest extra tilt (radians) about a random axis added to each training rotation.
 MAX_TILT = math.radians(15.0)
+#: Std of the log of each axis's stretch before turning (proportions unlike the body model's).
+STRETCH_LOG_STD = 0.15
+#: Shares of training rows shown in grey (a mesh without texture) and in one flat colour.
+GREY_SHARE, FLAT_SHARE = 0.25, 0.1
+
+
+def random_colours(colors: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """colors (B, P, 3) in [0, 1] restyled per row: GREY_SHARE of the rows as luminance, FLAT_SHARE
+    as one flat grey (shape alone must do), the rest with permuted channels and random gains, so
+    the classifier leans on the shape rather than on the synthetic palette."""
+    b = len(colors)
+    pick = torch.rand(b, generator=generator)
+    perm = torch.stack([torch.randperm(3, generator=generator) for _ in range(b)])
+    gains = 0.6 + 0.8 * torch.rand(b, 1, 3, generator=generator)
+    styled = (torch.gather(colors, 2, perm[:, None, :].expand_as(colors)) * gains).clamp(0, 1)
+    grey = (colors @ torch.tensor([0.299, 0.587, 0.114]))[..., None].expand_as(colors)
+    flat = (0.3 + 0.6 * torch.rand(b, 1, 1, generator=generator)).expand_as(colors)
+    out = torch.where((pick < GREY_SHARE)[:, None, None], grey, styled)
+    return torch.where(((pick >= GREY_SHARE) & (pick < GREY_SHARE + FLAT_SHARE))[:, None, None], flat, out)
 
 
 def random_tilts(count: int, generator: torch.Generator, max_angle: float = MAX_TILT) -> torch.Tensor:
@@ -26,8 +45,9 @@ def random_tilts(count: int, generator: torch.Generator, max_angle: float = MAX_
 
 
 class OrientationStage:
-    """Train: each row turned by a random one of the 24 rotations composed with a small tilt, then
-    scaled and moved at random; cross-entropy over the 24 classes. Validate: every row under all
+    """Train: each row stretched along its axes, turned by a random one of the 24 rotations
+    composed with a small tilt, then scaled and moved at random, its colours restyled
+    (`random_colours`); cross-entropy over the 24 classes. Validate: every row under all
     24 rotations (deterministic)."""
 
     name = "orientation"
@@ -42,9 +62,10 @@ class OrientationStage:
         target = torch.randint(len(model.rotations), (b,), generator=generator)
         turn = model.rotations[target] @ random_tilts(b, generator)
         scale = torch.exp(torch.randn(b, 1, 1, generator=generator))
+        stretch = torch.exp(STRETCH_LOG_STD * torch.randn(b, 1, 3, generator=generator))
         shift = torch.randn(b, 1, 3, generator=generator)
-        file = scale * points @ turn.transpose(1, 2) + shift
-        logits = model(normalise_cloud(file), batch["colors"][:, :ORIENTATION_POINTS])
+        file = scale * (points * stretch) @ turn.transpose(1, 2) + shift
+        logits = model(normalise_cloud(file), random_colours(batch["colors"][:, :ORIENTATION_POINTS], generator))
         return F.cross_entropy(logits, target)
 
     def validate(self, model: OrientationNet, batch: dict) -> dict[str, list[float]]:
