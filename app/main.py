@@ -17,8 +17,10 @@ from app.preferences import layout_path
 from app.studio import Studio
 
 WINDOW_SIZE = (1280, 720)
-SIDE_PANEL_RATIO = 0.24  # of the window width
-RIGHT_PANEL_RATIO = 0.30  # of what the side panel leaves
+SIDE_PANEL_RATIO = 0.22  # of the window width
+RIGHT_PANEL_RATIO = 0.28  # of what the side panel leaves
+TIMELINE_RATIO = 0.30  # the Motion panel under the viewport, of the middle column's height
+
 def _dockable(label: str, space: str, gui, call_begin_end: bool = True) -> hello_imgui.DockableWindow:
     w = hello_imgui.DockableWindow()
     w.label, w.dock_space_name, w.gui_function, w.call_begin_end = label, space, gui, call_begin_end
@@ -65,23 +67,25 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     win.show_menu_app = False
     win.show_menu_view = False  # panels.main_menus draws it after "File"
     win.show_status_bar = True
-    # left: File over the Outliner over View | Stats; right: Rig over the Inspector over Motion
+    # left: File over the Outliner over View; right: Rig over the Inspector over Stats; the
+    # Motion panel (clips and transport) under the viewport, as a timeline
     rp.docking_params.docking_splits = [
         _split("MainDockSpace", "SidePanel", imgui.Dir.left, SIDE_PANEL_RATIO),
-        _split("SidePanel", "SidePanelBottom", imgui.Dir.down, 0.32),
-        _split("SidePanel", "OutlinerPanel", imgui.Dir.down, 0.55),
+        _split("SidePanel", "ViewPanel", imgui.Dir.down, 0.24),
+        _split("SidePanel", "OutlinerPanel", imgui.Dir.down, 0.62),
         _split("MainDockSpace", "RightPanel", imgui.Dir.right, RIGHT_PANEL_RATIO),
-        _split("RightPanel", "MotionPanel", imgui.Dir.down, 0.36),
-        _split("RightPanel", "InspectorPanel", imgui.Dir.down, 0.42),
+        _split("RightPanel", "StatsPanel", imgui.Dir.down, 0.22),
+        _split("RightPanel", "InspectorPanel", imgui.Dir.down, 0.40),
+        _split("MainDockSpace", "MotionPanel", imgui.Dir.down, TIMELINE_RATIO),
     ]
     rp.docking_params.dockable_windows = [
         _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
         _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
         _dockable("Outliner", "OutlinerPanel", lambda: studio.outliner.draw(studio)),
-        _dockable("Stats", "SidePanelBottom", lambda: panels.stats_panel(studio)),
-        _dockable("View", "SidePanelBottom", lambda: panels.view_panel(studio)),
+        _dockable("View", "ViewPanel", lambda: panels.view_panel(studio)),
         _dockable("Rig", "RightPanel", lambda: panels.rig_panel(studio)),
         _dockable("Inspector", "InspectorPanel", lambda: studio.inspector.draw(studio)),
+        _dockable("Stats", "StatsPanel", lambda: panels.stats_panel(studio)),
         _dockable("Motion", "MotionPanel", lambda: panels.motion_panel(studio)),
     ]
     return rp

@@ -22,6 +22,7 @@ ERROR_POPUP = "###drive-error"  # the popup's id; its title is `AppState.error_t
 WARNING_COLOR = (1.0, 0.78, 0.3, 1.0)
 SAVE_FIELD = "##rig-file"  # the Rig panel's typed save path (no visible label: the button names it)
 SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
+TWO_COLUMNS_MIN_WIDTH = 480.0  # the Motion panel puts clips beside the transport when this wide
 
 
 def main_menus(studio: "Studio") -> None:
@@ -261,10 +262,30 @@ def _rig_report(info) -> None:
 
 
 def motion_panel(studio: "Studio") -> None:
-    """Clip library (bundled + the user's BVH files), play/pause, frame scrub, loop, speed, reset to rest."""
+    """The timeline: the clip library (bundled clips and the user's BVH files, kept in the
+    preferences) beside the transport (play/pause, frame scrub, loop, speed, reset to rest); one
+    column under the other when the window is narrow. (In the wide layout the widgets sit in the
+    table's id scope: tests find them as "//Motion/**/walk".)"""
     if studio.state.rig is None:
         imgui.text_disabled("Load a rig (File panel) to play motions")
         return
+    wide = imgui.get_content_region_avail().x > TWO_COLUMNS_MIN_WIDTH
+    if wide and imgui.begin_table("motion-columns", 2, imgui.TableFlags_.borders_inner_v
+                                  | imgui.TableFlags_.sizing_stretch_prop):
+        imgui.table_setup_column("clips", imgui.TableColumnFlags_.width_stretch, 0.42)
+        imgui.table_setup_column("transport", imgui.TableColumnFlags_.width_stretch, 0.58)
+        imgui.table_next_row()
+        imgui.table_next_column()
+        _clip_library(studio)
+        imgui.table_next_column()
+        _transport(studio)
+        imgui.end_table()
+        return
+    _clip_library(studio)
+    _transport(studio)
+
+
+def _clip_library(studio: "Studio") -> None:
     pb = studio.playback
     busy = studio.baker.busy
     imgui.separator_text("Clips")
@@ -280,19 +301,21 @@ def motion_panel(studio: "Studio") -> None:
                 studio.files.remove_clip(path)
             imgui.end_popup()
     imgui.end_disabled()
-    style = imgui.get_style()
-    browse_w = imgui.calc_text_size("Add...").x + 2 * style.frame_padding.x + style.item_spacing.x
     studio.typed_bvh, fired = _path_row("BVH", studio.typed_bvh, "Bake", not busy)
     if fired:
         studio.files.add_clip(studio.typed_bvh.strip())
         studio.bake(studio.typed_bvh.strip())
     imgui.set_item_tooltip("Add the typed BVH to the clip library and bake it (or drop .bvh files on the window)")
     if studio.native_dialog:
-        imgui.same_line(imgui.get_content_region_max().x - browse_w)
+        imgui.same_line()
         if imgui.button("Add..."):
             studio.browse_clip()
     if busy:
         imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(studio.baker.label).name}...")
+
+
+def _transport(studio: "Studio") -> None:
+    pb = studio.playback
     imgui.separator_text(pb.clip.path.stem if pb.clip is not None else "No clip")
     imgui.begin_disabled(pb.clip is None)
     imgui.begin_disabled(pb.playing)
@@ -308,13 +331,14 @@ def motion_panel(studio: "Studio") -> None:
     if imgui.button("Reset to rest"):
         studio.reset_pose()
     imgui.set_item_tooltip("Stop, show the rest pose, and drop the pose preview")
+    imgui.same_line()
+    _, pb.loop = imgui.checkbox("Loop", pb.loop)
     last = pb.clip.frames - 1 if pb.clip is not None else 0
-    imgui.set_next_item_width(-imgui.calc_text_size("Speed").x - imgui.get_style().item_inner_spacing.x)
+    imgui.set_next_item_width(_label_width("Speed"))
     changed, frame = imgui.slider_int("Frame", pb.frame, 0, last)
     if changed:
         pb.seek(frame)
-    _, pb.loop = imgui.checkbox("Loop", pb.loop)
-    imgui.set_next_item_width(-imgui.calc_text_size("Speed").x - imgui.get_style().item_inner_spacing.x)
+    imgui.set_next_item_width(_label_width("Speed"))
     changed, speed = imgui.slider_float("Speed", pb.speed, *SPEED_RANGE, "%.2fx")
     if changed:
         pb.set_speed(speed)

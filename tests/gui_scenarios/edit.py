@@ -144,9 +144,9 @@ def main(out: Path, shots: Path) -> None:
 
         # play the bundled walk
         ctx.set_ref("//Motion")
-        ctx.item_click("walk")
+        ctx.item_click("**/walk")
         wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
-        ctx.item_click("Play")
+        ctx.item_click("**/Play")
         park_mouse(ctx)
         pb, rendered = studio.playback, studio.viewport.frames_rendered
         poses, clip_seconds, last_time, start = set(), 0.0, pb.time, time.perf_counter()
@@ -163,7 +163,7 @@ def main(out: Path, shots: Path) -> None:
                               "playing": pb.playing}
         shot(ctx, "motion", "Motion")
         ctx.set_ref("//Motion")
-        ctx.item_click("Pause")
+        ctx.item_click("**/Pause")
 
         # export a 1-second MP4 from the Export window
         video = out / "edit_export.mp4"

@@ -47,7 +47,7 @@ def main(splats: Path, rig: Path, out: Path) -> None:
         report["error_after_rig"] = studio.state.error
 
         ctx.set_ref("//Motion")
-        ctx.item_click("walk")
+        ctx.item_click("**/walk")
         ctx.yield_()
         report["baking_seen"] = studio.baker.busy
         wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
@@ -56,23 +56,26 @@ def main(splats: Path, rig: Path, out: Path) -> None:
         report["clip_name"] = studio.playback.clip.path.stem
         report["error_after_bake"] = studio.state.error
 
-        ctx.item_click("Play")
-        start_frame = studio.playback.frame
+        ctx.item_click("**/Play")
+        pb = studio.playback
+        advanced, last = 0, pb.frame
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline:  # real time drives the play head
             ctx.yield_()
-        report["frames_advanced"] = studio.playback.frame - start_frame
+            advanced += (pb.frame - last) % pb.clip.frames  # (the clip loops: about 1.1 s of walk)
+            last = pb.frame
+        report["frames_advanced"] = advanced
         report["playing"] = studio.playback.playing
         Image.fromarray(grab_viewport(ctx, studio)).save(out / "playback_playing.png")
         testing.capture(ctx, str(out / "playback_window.png"))
 
-        ctx.item_click("Pause")
+        ctx.item_click("**/Pause")
         paused_at = studio.playback.frame
         time.sleep(0.2)
         ctx.yield_(10)
         report["frame_change_while_paused"] = studio.playback.frame - paused_at
 
-        ctx.item_click("Reset to rest")
+        ctx.item_click("**/Reset to rest")
         ctx.yield_(2)
         report["at_rest"] = studio.playback.at_rest
         report["pose_key_after_reset"] = studio.viewport.pose_key

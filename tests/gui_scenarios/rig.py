@@ -167,13 +167,13 @@ def main(splats: Path, out: Path) -> None:
         # the overlay follows the pose: bake "walk" onto the predicted rig, play, pause
         rest_pixels = studio.viewport.overlay_pixels.copy()
         ctx.set_ref("//Motion")
-        ctx.item_click("walk")
+        ctx.item_click("**/walk")
         wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
-        ctx.item_click("Play")
+        ctx.item_click("**/Play")
         deadline = time.monotonic() + 0.6
         while time.monotonic() < deadline:
             ctx.yield_()
-        ctx.item_click("Pause")
+        ctx.item_click("**/Pause")
         ctx.mouse_move("//Viewport/##view")
         ctx.yield_(2)
         vp = studio.viewport
