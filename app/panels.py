@@ -74,7 +74,7 @@ def edit_menu(studio: "Studio") -> None:
     imgui.separator()
     joint, sk = studio.selected_joint, studio.skeleton()
     has = joint is not None and editor is not None and sk is not None
-    has_parent = has and sk.parents[joint] >= 0
+    has_parent = bool(has and sk.parents[joint] >= 0)
     if imgui.menu_item_simple("Add child joint", enabled=has):
         studio.add_child(joint)
     if imgui.menu_item_simple("Insert joint in bone", enabled=has_parent):

@@ -109,7 +109,7 @@ class WorkFiles:
         except DriveError as exc:
             self.studio.state.report_error(str(exc), PROJECT_ERROR)
             return
-        if project.path is not None and not getattr(project, "recovered", False):
+        if project.path is not None and not project.recovered:
             self.prefs.add_recent_project(project.path)
             self.save_prefs()
         self._start_project(project)

@@ -39,13 +39,15 @@ def orange_blob(n: int = 3000, seed: int = 0) -> Gaussians:
     )
 
 
-def run_scenario(name: str, *args: str, timeout: float = 90.0) -> subprocess.CompletedProcess:
+def run_scenario(name: str, *args: str, timeout: float = 90.0, home: Path | None = None) -> subprocess.CompletedProcess:
+    """Run tests/gui_scenarios/NAME.py under Xvfb. home: the folder for the studio's preferences
+    and recovery copies (default: a fresh one, never the user's)."""
     xvfb = shutil.which("xvfb-run")
     if xvfb is None:
         pytest.skip("xvfb-run is not on PATH (apt-get install xvfb xauth)")
     cmd = [xvfb, "-a", "-s", "-screen 0 1280x720x24", sys.executable, str(SCENARIOS / f"{name}.py"), *args]
     # preferences, layout and recovery copies go to a fresh folder, never the user's
-    home = Path(tempfile.mkdtemp(prefix=f"drive-studio-{name}-"))
+    home = home or Path(tempfile.mkdtemp(prefix=f"drive-studio-{name}-"))
     env = dict(os.environ, PYTHONPATH=str(REPO), DRIVE_STUDIO_CONFIG_DIR=str(home / "config"),
                DRIVE_STUDIO_STATE_DIR=str(home / "state"), OMP_NUM_THREADS="1")
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, cwd=REPO)
@@ -219,3 +221,46 @@ def test_edit_select_drag_undo_play_and_export_the_demo():
     for name in ("edit_window_selected", "outliner", "inspector", "edit_weights_heat_map", "motion", "export",
                  "edit_window_final", "rig_panel"):
         assert (SCREENSHOTS / f"{name}.png").stat().st_size > 2_000, name
+
+
+def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
+    """First run: Outliner search, select, rename, Edit > Undo (labelled), Ctrl+Y and Ctrl+Shift+Z,
+    drag-and-drop reparent, Add child, the Delete key, Select mirror, a spring setting, Save project
+    as; an unsaved move, then quit. Second run: the recovery copy is offered and brings the move
+    back; the project whose source moved asks for it and opens from the new place."""
+    from app.preferences import Preferences
+    from rigged_fixtures import write_rigged_character
+
+    files = write_rigged_character(tmp_path)
+    out, home = tmp_path / "out", tmp_path / "home"
+    run_scenario("project", "edit", str(files.splats), str(files.splat_rig), str(out), timeout=150.0, home=home)
+    edit = json.loads((out / "project_edit.json").read_text())
+    assert not edit["recovery_offered_at_start"]
+    assert edit["filter"] == {"text": "Hair1", "shows_hair": True, "hides_head": True}
+    assert edit["selected_by_click"] and edit["renaming"] and edit["rename"]["renamed"]
+    assert edit["rename"]["undo_label"] == "Rename J_Sec_Hair1_02 to Hair_Front_02"
+    assert edit["undo_from_menu"] and edit["redo_ctrl_y"] and edit["redo_ctrl_shift_z"]
+    assert edit["reparent"]["after"] == "J_Bip_C_Neck" != edit["reparent"]["before"]
+    assert edit["add_child"]["joints"] == edit["add_child"]["was"] + 1
+    assert edit["add_child"]["selected"].startswith("J_Bip_C_Head")
+    assert edit["delete_key"] == {"joints": edit["add_child"]["was"], "selected": "J_Bip_C_Head"}
+    assert edit["mirror_selected"] == "J_Bip_R_UpperArm"
+    assert edit["spring"] == {"stiffness": 2.5, "undo_label": "Spring settings of J_Sec_Hair1_01"}
+    assert edit["saved"]["exists"] and edit["saved"]["project_path"] == edit["saved"]["path"]
+    assert not edit["saved"]["modified"] and edit["unsaved_move"]["modified"]
+    assert edit["recovery_after_exit"] != "None"
+    prefs = json.loads((home / "config" / "preferences.json").read_text())
+    assert prefs["recent_files"] == [str(files.splats.resolve())] == edit["recent_files"]
+    assert prefs["recent_projects"] == [edit["saved"]["path"]]
+    assert Preferences(**prefs).recent_files == prefs["recent_files"]
+
+    run_scenario("project", "recover", str(files.splats), str(files.splat_rig), str(out), timeout=150.0, home=home)
+    recover = json.loads((out / "project_recover.json").read_text())
+    assert recover["offered"] == edit["recovery_after_exit"] and recover["modal_shown"]
+    got = recover["recovered"]
+    np.testing.assert_allclose(got["position"], edit["unsaved_move"]["position"], atol=1e-6)
+    assert got["project_path"] == edit["saved"]["path"] and got["modified"] and got["renamed_kept"]
+    assert recover["locate_asked"] and recover["located"]["locate_closed"] and recover["located"]["error"] is None
+    assert recover["located"]["source"].endswith("char_moved.ply")
+    moved = np.array(edit["unsaved_move"]["position"]) - recover["located"]["saved_position"]
+    np.testing.assert_allclose(moved, [0.0, 0.05, 0.0], atol=1e-5)  # the saved project: before the move
