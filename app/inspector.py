@@ -53,6 +53,10 @@ class Inspector:
         self._name(studio, skeleton, joint)
         self._group(studio, skeleton, joint)
         self._position(studio, skeleton, joint)
+        _, studio.mirror_edits = imgui.checkbox("Mirror edits", studio.mirror_edits)
+        mirror = studio.mirror_of(joint)
+        imgui.set_item_tooltip("Moves (here and with the gizmo) also move the left/right counterpart, mirrored"
+                               + (f": {skeleton.names[mirror]}" if mirror is not None else " (this joint has none)"))
         self._parent(studio, skeleton, joint)
         imgui.separator_text("Spring chain")
         self._springs(studio, editor, joint)

@@ -241,6 +241,8 @@ def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
     assert edit["rename"]["undo_label"] == "Rename J_Sec_Hair1_02 to Hair_Front_02"
     assert edit["undo_from_menu"] and edit["redo_ctrl_y"] and edit["redo_ctrl_shift_z"]
     assert edit["reparent"]["after"] == "J_Bip_C_Neck" != edit["reparent"]["before"]
+    assert edit["reparent"]["skin_stale"] and not edit["reskin"]["stale_after"], edit["reskin"]
+    assert edit["reskin"]["skin_revision_moved"] and edit["reskin"]["status"].startswith("Updated the skin weights")
     assert edit["add_child"]["joints"] == edit["add_child"]["was"] + 1
     assert edit["add_child"]["selected"].startswith("J_Bip_C_Head")
     assert edit["delete_key"] == {"joints": edit["add_child"]["was"], "selected": "J_Bip_C_Head"}
@@ -264,3 +266,6 @@ def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
     assert recover["located"]["source"].endswith("char_moved.ply")
     moved = np.array(edit["unsaved_move"]["position"]) - recover["located"]["saved_position"]
     np.testing.assert_allclose(moved, [0.0, 0.05, 0.0], atol=1e-5)  # the saved project: before the move
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    for png in out.glob("project_*.png"):
+        shutil.copy(png, SCREENSHOTS / png.name)

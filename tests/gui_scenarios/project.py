@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,6 +38,7 @@ HAIR = "J_Sec_Hair1_02"
 RENAMED = "Hair_Front_02"
 MOVED = "J_Bip_L_LowerArm"
 MOVE_BY = np.array([0.0, 0.05, 0.0])
+RESKIN_TIMEOUT_S = 90.0  # the first re-skin imports torch and loads the models
 
 
 def popup_ref(name: str) -> str:
@@ -91,7 +93,14 @@ def edit_phase(splats: Path, rig: Path, out: Path) -> dict:
         ctx.yield_(2)
         sk = studio.skeleton()
         report["reparent"] = {"before": before_parent, "after": sk.names[sk.parents[sk.index("J_Sec_Hair2_01")]],
-                              "undo_label": editor.undo_label()}
+                              "undo_label": editor.undo_label(), "skin_stale": editor.skin_stale}
+        # the skin is recomputed in the background (shipped models) and installed
+        start, skin_revision = time.monotonic(), studio.state.skin_revision
+        while editor.skin_stale and time.monotonic() - start < RESKIN_TIMEOUT_S:
+            ctx.yield_()
+        report["reskin"] = {"stale_after": editor.skin_stale, "seconds": time.monotonic() - start,
+                            "skin_revision_moved": studio.state.skin_revision != skin_revision,
+                            "status": studio.state.status}
         testing.capture(ctx, str(out / "project_outliner.png"), window="Outliner")
 
         ctx.item_click("**/J_Bip_C_Head", imgui.MouseButton_.right)
