@@ -43,8 +43,9 @@ class BakedClip:
 
 
 def bake_clip(rig: Rig, bvh_path: str | os.PathLike, fps: float = BAKE_FPS) -> BakedClip:
-    """Retarget the BVH onto `rig` (spring bones baked in, with the rig's own spring settings) and precompute every frame's skinning
-    matrices. Raises DriveError for a bad or incompatible file. Safe on a worker thread."""
+    """Retarget the BVH onto `rig` (spring bones baked in, with the rig's own spring settings) and
+    precompute every frame's skinning matrices. Raises DriveError for a bad or incompatible file.
+    Safe on a worker thread."""
     motion = clip_for_rig(rig.skeleton, bvh_path, fps=fps, points=rig.skin.points, springs=rig.springs)
     return BakedClip(Path(bvh_path), skinning_matrices(motion, rig.skeleton), float(motion.fps))
 

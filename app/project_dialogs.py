@@ -91,8 +91,9 @@ def project_path_modal(studio: "Studio") -> None:
         imgui.set_keyboard_focus_here()
         studio.files.focus_project_path = False
     imgui.set_next_item_width(imgui.get_font_size() * 28)
-    entered, studio.files.typed_project = imgui.input_text_with_hint(PROJECT_PATH_FIELD, "NAME.drive", studio.files.typed_project,
-                                                               imgui.InputTextFlags_.enter_returns_true)
+    files = studio.files
+    entered, files.typed_project = imgui.input_text_with_hint(PROJECT_PATH_FIELD, "NAME.drive", files.typed_project,
+                                                              imgui.InputTextFlags_.enter_returns_true)
     label = "Open" if action == "open" else "Save"
     if (imgui.button(f"{label}##project") or entered) and studio.files.typed_project.strip():
         path = studio.files.typed_project.strip()

@@ -582,7 +582,8 @@ class Studio:
             self.playback.set_clip(result.value)
             self._clip_key = motion_key(rig)
             self.preview.clear()
-            self.state.status = f"Baked {Path(result.label).name}: {result.value.frames} frames in {result.seconds:.2f} s"
+            clip = result.value
+            self.state.status = f"Baked {Path(result.label).name}: {clip.frames} frames in {result.seconds:.2f} s"
         elif rig is not None:  # edited while baking: the clip is stale
             self._rebake = True
 

@@ -70,7 +70,8 @@ def show_viewport(studio: "Studio") -> None:
     """The window (begin/end are ours so the image fills it edge to edge)."""
     joint_gizmo.begin_frame()
     imgui.push_style_var(imgui.StyleVar_.window_padding, (0.0, 0.0))
-    visible = imgui.begin("Viewport", None, imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse)[0]
+    flags = imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse
+    visible = imgui.begin("Viewport", None, flags)[0]
     imgui.pop_style_var()
     if visible:
         _draw(studio)
