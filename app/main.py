@@ -53,6 +53,11 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     rp.ini_disable = ini_disable
     rp.ini_folder_type = hello_imgui.IniFolderType.absolute_path
     rp.ini_filename = str(layout_path())  # the user config folder (DRIVE_STUDIO_CONFIG_DIR), never the cwd
+    if not ini_disable:
+        try:
+            layout_path().parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            rp.ini_disable = True  # an unwritable config folder: the default layout every time
 
     rp.callbacks.post_init = studio.post_init
     rp.callbacks.before_exit = studio.before_exit
