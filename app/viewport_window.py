@@ -106,10 +106,13 @@ def _draw(studio: "Studio") -> None:
     dl.channels_merge()
     if imgui.is_window_hovered() and not imgui.get_io().want_text_input and imgui.is_key_pressed(imgui.Key.f):
         vp.frame()
-    _mode_line(studio, target)
+    corner = (origin.x + 8.0, origin.y + 8.0)  # the image's top-left corner (below the tab bar)
     if studio.loader.busy:
-        imgui.set_cursor_pos((8.0, 8.0))
+        imgui.set_cursor_screen_pos(corner)
         imgui.text(f"Loading {studio.loader.path.name}...")
+    elif target is not None:
+        imgui.set_cursor_screen_pos(corner)
+        imgui.text_disabled(_mode_text(studio, target[0]))
 
 
 def _pick(studio: "Studio", skeleton, clicked: tuple[float, float]) -> None:
@@ -121,13 +124,9 @@ def _pick(studio: "Studio", skeleton, clicked: tuple[float, float]) -> None:
     studio.select(pick_joint(clicked, positions, cam.projection() @ cam.view, (max(1, round(w)), max(1, round(h)))))
 
 
-def _mode_line(studio: "Studio", target) -> None:
-    """Top-left: what a drag of the gizmo does now."""
-    if target is None or studio.loader.busy:
-        return
-    sk = studio.overlay_skeleton()
-    name = sk.names[studio.selected_joint]
-    text = (f"Move {name}" + (" (mirrored)" if studio.mirror_edits else "")) if target[0] == joint_gizmo.TRANSLATE \
-        else f"Pose preview: turn {name} (Reset to rest clears it)"
-    imgui.set_cursor_pos((8.0, 8.0))
-    imgui.text_disabled(text)
+def _mode_text(studio: "Studio", operation: str) -> str:
+    """What a drag of the gizmo does now."""
+    name = studio.overlay_skeleton().names[studio.selected_joint]
+    if operation == joint_gizmo.TRANSLATE:
+        return f"Move {name}" + (" (mirrored)" if studio.mirror_edits else "")
+    return f"Pose preview: turn {name} (Reset to rest clears it)"

@@ -197,7 +197,8 @@ def test_edit_select_drag_undo_play_and_export_the_demo():
         (out / stale).unlink(missing_ok=True)
     proc = run_scenario("edit", str(out), str(SCREENSHOTS), timeout=420.0)
     report = json.loads((out / "edit.json").read_text())
-    print(proc.stdout.strip().splitlines()[-1])  # {"worst_frame_ms_while_rigging": ..., "playback_fps": ...}
+    figures = next(line[line.index("{"):] for line in proc.stdout.splitlines() if "worst_frame_ms_while_rigging" in line)
+    print(figures)  # {"worst_frame_ms_while_rigging": ..., "playback_fps": ...} (llvmpipe: no bound asserted)
 
     assert report["rig"]["error"] is None and report["rig"]["joints"] >= 25
     assert report["rig"]["frames"] >= 3 and report["rig"]["worst_frame_ms"] > 0  # the UI drew while rigging
