@@ -4,10 +4,10 @@ a clip, and the rig (.rig.json), a rigged GLB and a retargeted BVH, all from the
 The work is the library's: `clip_for_rig` retargets the clip (spring bones included),
 `skinning_matrices` poses it, `camera_path` frames it (drive_core.animation.animate.CAMERA_MODES),
 `SplatRenderer` renders it, `write_video`, `write_rigged_glb`, `write_bvh`, `write_rig` write it.
-The frame loop is ours rather than `animation_frames` for three reasons: it runs on the export
-worker with that thread's own headless context (a GL context is current on one thread only, and
-the rigger's worker holds the shared one), it stops between frames when cancelled, and it keeps
-the alpha channel for transparent PNG frames.
+The frame loop is ours rather than `animation_frames` because it keeps the alpha channel for
+transparent PNG frames and stops between frames when cancelled. It renders on the export worker
+with that thread's own headless context (`shared_headless_context` is per thread: a GL context is
+current only on the thread that made it).
 
 `ExportJob` runs one export at a time on a worker thread with progress and cancel.
 """
@@ -184,13 +184,12 @@ class ExportDone:
 
 
 class ExportJob:
-    """One export at a time on a worker thread (which owns its own headless GL context, made on
-    first use). progress: the fraction done of the export in flight."""
+    """One export at a time on a worker thread (with its own headless GL context, made on first
+    use). progress: the fraction done of the export in flight."""
 
     def __init__(self):
         self._task = BackgroundTask("drive-export")
         self._cancel = threading.Event()
-        self._ctx = None
         self.progress = 0.0
 
     @property
@@ -207,7 +206,9 @@ class ExportJob:
 
     def start_video(self, character: Character, settings: VideoSettings) -> bool:
         def run() -> str:
-            count = export_video(self._context(), character, settings, self._on_progress)
+            from drive_core.render.offscreen import shared_headless_context
+
+            count = export_video(shared_headless_context(), character, settings, self._on_progress)
             return f"Exported {count} frames to {settings.output}"
 
         return self._start(str(settings.output), run)
@@ -249,13 +250,6 @@ class ExportJob:
     def _on_progress(self, fraction: float) -> bool:
         self.progress = fraction
         return not self._cancel.is_set()
-
-    def _context(self):
-        if self._ctx is None:
-            from drive_core.render.offscreen import create_headless_context
-
-            self._ctx = create_headless_context()
-        return self._ctx
 
 
 _CANCELLED = object()

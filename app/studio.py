@@ -338,7 +338,8 @@ class Studio:
     def export_rig_file(self, base: str) -> None:
         rig = self.state.rig
         if base and rig is not None:
-            self._export(base + ".rig.json", lambda c: f"Wrote {export_rig(rig, Path(base + '.rig.json'))}")
+            path = Path(base + ".rig.json").expanduser()
+            self._export(str(path), lambda c: f"Wrote {export_rig(rig, path)}")
 
     def export_glb_file(self, base: str, clip: Path | None) -> None:
         if base:
