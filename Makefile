@@ -32,14 +32,14 @@ $(VENV)/.installed: pyproject.toml
 
 setup: system-packages $(VENV)/.installed
 
-# The main job on the bundled demo: rig it, then the viewer when there is a display, else a video
-# of the rigged character walking (hair and skirt on spring bones).
+# The main job on the bundled demo: with a display, the studio opens it, rigs it and plays a walk;
+# without, `drive rig` then a video of the rigged character walking (hair and skirt on spring bones).
 demo: setup
-	$(VENV)/bin/drive rig $(DEMO) -o out/demo_character.rig.json
 	@if [ -n "$${DISPLAY:-}" ] || [ -n "$${WAYLAND_DISPLAY:-}" ]; then \
-	  $(VENV)/bin/drive-studio $(DEMO); \
+	  $(VENV)/bin/drive-studio $(DEMO) --auto-rig --play assets/motions/walk.bvh; \
 	else \
-	  echo "No display: rendering the rigged demo character walking to out/demo_walk.mp4"; \
+	  $(VENV)/bin/drive rig $(DEMO) -o out/demo_character.rig.json && \
+	  echo "No display: rendering the rigged demo character walking to out/demo_walk.mp4" && \
 	  $(VENV)/bin/drive animate $(DEMO) --rig out/demo_character.rig.json --motion assets/motions/walk.bvh \
 	    --camera orbit -o out/demo_walk.mp4; \
 	fi

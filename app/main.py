@@ -101,6 +101,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("file", nargs="?", type=Path, help="splat file to open (.ply, .splat, or a mesh); "
                         "default: the bundled demo character, if installed")
     parser.add_argument("--rig", type=Path, metavar="R.rig.json", help="rig skinning FILE's splats (enables the Motion panel)")
+    parser.add_argument("--auto-rig", action="store_true", help="predict a rig for FILE once it has opened (without --rig)")
+    parser.add_argument("--play", type=Path, metavar="CLIP.bvh", help="bake this clip onto the rig and play it once there is one")
     parser.add_argument("--sort", choices=("gpu", "cpu"), default="gpu", help="depth sort (default: gpu)")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="quit after N frames once loading is done, printing the frame rate (no idling, no layout file)")
@@ -131,7 +133,8 @@ def _report(studio: Studio) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     smoke = args.frames is not None
-    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig, persist=not smoke)
+    studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig,
+                    persist=not smoke, auto_rig=args.auto_rig, autoplay=args.play)
     if studio.initial_path is None and studio.demo_path is not None:
         studio.initial_path = studio.demo_path
     hello_imgui.run(build_runner_params(studio, tuple(args.size), ini_disable=smoke, idling=not smoke))

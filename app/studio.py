@@ -98,7 +98,8 @@ class Studio:
     """
 
     def __init__(self, initial_path: Path | None = None, sort: str = "gpu", exit_after_frames: int | None = None,
-                 initial_rig: Path | None = None, persist: bool = True):
+                 initial_rig: Path | None = None, persist: bool = True, auto_rig: bool = False,
+                 autoplay: Path | None = None):
         self.state = AppState()
         self.loader = BackgroundLoader()
         self.baker = BackgroundTask("drive-bake")
@@ -125,6 +126,9 @@ class Studio:
         self._seen_key: tuple | None = None
         self._skeleton_changed_at = 0.0
         self.initial_rig = initial_rig  # loaded once the initial file has opened
+        self.auto_rig = auto_rig  # predict a rig once the initial file has opened without one
+        self.autoplay = autoplay  # a BVH to bake and play once there is a rig
+        self._play_when_baked = False
         self.typed_rig = ""
         self.typed_bvh = ""
         self.viewport: Viewport | None = None
@@ -454,6 +458,7 @@ class Studio:
         self._take_dropped()
         self._take_dialogs()
         self._take_rig_result()
+        self._start_up()
         self._take_reskin()
         self._take_export()
         if self.state.revision != self._uploaded_revision:
@@ -572,6 +577,18 @@ class Studio:
         else:
             self.state.status = f"{done.summary} in {done.seconds:.1f} s"
 
+    def _start_up(self) -> None:
+        """The command line's --auto-rig and --play: rig the opened file, then bake and play the clip."""
+        if self.loader.busy or self.state.document is None or self.rigging.busy:
+            return
+        if self.auto_rig and self.state.rig is None and self.initial_rig is None:
+            self.auto_rig = False
+            self.predict_rig()
+        elif self.autoplay is not None and self.state.rig is not None and not self.baker.busy:
+            clip, self.autoplay = self.autoplay, None
+            self.bake(clip)
+            self._play_when_baked = True
+
     def _take_bake_result(self) -> None:
         result = self.baker.poll()
         if result is None:
@@ -585,6 +602,9 @@ class Studio:
             self.preview.clear()
             clip = result.value
             self.state.status = f"Baked {Path(result.label).name}: {clip.frames} frames in {result.seconds:.2f} s"
+            if self._play_when_baked:
+                self._play_when_baked = False
+                self.playback.play()
         elif rig is not None:  # edited while baking: the clip is stale
             self._rebake = True
 
