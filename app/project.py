@@ -1,11 +1,11 @@
 """`.drive` project files: what the studio needs to resume work on a character.
 
 `NAME.drive` (JSON) holds the source file (absolute path, path relative to the project file,
-SHA-256 and size), the orientation, the rig in the rig format's layout (DESIGN §4, file frame:
-joints, and "springs": chain root name -> SpringParams fields), whether its skin is stale, the
-chosen motion, the camera (any JSON object the UI gives) and the format version.
-`NAME.drive.npz` beside it holds the skin in the rig format's arrays: points (N, 3) float32,
-joint_index (N, 4) int32, joint_weight (N, 4) float32. Both are written atomically, the npz first.
+SHA-256 and size), the orientation, the rig as a rig file's JSON object ("rig": DESIGN §4 via
+drive_core.rig.rig_document, file frame, with its spring settings), whether its skin is stale
+("skin_stale"), the chosen motion, the camera (any JSON object the UI gives) and the format
+version. `NAME.drive.npz` beside it holds the skin in the rig format's arrays. Both are written
+atomically, the npz first.
 
 Opening resolves a moved source (the absolute path, then relative to the project file, then the
 same name beside it) and flags a missing or changed one for the UI to ask about
@@ -23,18 +23,15 @@ import dataclasses
 import hashlib
 import json
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
-from drive_core.animation.springs import SpringParams
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.atomic import atomic_output, write_atomic
-from drive_core.rig import Rig, SkinWeights
-from drive_core.skeleton import Skeleton
+from drive_core.io.atomic import write_atomic
+from drive_core.rig import Rig, rig_document, rig_from_document, write_skin
 
 FORMAT = "drive-project"
 VERSION = 1
@@ -151,17 +148,11 @@ def _write(path: Path, project: Project, base: Path, compress: bool, recovery: b
         "camera": project.camera,
     }
     if rig is not None:
-        sk = rig.skeleton
-        doc["rig"] = {"source": rig.source, "skin_stale": bool(project.skin_stale), "skin": None, "joints": [
-            {"name": n, "parent": int(p), "position": [float(v) for v in pos], "group": g}
-            for n, p, pos, g in zip(sk.names, sk.parents, sk.positions, sk.groups)],
-            "springs": {name: dataclasses.asdict(p) for name, p in rig.springs.items()}}
-        if rig.skin is not None:
-            npz = skin_path(path)
-            doc["rig"]["skin"] = npz.name
-            with atomic_output(npz, suffix=".npz") as tmp:
-                (np.savez_compressed if compress else np.savez)(
-                    tmp, points=rig.skin.points, joint_index=rig.skin.joint_index, joint_weight=rig.skin.joint_weight)
+        npz = None if rig.skin is None else skin_path(path)
+        if npz is not None:
+            write_skin(npz, rig.skin, compress)
+        doc["rig"] = rig_document(rig, None if npz is None else npz.name)
+        doc["skin_stale"] = bool(project.skin_stale)
     if recovery:
         doc["recovery_of"] = None if project.path is None else str(project.path)
     try:
@@ -204,7 +195,7 @@ def load_project(path: str | os.PathLike) -> Project:
         project_path = owner if "recovery_of" in doc else path
         base = (owner or path).parent
         source, missing, changed = _source(doc["source"], base)
-        rig, stale = _rig(doc["rig"], path)
+        rig, stale = _rig(doc, path)
         motion = None if doc["motion"] is None else _resolve(_obj(doc["motion"], "motion"), base)[0]
         return Project(source, doc["orientation"], rig, stale, motion, _obj(doc["camera"], "camera"),
                        project_path, missing, changed, "recovery_of" in doc)
@@ -245,42 +236,15 @@ def _source(entry, base: Path) -> tuple[SourceInfo, bool, bool]:
     return SourceInfo(first, digest, size), False, True
 
 
-def _rig(entry, path: Path) -> tuple[Rig | None, bool]:
-    if entry is None:
+def _rig(doc: dict, path: Path) -> tuple[Rig | None, bool]:
+    """(the project's rig in the rig file layout, its skin .npz beside `path`; whether the skin is stale)."""
+    if doc["rig"] is None:
         return None, False
-    entry = _obj(entry, "rig")
-    joints = entry["joints"]
-    if not isinstance(joints, list):
-        raise DriveValueError('"rig.joints" must be a list')
-    fields = [(j["name"], j["parent"], j["position"], j["group"]) for j in joints]
-    if any(not isinstance(p, int) or isinstance(p, bool) for _, p, _, _ in fields):
-        raise DriveValueError("joint parents must be integer indices")
-    names, parents, positions, groups = zip(*fields) if fields else ((), (), (), ())
-    skeleton = Skeleton(tuple(names), np.array(parents, dtype=np.int32),
-                        np.array(positions, dtype=np.float64).reshape(-1, 3), tuple(groups))
-    skin = None if entry["skin"] is None else _read_skin(path, entry["skin"])
-    springs = {str(k): SpringParams(**{**v, "gravity_dir": tuple(v["gravity_dir"])})
-               for k, v in _obj(entry["springs"], "rig.springs").items()}
-    return Rig(skeleton, skin, str(entry["source"]), springs), bool(entry["skin_stale"])
-
-
-def _read_skin(path: Path, name) -> SkinWeights:
-    if not isinstance(name, str) or Path(name).name != name or name in ("", ".", ".."):
-        raise ProjectFileError(path, '"rig.skin" must be a file name beside the project')
-    npz = path.with_name(name)
     try:
-        with np.load(npz, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in ("points", "joint_index", "joint_weight")}
-    except FileNotFoundError:
-        raise ProjectFileError(npz, "the project's skin file is missing") from None
-    except KeyError as exc:
-        raise ProjectFileError(npz, f"skin file lacks the array {exc}") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ProjectFileError(npz, f"not a readable .npz skin file (truncated?): {exc}") from None
-    try:
-        return SkinWeights(**arrays)
-    except DriveValueError as exc:
-        raise ProjectFileError(npz, str(exc)) from None
+        return rig_from_document(doc["rig"], path), bool(doc.get("skin_stale", False))
+    except DriveFormatError as exc:
+        where = "rig: " if exc.path == str(path) else ""  # the JSON's rig entry, or the skin file
+        raise ProjectFileError(exc.path, where + exc.problem) from None
 
 
 # ---------------------------------------------------------------------- recovery

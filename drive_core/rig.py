@@ -111,9 +111,8 @@ def _skin_path(json_path: Path) -> Path:
     return json_path.with_name(f"{stem}.rig.npz")
 
 
-def write_rig(path: str | os.PathLike, rig: Rig) -> None:
-    """Write `path` (NAME.rig.json) and, with skinning, NAME.rig.npz beside it; both atomic."""
-    path = Path(path)
+def rig_document(rig: Rig, skin_name: str | None) -> dict:
+    """The rig file's JSON object for `rig`; skin_name: the skin .npz beside it (None: no skin)."""
     sk = rig.skeleton
     doc = {
         "format": FORMAT, "version": VERSION, "source": rig.source, "units": "m", "up": "+Y",
@@ -125,12 +124,25 @@ def write_rig(path: str | os.PathLike, rig: Rig) -> None:
     if rig.springs:
         doc["springs"] = {name: {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(p).items()}
                           for name, p in rig.springs.items()}
-    if rig.skin is not None:
-        skin_path = _skin_path(path)
-        doc["skin"] = skin_path.name
-        with atomic_output(skin_path, suffix=".npz") as tmp:
-            np.savez_compressed(tmp, points=rig.skin.points, joint_index=rig.skin.joint_index,
-                                joint_weight=rig.skin.joint_weight)
+    if skin_name is not None:
+        doc["skin"] = skin_name
+    return doc
+
+
+def write_skin(path: str | os.PathLike, skin: SkinWeights, compress: bool = True) -> None:
+    """The skin arrays as an .npz at `path`, atomically (compress=False is faster, larger)."""
+    with atomic_output(Path(path), suffix=".npz") as tmp:
+        (np.savez_compressed if compress else np.savez)(tmp, points=skin.points, joint_index=skin.joint_index,
+                                                        joint_weight=skin.joint_weight)
+
+
+def write_rig(path: str | os.PathLike, rig: Rig) -> None:
+    """Write `path` (NAME.rig.json) and, with skinning, NAME.rig.npz beside it; both atomic."""
+    path = Path(path)
+    skin_path = None if rig.skin is None else _skin_path(path)
+    if skin_path is not None:
+        write_skin(skin_path, rig.skin)
+    doc = rig_document(rig, None if skin_path is None else skin_path.name)
     write_atomic(path, [json.dumps(doc, indent=1).encode("utf-8")])
 
 
@@ -143,6 +155,13 @@ def read_rig(path: str | os.PathLike) -> Rig:
         raise DriveFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DriveFormatError(path, f"not valid JSON: {exc}") from None
+    return rig_from_document(doc, path)
+
+
+def rig_from_document(doc, path: str | os.PathLike) -> Rig:
+    """The Rig of a rig file's JSON object `doc` read from `path` (its skin .npz lies beside
+    `path`); any problem raises DriveFormatError naming the file."""
+    path = Path(path)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise DriveFormatError(path, f'not a rig file (expected "format": "{FORMAT}")')
     if doc.get("version") != VERSION:

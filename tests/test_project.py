@@ -107,7 +107,7 @@ def test_broken_files_raise_errors_naming_the_file(tmp_path):
     doc = json.loads(text)
     for change, match in (({"version": 7}, "unsupported project version 7"), ({"format": "x"}, "not a DRiVE project"),
                           ({"camera": 3}, '"camera" must be an object'), ({"orientation": [[1, 2]]}, "orientation"),
-                          ({"rig": {**doc["rig"], "joints": [{"name": "a"}]}}, "malformed project")):
+                          ({"rig": {**doc["rig"], "joints": [{"name": "a"}]}}, r"rig: joint 0 \(a\): parent must be an integer")):
         path.write_text(json.dumps({**doc, **change}))
         with pytest.raises(ProjectFileError, match=match) as caught:
             load_project(path)
