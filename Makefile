@@ -69,12 +69,12 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
 	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
-	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_try --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_aug --epochs 6 --threads 1
 	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/other --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
 	$(DRIVE) publish runs/boneflow --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
-	$(DRIVE) publish runs/orientation_try --to assets/models/orientation.pt --title "Up and facing classifier"
+	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
 	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
 	$(DRIVE) publish runs/body_noknn --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 
