@@ -56,8 +56,9 @@ bench: setup
 	$(PY) bench/animate.py
 
 # Rebuild the shipped models from scratch: the commands that made assets/models (each model card
-# repeats its own). About 1.5 hours on 2 cores with the runs side by side at --threads 1; boneflow
-# and skin need runs/encoder (a short regression run whose encoders they keep frozen).
+# repeats its own). Several hours on 2 cores with the runs side by side at --threads 1; boneflow
+# keeps runs/body's encoders frozen (the rigger then runs them once for both), skin those of
+# runs/encoder (a short regression run).
 DATA := data/anime2400
 DRIVE := $(VENV)/bin/drive
 models: setup
@@ -67,12 +68,12 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
-	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow --encoder runs/encoder/model.pt --epochs 3 --threads 1
+	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow_body --encoder runs/body/model.pt --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_aug --epochs 6 --threads 1
 	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/other --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
-	$(DRIVE) publish runs/boneflow --to assets/models/boneflow.pt --title "BoneFlow"
+	$(DRIVE) publish runs/boneflow_body --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
 	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
