@@ -26,7 +26,7 @@ def cmd_train(args) -> int:
 def cmd_publish(args) -> int:
     from drive_core.rigging.model_card import publish
 
-    dest = publish(args.run, args.to, args.title or f"DRiVE {args.run}")
+    dest = publish(args.run, args.to, args.title or f"DRiVE {args.run}", args.notes)
     print(f"wrote {dest} and {dest.with_suffix('.md')}")
     return 0
 
@@ -56,4 +56,5 @@ def register(sub: argparse._SubParsersAction) -> None:
     pub.add_argument("run", metavar="RUN", help="a `drive train` run directory")
     pub.add_argument("--to", required=True, metavar="MODEL.pt", help="destination, e.g. assets/models/body.pt")
     pub.add_argument("--title", help="model card title")
+    pub.add_argument("--notes", default="", help="a paragraph for the card (e.g. how a resumed run was continued)")
     pub.set_defaults(func=cmd_publish)
