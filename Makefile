@@ -61,10 +61,15 @@ bench: setup
 # runs/encoder (a short regression run).
 DATA := data/anime2400
 DRIVE := $(VENV)/bin/drive
+OTHER_NOTES := **History of this run (resumed, so one \`drive train\` call does not replay it exactly):** epochs 1-5 are \`drive train --data data/anime2400 --stage other --out runs/other --epochs 5 --threads 1\`; that run directory was copied to runs/other30 and continued with \`--epochs 30\` to epoch 8, \`--epochs 26\` to epoch 14 and \`--epochs 22\` to epoch 22 (each change of --epochs restarts the cosine schedule from the current step; the best validation epoch, 18, is shipped). Inference settings chosen on all 200 validation characters: 3 DDIM steps, MERGE_DISTANCE 0.015, SURFACE_GAP 0.02 (secondary IoU 0.381; 0.340 with the earlier 10 steps, 0.025, 0.03). The validation figures in the table below use the earlier settings on 64 characters.
 models: setup
 	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage other --out runs/other --epochs 5 --threads 1
+	# other.pt continued that run as runs/other30 to epoch 22; its card gives the exact history (the
+	# schedule restarted at epochs 9 and 15), which these two lines replay with one restart only.
+	rm -rf runs/other30 && cp -r runs/other runs/other30 && sed -i 's#"runs/other"#"runs/other30"#' runs/other30/config.json
+	$(DRIVE) train --data $(DATA) --stage other --out runs/other30 --epochs 22 --threads 1
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
@@ -72,7 +77,8 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_aug --epochs 6 --threads 1
 	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
-	$(DRIVE) publish runs/other --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
+	$(DRIVE) publish runs/other30 --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints" \
+	  --notes "$(OTHER_NOTES)"
 	$(DRIVE) publish runs/boneflow_body --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"

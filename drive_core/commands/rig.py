@@ -97,7 +97,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("input", help="3DGS .ply, .splat, compressed .ply, or a mesh (.glb, .obj, ...)")
     p.add_argument("-o", "--output", help="NAME.rig.json to write (default: beside the input)")
     p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 2 for the body, "
-                                             "10 for hair and cloth, chosen on the validation split)")
+                                             "3 for hair and cloth, chosen on the validation split)")
     p.add_argument("--seed", type=int, default=0)
     _common(p)
     p.set_defaults(func=cmd_rig)

@@ -42,7 +42,7 @@ CENTER = (0.0, 0.5, 0.0)
 BODY_COUNT = 25
 SLOTS = 128
 SECONDARY_GROUPS = ("hair", "cloth", "accessory")
-MERGE_DISTANCE = 0.025  # canonical units (fraction of height); chosen on the validation split
+MERGE_DISTANCE = 0.015  # canonical units (fraction of height); chosen on the validation split (joint_stages.SURFACE_GAP)
 GLOBAL_POINT_TOKENS = 64
 
 

@@ -17,10 +17,11 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
                                        merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
 
-#: Secondary joints farther than this (canonical units) from every sampled point are dropped:
-#: on the validation split this took the secondary IoU from 0.17 to 0.22 and the excess joint
-#: count from 44 to 8 (with MERGE_DISTANCE 0.025).
-SURFACE_GAP = 0.03
+#: Secondary joints farther than this (canonical units) from every sampled point are dropped.
+#: Chosen with MERGE_DISTANCE and DEFAULT_STEPS["other"] on all 200 validation characters for the
+#: shipped model: secondary IoU 0.381 at (0.02, 0.015, 3 steps) against 0.340 at the earlier
+#: (0.03, 0.025, 10 steps).
+SURFACE_GAP = 0.02
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
 
@@ -126,7 +127,7 @@ class OtherStage:
     name = "other"
     metric = "iou"
 
-    def __init__(self, steps: int = 10):
+    def __init__(self, steps: int = 3):
         self.steps = steps
         self.schedule = NoiseSchedule()
 

@@ -29,8 +29,8 @@ STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt"
                "orientation": "orientation.pt"}
 #: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
 #: split (README: the steps/accuracy table): the body model is most accurate at 2 DDIM steps, the
-#: secondary model needs more to pull its slots apart.
-DEFAULT_STEPS = {"body": 2, "other": 10}
+#: secondary model at 3 (validation IoU 0.34 at 2, 0.38 at 3, 0.37 at 5 and 10, 0.36 at 20).
+DEFAULT_STEPS = {"body": 2, "other": 3}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
