@@ -101,6 +101,8 @@ def test_merge_slots_joins_copies_only():
     merged, grp = merge_slots(pos, torch.tensor([0, 0, 1]))
     assert merged.shape == (2, 3) and torch.allclose(merged[0], torch.tensor([0.002, 0.0, 0.0]))
     assert grp.tolist() == [0, 1]
+    supported, grp = merge_slots(pos, torch.tensor([0, 0, 1]), min_support=2)  # the lone slot is dropped
+    assert supported.shape == (1, 3) and torch.allclose(supported[0], merged[0]) and grp.tolist() == [0]
 
 
 def test_other_denoiser_is_permutation_equivariant():

@@ -42,7 +42,7 @@ CENTER = (0.0, 0.5, 0.0)
 BODY_COUNT = 25
 SLOTS = 128
 SECONDARY_GROUPS = ("hair", "cloth", "accessory")
-MERGE_DISTANCE = 0.015  # canonical units (fraction of height); chosen on the validation split (joint_stages.SURFACE_GAP)
+MERGE_DISTANCE = 0.02  # canonical units (fraction of height); chosen on the validation split (joint_stages.SURFACE_GAP)
 GLOBAL_POINT_TOKENS = 64
 
 
@@ -277,9 +277,11 @@ def other_loss(pred, logits, values, target_groups, exists) -> torch.Tensor:
     return loss
 
 
-def merge_slots(positions: torch.Tensor, groups: torch.Tensor, distance: float = MERGE_DISTANCE):
-    """positions (K, 3) canonical, groups (K,) -> merged (K', 3), (K',): copies of one joint (closer
-    than `distance`) become their mean, greedily from the first slot."""
+def merge_slots(positions: torch.Tensor, groups: torch.Tensor, distance: float = MERGE_DISTANCE,
+                min_support: int = 1):
+    """positions (K, 3) canonical, groups (K,) -> merged (K', 3), (K',): slots closer than
+    `distance` to a cluster's first slot (greedily from the first) become their mean, with that
+    slot's group; clusters of fewer than `min_support` slots are dropped."""
     keep_pos, keep_grp = [], []
     used = torch.zeros(len(positions), dtype=torch.bool)
     for i in range(len(positions)):
@@ -287,8 +289,9 @@ def merge_slots(positions: torch.Tensor, groups: torch.Tensor, distance: float =
             continue
         close = ((positions - positions[i]).norm(dim=-1) < distance) & ~used
         used |= close
-        keep_pos.append(positions[close].mean(dim=0))
-        keep_grp.append(groups[i])
+        if int(close.sum()) >= min_support:
+            keep_pos.append(positions[close].mean(dim=0))
+            keep_grp.append(groups[i])
     if not keep_pos:
         return positions.new_zeros(0, 3), groups.new_zeros(0)
     return torch.stack(keep_pos), torch.stack(keep_grp)

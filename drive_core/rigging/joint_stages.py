@@ -18,10 +18,14 @@ from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConf
                                        merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
-#: Chosen with MERGE_DISTANCE and DEFAULT_STEPS["other"] on all 200 validation characters for the
-#: shipped model: secondary IoU 0.381 at (0.02, 0.015, 3 steps) against 0.340 at the earlier
-#: (0.03, 0.025, 10 steps).
 SURFACE_GAP = 0.02
+#: The secondary model draws CONSENSUS_SAMPLES sets per character; a joint is kept where at least
+#: MIN_SUPPORT of all their slots merge (MERGE_DISTANCE): a lone slot is usually noise, a joint
+#: the samples agree on is real. These, SURFACE_GAP and DEFAULT_STEPS["other"] were chosen on all
+#: 200 validation characters for the shipped model: secondary IoU 0.431 with 4 samples, support 2,
+#: merge 0.02, gap 0.02 and 3 steps; 0.381 with one sample (merge 0.015); 0.340 with the earlier
+#: one sample, 10 steps, merge 0.025 and gap 0.03; 8 samples with support 3 gave 0.434.
+CONSENSUS_SAMPLES, MIN_SUPPORT = 4, 2
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
 
@@ -147,21 +151,24 @@ class OtherStage:
         return other_loss(v, logits, self.schedule.v_target(values, t, noise), groups, exists)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS)."""
-        memory = model.head.memory(enc)
+        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS), from
+        the consensus of CONSENSUS_SAMPLES sampled sets (see MIN_SUPPORT)."""
+        r = CONSENSUS_SAMPLES
+        many = repeat_encoded(enc, r)
+        memory = model.head.memory(many)
         b = enc.points.shape[0]
         last = {}
 
         def denoise(x, t):
-            v, last["logits"] = model.head(x, t, enc, memory)
+            v, last["logits"] = model.head(x, t, many, memory)
             return self.schedule.x0_from_v(x, t, v)
 
-        x = self.schedule.sample(denoise, (b, SLOTS, 4), steps, generator)
-        logits = last["logits"]  # the group logits of the final step
+        x = self.schedule.sample(denoise, (b * r, SLOTS, 4), steps, generator).reshape(b, r * SLOTS, 4)
+        groups = last["logits"].argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
         out = []
         for i in range(b):
-            keep = x[i, :, 3] > 0
-            pos, grp = merge_slots(to_canonical(x[i, keep, :3]), logits[i, keep].argmax(-1))
+            keep = x[i, :, 3] > 0  # the existence channel: off in every slot of a character without any
+            pos, grp = merge_slots(to_canonical(x[i, keep, :3]), groups[i, keep], min_support=MIN_SUPPORT)
             if len(pos):  # a joint of hair or cloth lies on or inside it, near the sampled surface
                 near = torch.cdist(pos, enc.points[i]).min(dim=1).values < SURFACE_GAP
                 pos, grp = pos[near], grp[near]
