@@ -49,25 +49,25 @@ def worker(path: str, models: str | None, threads: int, repeats: int, seed: int)
     torch.set_num_threads(threads)
     from drive_core.data.synthetic import generate_character
     from drive_core.io import load_gaussians
-    from drive_core.rigging.rigger import Rigger
+    from drive_core.rigging.rigger import DEFAULT_STEPS, Rigger
 
     t0 = time.perf_counter()
     rigger = Rigger.from_pretrained(models, threads=threads)
     load_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    rigger.rig(generate_character(seed + 1, 2000).gaussians, steps=10)
+    rigger.rig(generate_character(seed + 1, 2000).gaussians)
     warmup_s = time.perf_counter() - t0
     g = load_gaussians(path)
     input_rss = _rss_mb()
     totals, stages = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        result = rigger.rig(g, steps=10, seed=seed)
+        result = rigger.rig(g, seed=seed)  # each model's default steps, as `drive rig` runs
         totals.append(time.perf_counter() - t0)
         stages.append(result.timings)
     names = list(stages[0])
     return {
-        "gaussians": len(g), "repeats": repeats, "steps": 10, "model_load_s": load_s, "warmup_rig_s": warmup_s,
+        "gaussians": len(g), "repeats": repeats, "steps": dict(DEFAULT_STEPS), "model_load_s": load_s, "warmup_rig_s": warmup_s,
         "total_s": float(np.median(totals)),
         "stages_s": {k: float(np.median([s.get(k, 0.0) for s in stages])) for k in names},
         "joints": len(result.rig.skeleton), "input_rss_mb": input_rss, "peak_rss_mb": _rss_mb(),
