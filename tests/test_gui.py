@@ -149,7 +149,10 @@ def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
 
     # Predict ran on the worker while the UI kept drawing, through every stage
     assert report["busy_after_click"] and report["predict"]["frames"] >= 3
-    assert "body joints" in report["predict"]["stages_seen"]
+    from drive_core.rigging.rigger import STAGES
+
+    seen = [s for s in report["predict"]["stages_seen"] if s in STAGES]  # fast stages may finish between frames
+    assert len(set(seen)) >= 3 and seen == sorted(seen, key=STAGES.index)  # the panel followed them in order
     assert report["worst_frame_ms_while_rigging"] > 0  # measured (no bound asserted: llvmpipe, shared cores)
     for run in ("first", "second"):
         facts = report[run]
