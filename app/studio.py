@@ -581,9 +581,10 @@ class Studio:
         """The command line's --auto-rig and --play: rig the opened file, then bake and play the clip."""
         if self.loader.busy or self.state.document is None or self.rigging.busy:
             return
-        if self.auto_rig and self.state.rig is None and self.initial_rig is None:
+        if self.auto_rig and self.initial_rig is None:  # once the --rig given (if any) has loaded
             self.auto_rig = False
-            self.predict_rig()
+            if self.state.rig is None:
+                self.predict_rig()
         elif self.autoplay is not None and self.state.rig is not None and not self.baker.busy:
             clip, self.autoplay = self.autoplay, None
             self.bake(clip)

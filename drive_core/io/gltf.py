@@ -477,7 +477,11 @@ def load_rigged(path: str | os.PathLike) -> RiggedMesh:
 
     Raises DriveFormatError naming the file for anything malformed, for files without skins,
     and for meshopt/Draco-compressed geometry."""
-    doc = read_gltf(path)
+    return rigged_from_document(read_gltf(path))
+
+
+def rigged_from_document(doc: GltfDocument) -> RiggedMesh:
+    """`load_rigged` for a document already read (see read_gltf); the same errors."""
     try:
         return _load(doc)
     except DriveFormatError:

@@ -11,29 +11,12 @@ or all of them when trimesh cannot read the file, keep no visual (mesh_to_gaussi
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import numpy as np
 
-from drive_core.errors import DriveFormatError, DriveValueError
+from drive_core.errors import DriveValueError
 from drive_core.io.gltf import RiggedMesh
-
-GLTF_EXTENSIONS = (".glb", ".gltf", ".vrm")
-
-
-def has_skins(path: str | os.PathLike) -> bool:
-    """Whether a .glb/.gltf/.vrm file declares skins (False for other files and for files the
-    strict glTF reader refuses, which are left to trimesh)."""
-    from drive_core.io.gltf_document import read_gltf
-
-    if os.path.splitext(os.fspath(path))[1].lower() not in GLTF_EXTENSIONS:
-        return False
-    try:
-        return bool(read_gltf(path).gltf.skins)
-    except DriveFormatError:
-        return False
-
 
 def _file_visuals(rigged: RiggedMesh) -> list:
     """Per MeshPart, the visual of the trimesh geometry holding the same triangles, or None."""

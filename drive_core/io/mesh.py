@@ -89,14 +89,21 @@ def _load_scene(source, path):
 def _skinned_file(path: str | None):
     """The imported RiggedMesh of a skinned glTF/GLB/VRM file at `path`, else None. Its bind pose
     is the surface: trimesh would place a skinned mesh by its node's transform, which glTF says to
-    ignore. A skinned file the importer refuses is left to trimesh, with a warning."""
-    from drive_core.io.gltf import load_rigged
-    from drive_core.io.gltf_scene import has_skins
+    ignore. A file the strict glTF reader refuses, or a skinned one the importer refuses (with a
+    warning), is left to trimesh."""
+    from drive_core.io.gltf import rigged_from_document
+    from drive_core.io.gltf_document import read_gltf
 
-    if path is None or not has_skins(path):
+    if path is None or os.path.splitext(path)[1].lower() not in (".glb", ".gltf", ".vrm"):
         return None
     try:
-        return load_rigged(path)
+        doc = read_gltf(path)
+    except DriveError:
+        return None
+    if not doc.gltf.skins:
+        return None
+    try:
+        return rigged_from_document(doc)
     except DriveError as exc:
         warnings.warn(f"{exc}; sampling the mesh as trimesh places it", stacklevel=3)
         return None
