@@ -72,6 +72,7 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage other --out runs/other30 --epochs 22 --threads 1
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage other_regression --out runs/other_regression --epochs 22 --threads 2
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
 	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow_body --encoder runs/body/model.pt --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
@@ -83,6 +84,8 @@ models: setup
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
 	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
+	$(DRIVE) publish runs/other_regression --to assets/models/baselines/other_regression.pt \
+	  --title "Baseline: direct regression of the secondary joints" --notes "$(OTHER_REGRESSION_NOTES)"
 	$(DRIVE) publish runs/body_noknn --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 
 clean:

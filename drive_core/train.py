@@ -61,11 +61,11 @@ class TrainConfig:
 def stage_registry() -> dict:
     """Stage name -> stage object (see drive_core.rigging.joint_stages for the protocol)."""
     from drive_core.rigging.bone_stage import BoneFlowStage
-    from drive_core.rigging.joint_stages import BodyStage, OtherStage, RegressionStage
+    from drive_core.rigging.joint_stages import BodyStage, OtherRegressionStage, OtherStage, RegressionStage
     from drive_core.rigging.orientation_stage import OrientationStage
     from drive_core.rigging.skin_stage import SkinStage
 
-    stages = (BodyStage(), OtherStage(), RegressionStage(), BoneFlowStage(), SkinStage(), OrientationStage())
+    stages = (BodyStage(), OtherStage(), RegressionStage(), OtherRegressionStage(), BoneFlowStage(), SkinStage(), OrientationStage())
     return {stage.name: stage for stage in stages}
 
 

@@ -42,6 +42,7 @@ _UNTRAINED_STAGES = (
     ("body", "body.pt", ()),
     ("other", "other.pt", ()),
     ("regression", "baselines/regression.pt", ()),
+    ("other_regression", "baselines/other_regression.pt", ()),
     ("body", "baselines/body_noknn.pt", ("--local-k", "0")),
     ("boneflow", "boneflow.pt", ("--encoder", "{body}")),
     ("skin", "skin.pt", ("--encoder", "{body}")),
@@ -52,9 +53,10 @@ _UNTRAINED_STAGES = (
 @pytest.fixture(scope="session")
 def untrained_models(tiny_dataset, tmp_path_factory) -> Path:
     """A models folder as `Rigger.from_pretrained` and `drive eval --models` read it (body.pt,
-    other.pt, boneflow.pt, skin.pt, orientation.pt, baselines/regression.pt and
-    baselines/body_noknn.pt), each made by the real `drive train` (one optimiser step, width 32,
-    one layer) and `drive publish`: the right format, meaningless weights."""
+    other.pt, boneflow.pt, skin.pt, orientation.pt, baselines/regression.pt,
+    baselines/other_regression.pt and baselines/body_noknn.pt), each made by the real
+    `drive train` (one optimiser step, width 32, one layer) and `drive publish`: the right
+    format, meaningless weights."""
     from drive_core.cli import main
 
     root = tmp_path_factory.mktemp("untrained_models")

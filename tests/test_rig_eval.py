@@ -57,7 +57,9 @@ def test_report_has_every_method_and_figure(benchmark, tiny_dataset):
         for figures in (methods["gsdiff"]["body"], methods["gsdiff"]["all"], methods["regression"]["body"],
                         methods["gsdiff_noknn"]["body"]):
             assert figures[key] is None or 0 <= figures[key] <= (1 if key in ("iou", "precision", "recall") else 10)
-    assert methods["regression"]["all"] is None and methods["gsdiff_noknn"]["all"] is None
+    # with its secondary model the regression baseline is scored on every joint, like GSDiff
+    assert methods["gsdiff_noknn"]["all"] is None and methods["regression"]["all"]["count"] == len(test_rows)
+    assert 0 <= methods["regression"]["all"]["iou"] <= 1
     row = syn["rows"][0]
     # the body subset is the 25 named body joints on both sides; "all" holds the secondary ones too
     assert row["gsdiff"]["body"]["pred_joints"] == row["regression"]["body"]["pred_joints"] == 25
@@ -81,7 +83,9 @@ def test_report_has_every_method_and_figure(benchmark, tiny_dataset):
     assert float(cells[0]) == pytest.approx(100 * methods["gsdiff"]["body"]["cd_j2j"], abs=0.006)
     assert float(cells[9]) == pytest.approx(100 * methods["gsdiff"]["all"]["iou"], abs=0.006)
     reg = next(line for line in lines if line.startswith("Regression baseline")).split()[2:]
-    assert reg[6:] == ["-"] * 6
+    assert float(reg[9]) == pytest.approx(100 * methods["regression"]["all"]["iou"], abs=0.006)
+    noknn = next(line for line in lines if line.startswith("GSDiff without kNN")).split()[3:]
+    assert noknn[6:] == ["-"] * 6  # body joints only
 
 
 def _numpy_skinning_distance(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
@@ -168,6 +172,16 @@ def test_missing_or_wrong_baselines_are_reported_not_fatal(untrained_models, tin
     text = "\n".join(ev.format_report(report))
     assert "GSDiff (body + other + bones)" in text and "Regression baseline  " not in text
     assert "note: " in text and "missing, baseline skipped" in text
+
+
+def test_regression_without_its_secondary_model_is_scored_on_body_joints(untrained_models, tiny_dataset, tmp_path):
+    models = tmp_path / "models"
+    shutil.copytree(untrained_models, models)
+    (models / "baselines" / "other_regression.pt").unlink()
+    syn = ev.run_benchmark(models, tiny_dataset, limit=1, steps=1, threads=1, progress=False)["synthetic"]
+    regression = syn["methods"]["regression"]
+    assert regression["all"] is None and regression["body"]["count"] == 1 and "secondary_file" not in regression
+    assert any("other_regression.pt: missing" in n and "body joints only" in n for n in syn["notes"])
 
 
 def test_rigged_files_give_rows_errors_and_strict_json(untrained_models, tmp_path):

@@ -10,7 +10,7 @@ import torch
 from drive_core.rigging.batches import BODY_MIRROR, make_batch, mirror_batch
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoders, inverse_distance_features
-from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, pair_with_noise,
+from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, pair_slots,
                                        slot_targets, to_canonical, to_normalised)
 from drive_core.rigging.inputs import view_coordinates
 from drive_core.rigging.trainset import canonical_order, load_trainset
@@ -86,7 +86,7 @@ def test_noise_pairing_is_a_minimum_cost_permutation():
     joints[0, 25:125] = torch.rand(100, 3, generator=gen)
     values, g, e = slot_targets(joints, torch.ones(1, 160, dtype=torch.long), torch.tensor([125]), gen)
     noise = torch.randn(values.shape, generator=gen)
-    pv, pg, pe = pair_with_noise(values, g, e, noise)
+    pv, pg, pe = pair_slots(values, g, e, noise)
     key = lambda v: sorted(map(tuple, v[0].tolist()))
     assert key(pv) == key(values)                          # the same multiset of targets
     cost = lambda v: float(((noise[0, :, :3] - v[0, :, :3]) ** 2).sum())
@@ -191,3 +191,32 @@ def test_view_coordinates_land_on_the_character(tiny_dataset):
         px = np.clip(((uv[v] + 1) / 2 * size).astype(int), 0, size - 1)
         lit = views[v][px[:, 1], px[:, 0]].max(axis=1) > 10
         assert lit.mean() > 0.95
+
+
+def test_secondary_regression_baseline_fits_one_character(tiny_dataset):
+    """The set regressor (targets paired with its own predictions) learns one character's
+    secondary joints: its loss falls and the merged slots land on them."""
+    from drive_core.rigging.joint_stages import OtherRegressionStage, _joint_scores, encode_batch
+
+    torch.manual_seed(0)
+    ts = load_trainset(tiny_dataset, progress=False)
+    row = next(r for r in ts.indices("train") if ts.arrays["joint_count"][r] > BODY_COUNT + 5)
+    batch = make_batch(ts.arrays, np.array([row]))
+    stage = OtherRegressionStage()
+    model = stage.build({"width": 64, "layers": 1})
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(0)
+    losses = []
+    for _ in range(150):
+        loss = stage.loss(model, batch, gen)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert np.mean(losses[-10:]) < 0.2 * np.mean(losses[:10]), losses[::10]
+    model.eval()
+    with torch.no_grad():
+        pos, grp = stage.predict(model, encode_batch(model.encoders, batch))[0]
+    ref = batch["joints"][0, BODY_COUNT:int(batch["joint_count"][0])].numpy()
+    cd, iou = _joint_scores(pos.numpy(), ref)
+    assert len(pos) > 0 and cd < 0.06, (len(pos), len(ref), cd, iou)

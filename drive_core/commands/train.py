@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a rigger stage on a dataset built by `drive dataset build`")
     p.add_argument("--data", required=True, metavar="DIR", help="dataset directory (with manifest.json)")
     p.add_argument("--stage", required=True,
-                   help="body | other | boneflow | skin | orientation | regression (the baseline)")
+                   help="body | other | boneflow | skin | orientation | regression | other_regression (the baselines)")
     p.add_argument("--out", required=True, metavar="RUN", help="run directory (resumed if it exists)")
     p.add_argument("--epochs", type=int, default=12)
     p.add_argument("--batch-size", type=int, default=16)

@@ -9,10 +9,12 @@ character height is 1 and distances are already fractions of it.
   secondary joints, up to MAX_JOINTS), body joints the source lacked (`body_present`) dropped.
 * GSDiff: `Rigger.predict_canonical` on the packed row (body + other joints, BoneFlow + MST
   bones), scored on the body subset and on all joints.
-* Baselines, body joints only: the regression baseline (`DIR/baselines/regression.pt`, stage
-  "regression") and GSDiff without the kNN condition (`DIR/baselines/body_noknn.pt`, stage
-  "body" trained with local_k=0). Each has its own encoders. A missing file, or a body_noknn.pt
-  whose model config has local_k != 0, is skipped with a note.
+* Baselines: the regression baseline (`DIR/baselines/regression.pt`, stage "regression", body
+  joints; with `DIR/baselines/other_regression.pt`, stage "other_regression", also the secondary
+  joints, connected by the rigger's own BoneFlow + MST and scored on all joints like GSDiff) and
+  GSDiff without the kNN condition (`DIR/baselines/body_noknn.pt`, stage "body" trained with
+  local_k=0; body joints). Each has its own encoders. A missing file, or a body_noknn.pt whose
+  model config has local_k != 0, is skipped with a note.
 * Body subset, on both sides: the joints whose names are in BODY_JOINTS *and* in the
   reference (`body_subsets`); "all" is every joint of each side.
 * Skinning with the reference skeleton as input, over ALL Gaussians of each character (the
@@ -70,6 +72,9 @@ from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
 #: (key, file under the models folder, stage, label) of each body-joint baseline.
 BASELINES = (("regression", "baselines/regression.pt", "regression", "Regression baseline"),
              ("gsdiff_noknn", "baselines/body_noknn.pt", "body", "GSDiff without kNN"))
+#: (key of the body baseline it completes, file, stage) of the secondary-joint baseline: with it,
+#: the regression baseline predicts every joint and is scored on all joints too.
+SECONDARY_BASELINE = ("regression", "baselines/other_regression.pt", "other_regression")
 #: (key, label) of the skinning methods.
 SKIN_METHODS = (("learned", "learned (SkinNet)"), ("s_init", "S_init (top-4)"), ("nearest", "nearest bone"))
 SKELETON_KEYS = ("cd_j2j", "cd_j2b", "cd_b2b", "iou", "precision", "recall")
@@ -245,6 +250,11 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
             notes.append(note)
         else:
             baselines[key] = loaded
+    secondary = None
+    if SECONDARY_BASELINE[0] in baselines:
+        secondary, note = load_baseline(models, SECONDARY_BASELINE[1], SECONDARY_BASELINE[2])
+        if secondary is None:
+            notes.append(note.replace("baseline skipped", "the regression baseline is scored on body joints only"))
     per_row = []
     with Progress(len(rows), f"synthetic {split} split", enabled=progress) as bar:
         for row in rows:
@@ -265,6 +275,12 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
                                            torch.Generator().manual_seed(seed))[0].numpy()
                 pb, rb = body_subsets(body_skeleton(joints), ref)
                 entry[key] = {"body": skeleton_figures(pb, rb, 1.0, tolerance)}
+                if secondary is not None and key == SECONDARY_BASELINE[0]:
+                    other_stage, other_model = secondary
+                    with torch.no_grad():
+                        pos, grp = other_stage.predict(other_model, other_model.encoders(*tensors))[0]
+                    full = rigger.connect_joints(joints, pos.numpy(), grp.numpy(), inputs, enc)
+                    entry[key]["all"] = skeleton_figures(full, ref, 1.0, tolerance)
             sample = read_sample(data / entry["file"])
             points = sample.gaussians.means
             ref_skin = sample.skin
@@ -279,8 +295,12 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
                           "all": mean_figures([r["gsdiff"]["all"] for r in per_row], SKELETON_KEYS)}}
     for key, file, _, label in BASELINES:
         if key in baselines:
+            scored_all = secondary is not None and key == SECONDARY_BASELINE[0]
             methods[key] = {"label": label, "file": str(Path(models) / file),
-                            "body": mean_figures([r[key]["body"] for r in per_row], SKELETON_KEYS), "all": None}
+                            "body": mean_figures([r[key]["body"] for r in per_row], SKELETON_KEYS),
+                            "all": mean_figures([r[key]["all"] for r in per_row], SKELETON_KEYS) if scored_all else None}
+            if scored_all:
+                methods[key]["secondary_file"] = str(Path(models) / SECONDARY_BASELINE[1])
         else:
             methods[key] = {"label": label, "file": str(Path(models) / file), "skipped": True}
     skin = {m: {"label": label, **mean_figures([r["skin"][m] for r in per_row], SKIN_KEYS)}

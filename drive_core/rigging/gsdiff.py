@@ -18,7 +18,7 @@ Two uses (`kind`):
   MERGE_DISTANCE into one joint, so the count comes out of the geometry. A token's value is
   (x, y, z, e): e = +1 when the character has secondary joints at all, −1 (every slot parked on
   the head) when it has none. Which slot learns which joint is set by optimal transport
-  (`pair_with_noise`): each training step assigns the targets to the noise samples by a
+  (`pair_slots`): each training step assigns the targets to the noise samples by a
   minimum-cost matching, so a slot heads for a joint near where its noise started and the
   denoiser never has to guess among identical copies. (A first design marked the copies e = −1:
   a copy and its original have the same position, so which one "exists" was a coin flip the
@@ -192,26 +192,35 @@ class Denoiser(nn.Module):
 
 
 class Regressor(nn.Module):
-    """The paper's 'w/o diffusion' ablation: the same encoders and transformer blocks, 25 learned
-    queries regressed straight to body joints. forward(enc) -> (B, 25, 3) in the same
-    standardised space (self.frame) as GSDiff's body model."""
+    """The paper's 'w/o diffusion' ablation: the same encoders and transformer blocks, learned
+    queries regressed straight to joints in the same standardised space (self.frame) as GSDiff.
+
+    * kind "body": 25 queries; forward(enc) -> (B, 25, 3).
+    * kind "other": SLOTS queries, each (x, y, z, e) as in GSDiff's other model plus group logits;
+      forward(enc) -> ((B, SLOTS, 4), (B, SLOTS, 3)). Training pairs the slot targets with the
+      predictions by a minimum-cost matching (`pair_slots`), as a set regressor must.
+    """
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
         self.config = config
         w = config.width
-        self.queries = nn.Parameter(torch.randn(BODY_COUNT, w) * 0.02)
+        body = config.kind == "body"
+        self.queries = nn.Parameter(torch.randn(BODY_COUNT if body else SLOTS, w) * 0.02)
         self.condition = ConditionTokens(config.feature_channels, w)
         self.blocks = nn.ModuleList(Block(w, config.heads) for _ in range(config.layers))
-        self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, 3))
-        self.frame = JointFrame(BODY_COUNT)
+        self.out = nn.Sequential(nn.LayerNorm(w), nn.Linear(w, 3 if body else 4))
+        self.groups = None if body else nn.Sequential(nn.LayerNorm(w), nn.Linear(w, len(SECONDARY_GROUPS)))
+        self.frame = JointFrame(BODY_COUNT if body else 1)
 
-    def forward(self, enc: Encoded) -> torch.Tensor:
+    def forward(self, enc: Encoded):
         memory = self.condition(enc)
         h = self.queries[None].expand(enc.points.shape[0], -1, -1)
         for block in self.blocks:
             h = block(h, memory)
-        return self.out(h)
+        if self.groups is None:
+            return self.out(h)
+        return self.out(h), self.groups(h)
 
 
 def body_loss(pred: torch.Tensor, target: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
@@ -251,15 +260,16 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
     return values, target_groups, exists
 
 
-def pair_with_noise(values: torch.Tensor, groups: torch.Tensor, exists: torch.Tensor, noise: torch.Tensor):
+def pair_slots(values: torch.Tensor, groups: torch.Tensor, exists: torch.Tensor, reference: torch.Tensor):
     """Reorder each row's slot targets (values (B, S, 4), groups (B, S), exists (B, S)) so that
-    slot k's target is the one matched to noise[:, k] by a minimum total squared distance
-    (Hungarian, on positions). Returns the reordered (values, groups, exists)."""
+    slot k's target is the one matched to reference[:, k] (B, S, >=3) by a minimum total squared
+    distance (Hungarian, on positions): GSDiff matches the noise, the regressor its predictions.
+    Returns the reordered (values, groups, exists)."""
     from scipy.optimize import linear_sum_assignment
 
     out_v, out_g, out_e = values.clone(), groups.clone(), exists.clone()
     for i in range(values.shape[0]):
-        cost = torch.cdist(noise[i, :, :3].double(), values[i, :, :3].double()).pow(2).numpy()
+        cost = torch.cdist(reference[i, :, :3].double(), values[i, :, :3].double()).pow(2).numpy()
         rows, cols = linear_sum_assignment(cost)
         order = torch.from_numpy(cols[np.argsort(rows)])
         out_v[i], out_g[i], out_e[i] = values[i, order], groups[i, order], exists[i, order]

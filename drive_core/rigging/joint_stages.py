@@ -14,8 +14,8 @@ from torch import nn
 from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders
-from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, Regressor, body_loss,
-                                       merge_slots, other_loss, pair_with_noise, slot_targets, to_canonical)
+from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SLOTS, Denoiser, DenoiserConfig, Regressor,
+                                       body_loss, merge_slots, other_loss, pair_slots, slot_targets, to_canonical)
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
 SURFACE_GAP = 0.02
@@ -125,6 +125,22 @@ class RegressionStage(BodyStage):
         return model.head.frame.to_canonical(model.head(enc))
 
 
+def slots_to_joints(x: torch.Tensor, groups: torch.Tensor, points: torch.Tensor, min_support: int,
+                    distance: float = MERGE_DISTANCE) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Slot values x (B, K, 4) normalised (x, y, z, e), group indices (B, K) and the sampled
+    points (B, P, 3) canonical -> per row (positions (K', 3) canonical, groups (K',)): the slots
+    whose existence channel is on, merged (`merge_slots`), kept near the surface (SURFACE_GAP)."""
+    out = []
+    for i in range(x.shape[0]):
+        keep = x[i, :, 3] > 0  # the existence channel: off in every slot of a character without any
+        pos, grp = merge_slots(to_canonical(x[i, keep, :3]), groups[i, keep], distance, min_support)
+        if len(pos):  # a joint of hair or cloth lies on or inside it, near the sampled surface
+            near = torch.cdist(pos, points[i]).min(dim=1).values < SURFACE_GAP
+            pos, grp = pos[near], grp[near]
+        out.append((pos, grp))
+    return out
+
+
 class OtherStage:
     """GSDiff over the secondary (hair, cloth, accessory) joints with an existence channel."""
 
@@ -144,7 +160,7 @@ class OtherStage:
         enc = encode_batch(model.encoders, batch)
         values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
         noise = torch.randn(values.shape, generator=generator)
-        values, groups, exists = pair_with_noise(values, groups, exists, noise)
+        values, groups, exists = pair_slots(values, groups, exists, noise)
         t = self.schedule.sample_timesteps(len(values), generator)
         x_t = self.schedule.add_noise(values, t, noise)
         v, logits = model.head(x_t, t, enc)
@@ -165,15 +181,7 @@ class OtherStage:
 
         x = self.schedule.sample(denoise, (b * r, SLOTS, 4), steps, generator).reshape(b, r * SLOTS, 4)
         groups = last["logits"].argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
-        out = []
-        for i in range(b):
-            keep = x[i, :, 3] > 0  # the existence channel: off in every slot of a character without any
-            pos, grp = merge_slots(to_canonical(x[i, keep, :3]), groups[i, keep], min_support=MIN_SUPPORT)
-            if len(pos):  # a joint of hair or cloth lies on or inside it, near the sampled surface
-                near = torch.cdist(pos, enc.points[i]).min(dim=1).values < SURFACE_GAP
-                pos, grp = pos[near], grp[near]
-            out.append((pos, grp))
-        return out
+        return slots_to_joints(x, groups, enc.points, MIN_SUPPORT)
 
     def validate(self, model, batch) -> dict:
         enc = encode_batch(model.encoders, batch)
@@ -192,3 +200,30 @@ class OtherStage:
                     ref_groups = batch["groups"][i, BODY_COUNT + r].numpy() - 1
                     out["group_accuracy"].append(float((grp.numpy()[m] == ref_groups).mean()))
         return out
+
+
+class OtherRegressionStage(OtherStage):
+    """The regression baseline for the secondary joints: the same encoders and blocks, SLOTS
+    queries regressed to (x, y, z, e) and group logits in one pass, each training step pairing
+    the slot targets with the predictions by a minimum-cost matching (a set regressor, DETR-style).
+    Prediction merges and filters the slots like GSDiff's (`slots_to_joints`), from one pass."""
+
+    name = "other_regression"
+    #: Slots that must merge for a joint (chosen on the validation split for the shipped baseline).
+    min_support = 1
+
+    def build(self, config: dict) -> JointModel:
+        cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4), local_k=0)
+        return JointModel(Regressor(cfg), cfg.feature_channels)
+
+    def loss(self, model, batch, generator):
+        enc = encode_batch(model.encoders, batch)
+        values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
+        pred, logits = model.head(enc)
+        values, groups, exists = pair_slots(values, groups, exists, pred.detach())
+        return other_loss(pred, logits, values, groups, exists)
+
+    def predict(self, model, enc: Encoded, steps: int = 0, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS)."""
+        x, logits = model.head(enc)
+        return slots_to_joints(x, logits.argmax(-1), enc.points, self.min_support)

@@ -201,9 +201,6 @@ class Rigger:
     def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
                           clock: _Clock | None = None) -> tuple[Skeleton, Encodings]:
         """Joints, bones and names in the canonical frame, and the encodings (for skinning)."""
-        from drive_core.rigging.bones import connect, reindex_parents, topological_order
-        from drive_core.rigging.naming import secondary_names
-
         clock = clock or _Clock()
         enc = self.encodings(inputs)
         gen = torch.Generator().manual_seed(seed)
@@ -216,16 +213,27 @@ class Rigger:
         pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps or DEFAULT_STEPS["other"],
                                                 gen)[0]
         clock.lap("other joints")
-        joints = np.concatenate([body, pos.numpy()]).astype(np.float32)
-        groups = np.concatenate([np.zeros(len(body), dtype=np.int64), grp.numpy() + 1])
+        skeleton = self.connect_joints(body, pos.numpy(), grp.numpy(), inputs, enc)
+        clock.lap("bones")
+        return skeleton, enc
+
+    @torch.no_grad()
+    def connect_joints(self, body: np.ndarray, secondary: np.ndarray, secondary_groups: np.ndarray,
+                       inputs: RigInputs, enc: Encodings) -> Skeleton:
+        """Canonical body joints (25, 3) and secondary joints (K, 3) with group indices (K,) into
+        SECONDARY_GROUPS -> the named skeleton, bones by BoneFlow + MST, in topological order."""
+        from drive_core.rigging.bones import connect, reindex_parents, topological_order
+        from drive_core.rigging.naming import secondary_names
+
+        joints = np.concatenate([body, secondary.reshape(-1, 3)]).astype(np.float32)
+        groups = np.concatenate([np.zeros(len(body), dtype=np.int64), np.asarray(secondary_groups, np.int64) + 1])
         flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
         parents = connect(joints, groups, inputs.points, flow)
         names = list(BODY_JOINTS) + secondary_names(parents, groups, joints)
         order = topological_order(parents)
         parents = reindex_parents(parents, order)
         joints, groups, names = joints[order], groups[order], [names[i] for i in order]
-        clock.lap("bones")
-        return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups)), enc
+        return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups))
 
     @torch.no_grad()
     def skin_canonical(self, enc: Encodings, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
