@@ -30,6 +30,7 @@ NAME_PATTERNS = {
     "accessory": re.compile(r"J_Opt_(?:[LR]_(?:Cat|Fox|Rabbit)Ear|C_(?:Cat|Fox)Tail)(\d+)_01"),
 }
 EVERYTHING = SyntheticConfig(cape=1.0, sleeves=1.0, ribbon=1.0, ears=1.0, tail=1.0)
+T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
 
 
 @lru_cache(maxsize=None)
@@ -82,7 +83,7 @@ def test_skeleton_body_first_and_chains_named_like_vroid(seed):
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_t_pose_feet_on_the_ground_and_height(seed):
-    ch = character(seed)
+    ch = character(seed, T_POSE)
     p = {n: ch.skeleton.positions[i].astype(np.float64) for i, n in enumerate(ch.skeleton.names)}
     for side, sign in (("L", 1.0), ("R", -1.0)):
         for a, b in (("UpperArm", "Hand"), ("UpperArm", "LowerArm"), ("LowerArm", "Hand"), ("Hand", "HandTip_End")):
@@ -201,11 +202,62 @@ def test_augmentation_adds_floaters_and_none_turns_it_off():
     assert np.array_equal(clean.skeleton.positions, noisy.skeleton.positions)
 
 
+@pytest.mark.parametrize("seed", (0, 1, 2))
+def test_rest_pose_turns_arms_and_legs_by_the_drawn_angles(seed):
+    """The same seed in the T-pose is the same character unposed: the limbs turn by the drawn
+    angles about the joints they hang from, everything else only follows the ground."""
+    posed, flat = character(seed), character(seed, T_POSE)
+    pose = posed.description["rest_pose"]
+    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0}
+    assert 0 <= pose["arm_drop"] <= 50 and 0 <= pose["elbow_bend"] <= 20 and -3 <= pose["leg_spread"] <= 6
+    p = {n: posed.skeleton.positions[i].astype(np.float64) for i, n in enumerate(posed.skeleton.names)}
+    t = {n: flat.skeleton.positions[i].astype(np.float64) for i, n in enumerate(flat.skeleton.names)}
+
+    def angle(a, b):
+        return np.degrees(np.arccos(np.clip(np.dot(a, b) / np.linalg.norm(a) / np.linalg.norm(b), -1, 1)))
+
+    for side in ("L", "R"):
+        bone = lambda d, a, b: d[f"J_Bip_{side}_{b}"] - d[f"J_Bip_{side}_{a}"]  # noqa: E731
+        assert angle(bone(p, "UpperArm", "LowerArm"), bone(t, "UpperArm", "LowerArm")) == pytest.approx(
+            pose["arm_drop"], abs=0.05)
+        assert angle(bone(p, "LowerArm", "Hand"), bone(p, "UpperArm", "LowerArm")) == pytest.approx(
+            angle(bone(t, "LowerArm", "Hand"), bone(t, "UpperArm", "LowerArm")) + pose["elbow_bend"], abs=1.0)
+        assert angle(bone(p, "UpperLeg", "LowerLeg"), bone(t, "UpperLeg", "LowerLeg")) == pytest.approx(
+            abs(pose["leg_spread"]), abs=0.05)
+        assert p[f"J_Bip_{side}_Hand"][1] <= t[f"J_Bip_{side}_Hand"][1] + 1e-4  # the arms come down
+    lift = p["J_Bip_C_Hips"] - t["J_Bip_C_Hips"]
+    assert lift[0] == lift[2] == 0
+    for name in ("J_Bip_C_Spine", "J_Bip_C_Head", "J_Bip_L_Shoulder", "J_Bip_R_UpperLeg"):
+        np.testing.assert_allclose(p[name] - t[name], lift, atol=1e-5)  # not in a turned limb
+    assert abs(float(posed.mesh_vertices[:, 1].min())) < 1e-5  # back on the ground
+    np.testing.assert_array_equal(posed.mesh_skin.joint_index, flat.mesh_skin.joint_index)
+    if pose["leg_spread"] > 0:
+        assert p["J_Bip_L_Foot"][0] > t["J_Bip_L_Foot"][0] and p["J_Bip_R_Foot"][0] < t["J_Bip_R_Foot"][0]
+
+
+def test_pose_character_matches_hand_computed_skinning():
+    from drive_core.data.rest_pose import RestPose, pose_character
+    from drive_core.skeleton import Skeleton
+
+    names = ("J_Bip_C_Hips", "J_Bip_L_UpperArm", "J_Bip_L_LowerArm", "J_Bip_L_Hand")
+    sk = Skeleton(names, np.array([-1, 0, 1, 2]), np.array([[0, 1, 0], [0.2, 1.5, 0], [0.5, 1.5, 0], [0.8, 1.5, 0]]),
+                  ("body",) * 4)
+    verts = np.array([[0.0, 0.0, 0.0], [0.35, 1.5, 0.0], [0.65, 1.5, 0.0], [0.65, 1.5, 0.0]])
+    weights = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0.5, 0.5, 0]], dtype=np.float32)
+    posed, moved = pose_character(verts, weights, sk, RestPose(arm_drop=90.0, elbow_bend=90.0))
+    # the upper arm points down from (0.2, 1.5, 0), the forearm forwards from the elbow at (0.2, 1.2, 0)
+    np.testing.assert_allclose(moved.positions, [[0, 1, 0], [0.2, 1.5, 0], [0.2, 1.2, 0], [0.2, 1.2, 0.3]], atol=1e-5)
+    # the last vertex blends the upper arm's image of it, (0.2, 1.05, 0), and the forearm's, (0.2, 1.2, 0.15)
+    np.testing.assert_allclose(posed, [[0, 0, 0], [0.2, 1.35, 0], [0.2, 1.2, 0.15], [0.2, 1.125, 0.075]], atol=1e-5)
+
+
 def test_bad_config_is_rejected():
     with pytest.raises(DriveValueError):
         SyntheticConfig(hair_kinds=("mohawk",))
     with pytest.raises(DriveValueError):
         SyntheticConfig(cape=1.5)
+    with pytest.raises(DriveValueError):
+        SyntheticConfig(arm_drop=(30.0, 10.0))
     with pytest.raises(DriveValueError):
         generate_character(0, 0)
 

@@ -2,7 +2,8 @@
 
 Layout of a dataset folder:
 
-    manifest.json          {"format": "drive-dataset", "version": 1, "source": ..., "seed": ...,
+    manifest.json          {"format": "drive-dataset", "version": 1, "source": ...,
+                            "generator": synthetic.GENERATOR_VERSION or null, "seed": ...,
                             "view_size": ..., "points": ..., "splats": ...,
                             "samples": [{"index", "file", "split", "origin"}, ...]}
     samples/000123.npz     one character each (drive_core/data/sample.py documents the arrays)
@@ -49,7 +50,10 @@ class BuildSpec:
     test_fraction: float = 1 / 12
 
     def parameters(self) -> dict:
-        return {"format": FORMAT, "version": VERSION, "source": self.source, "seed": self.seed,
+        from drive_core.data.synthetic import GENERATOR_VERSION
+
+        generator = GENERATOR_VERSION if self.source == "synthetic" else None
+        return {"format": FORMAT, "version": VERSION, "source": self.source, "generator": generator, "seed": self.seed,
                 "splats": self.splats, "view_size": self.view_size, "points": self.points,
                 "val_fraction": self.val_fraction, "test_fraction": self.test_fraction}
 

@@ -2,9 +2,10 @@
 
 A character is a MakeHuman body (anime proportions, clean T-pose, metres, +Y up, facing +Z,
 feet at y=0) with hair, clothing and accessories built as geometry driven by VRoid-named joint
-chains, coloured from a random palette and converted to Gaussians through the mesh path, so
-every splat inherits exact skin weights from its triangle; augmentations then make the splats
-look generated. The same seed gives the same bytes.
+chains, coloured from a random palette, posed as a whole into a random rest pose between the
+T-pose and an A-pose (drive_core.data.rest_pose) and converted to Gaussians through the mesh
+path, so every splat inherits exact skin weights from its triangle; augmentations then make the
+splats look generated. The same seed gives the same bytes.
 
     from drive_core.data.synthetic import generate_character, preview_image
     character = generate_character(7)
@@ -26,11 +27,15 @@ from drive_core.data.chains import Part
 from drive_core.data.clothing import SKIRT_KINDS, build_cape, build_ribbon, build_skirt, build_sleeves
 from drive_core.data.hair import HAIR_KINDS, Hairline, build_hair
 from drive_core.data.palette import Outfit, Palette, body_face_colors, random_palette
+from drive_core.data.rest_pose import RestPose, pose_character
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, CORE_BODY_JOINTS, GROUPS, Skeleton
 
+#: Bumped whenever the same seed stops giving the same character (2: random rest poses), so a
+#: dataset build does not resume with a different generator (drive_core.data.dataset).
+GENERATOR_VERSION = 2
 LOWER_KINDS = ("pants", "shorts") + SKIRT_KINDS
 EXTRA_KINDS = ("cape", "sleeves", "ribbon")
 #: joints kept free for each later part while the hair is built (hair would take them all)
@@ -47,6 +52,8 @@ class SyntheticConfig:
     height: metres, feet to the top of the head. gender .. waist: BodyShape fields (gender 0
     female .. 1 male; head, legs, eyes: weights of the anime proportion targets).
     max_secondary_joints: chains are shortened or dropped to stay within it.
+    arm_drop, elbow_bend, leg_spread: degrees of the rest pose (drive_core.data.rest_pose.RestPose);
+    give (0, 0) for all three to keep the T-pose.
     """
 
     height: Span = (1.45, 1.85)
@@ -60,6 +67,9 @@ class SyntheticConfig:
     eyes: Span = (0.8, 2.0)
     neck: Span = (0.3, 1.0)
     waist: Span = (0.0, 0.8)
+    arm_drop: Span = (0.0, 50.0)
+    elbow_bend: Span = (0.0, 20.0)
+    leg_spread: Span = (-3.0, 6.0)
     hair_kinds: tuple[str, ...] = HAIR_KINDS
     lower_kinds: tuple[str, ...] = LOWER_KINDS
     ear_kinds: tuple[str, ...] = EAR_KINDS
@@ -83,11 +93,16 @@ class SyntheticConfig:
                 raise DriveValueError(f"SyntheticConfig.{name} is a probability, got {getattr(self, name)}")
         if self.max_secondary_joints < 0:
             raise DriveValueError("SyntheticConfig.max_secondary_joints must be >= 0")
+        for name, limit in (("arm_drop", 80.0), ("elbow_bend", 90.0), ("leg_spread", 30.0)):
+            lo, hi = getattr(self, name)
+            if not -limit <= lo <= hi <= limit:
+                raise DriveValueError(f"SyntheticConfig.{name} must be a span (lo <= hi) within ±{limit:g} degrees, "
+                                      f"got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
 class SyntheticCharacter:
-    """A rigged synthetic character, metres, +Y up, facing +Z, feet at y=0.
+    """A rigged synthetic character in its rest pose, metres, +Y up, facing +Z, feet at y=0.
 
     gaussians: N splats. skeleton: BODY_JOINTS first (in that order), then the secondary chains.
     skin: top-4 weights over gaussians.means (rows sum to 1). floaters: (N,) bool, splats that
@@ -114,6 +129,11 @@ def _draw_shape(rng: np.random.Generator, c: SyntheticConfig) -> BodyShape:
     return BodyShape(gender=u(c.gender), age=u(c.age), muscle=u(c.muscle), weight=u(c.weight), height=0.5,
                      proportions=u(c.proportions), ethnicity=tuple(float(e) for e in ethnicity), head=u(c.head),
                      legs=u(c.legs), eyes=u(c.eyes), neck=u(c.neck), waist=u(c.waist))
+
+
+def _draw_rest_pose(rng: np.random.Generator, c: SyntheticConfig) -> RestPose:
+    return RestPose(arm_drop=aug.draw(rng, c.arm_drop), elbow_bend=aug.draw(rng, c.elbow_bend),
+                    leg_spread=aug.draw(rng, c.leg_spread))
 
 
 def _scaled(body: Body, height: float) -> Body:
@@ -252,7 +272,8 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
 
     description holds: "hair" (a HAIR_KINDS entry), "lower" (LOWER_KINDS), "extras" (list of
     EXTRA_KINDS), "ears" / "tail" (a kind or None), "secondary_joints" ({group: count} for
-    hair, cloth, accessory), "height" (metres), "shape" (the BodyShape fields) and "floaters".
+    hair, cloth, accessory), "height" (metres), "shape" (the BodyShape fields), "rest_pose" (the
+    RestPose fields, degrees) and "floaters".
     """
     if int(n_splats) < 1:
         raise DriveValueError(f"n_splats must be at least 1, got {n_splats}")
@@ -276,16 +297,19 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
     skeleton = _skeleton(body, parts)
     vertices, faces, rgb, vertex_weights = _assemble(body, body_face_colors(body, outfit, palette),
                                                      ~_scalp(body, anat, hairline), parts, skeleton)
+    pose = _draw_rest_pose(design, c)
+    vertices, skeleton = pose_character(vertices, vertex_weights, skeleton, pose)
 
-    gaussians, skin, is_floater = _splats(vertices, faces, rgb, vertex_weights, body.joints[: len(CORE_BODY_JOINTS)],
-                                          int(n_splats), surface, noise, c.augment)
+    gaussians, skin, is_floater = _splats(vertices, faces, rgb, vertex_weights,
+                                          skeleton.positions[: len(CORE_BODY_JOINTS)], int(n_splats), surface, noise,
+                                          c.augment)
     mesh_index, mesh_weight = _top4(vertex_weights)
 
     counts = {g: int(np.sum(skeleton.group_mask(g))) for g in GROUPS if g != "body"}
     description = {
         "hair": plan["hair"], "lower": plan["lower"], "extras": [e for e in EXTRA_KINDS if plan[e]],
         "ears": plan["ears"], "tail": plan["tail"], "secondary_joints": counts, "height": height,
-        "shape": dataclasses.asdict(shape), "floaters": int(is_floater.sum()),
+        "shape": dataclasses.asdict(shape), "rest_pose": pose.as_dict(), "floaters": int(is_floater.sum()),
     }
     return SyntheticCharacter(gaussians, skeleton, skin, is_floater, vertices, faces,
                               SkinWeights(vertices, mesh_index, mesh_weight), description)
