@@ -44,6 +44,7 @@ class TrainConfig:
     max_steps: int = 0            # stop after N optimiser steps (0: no limit); for smoke runs
     mirror: bool = True           # left/right mirror augmentation
     encoder: str = ""             # body-stage checkpoint whose frozen encoders this stage reuses
+    init: str = ""                # a checkpoint of this stage whose weights a new run starts from (fine-tuning)
     model: dict = field(default_factory=dict)   # the stage's model options (width, layers, local_k, ...)
 
     def to_json(self) -> str:
@@ -149,6 +150,9 @@ def train(config: TrainConfig) -> dict:
         model = stage.build(config.model)
     if hasattr(stage, "prepare"):  # data statistics the model keeps (before any resume overwrites them)
         stage.prepare(model, arrays, train_rows)
+    last = out / "last.pt"
+    if config.init and not last.exists():
+        _start_from(model, config)
     params = [p for p in model.parameters() if p.requires_grad]
     steps_per_epoch = max(1, (len(train_rows) // world) // config.batch_size)
     total_steps = steps_per_epoch * config.epochs
@@ -160,7 +164,6 @@ def train(config: TrainConfig) -> dict:
         opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / max(1, total_steps)))))
 
     start_epoch, best, best_metrics, step = 0, -math.inf, {}, 0
-    last = out / "last.pt"
     if last.exists():
         ck = load_checkpoint(last, config.stage)
         model.load_state_dict(ck["state"], strict=False)
@@ -232,6 +235,16 @@ def train(config: TrainConfig) -> dict:
                 tmp.write_text(json.dumps({"world": world, "weight_digests": digests}))
         dist.barrier()
     return best_metrics
+
+
+def _start_from(model: torch.nn.Module, config: TrainConfig) -> None:
+    """Load the weights of config.init (same stage, same model options) into a new run's model,
+    data statistics included: a fine-tuned model keeps the space its weights were trained in."""
+    payload = load_checkpoint(config.init, config.stage)
+    theirs = payload.get("config", {}).get("model", {})
+    if theirs != config.model:
+        raise DriveValueError(f"{config.init}: trained with model options {theirs}, this run has {config.model}")
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in payload["state"].items()})
 
 
 @torch.no_grad()

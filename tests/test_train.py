@@ -40,6 +40,23 @@ def test_changed_settings_are_refused(tiny_dataset, tmp_path, capsys):
     assert "other settings" in capsys.readouterr().err
 
 
+def test_init_starts_a_run_from_a_checkpoint(tiny_dataset, tmp_path, capsys):
+    """With lr 0 a run started from a checkpoint keeps its weights, data statistics included;
+    other model options or another stage's checkpoint are refused."""
+    base = tmp_path / "base"
+    assert _train(tiny_dataset, base, "--epochs", "1") == 0
+    tuned = tmp_path / "tuned"
+    assert _train(tiny_dataset, tuned, "--epochs", "1", "--lr", "0", "--init", str(base / "model.pt")) == 0
+    a, b = (load_checkpoint(r / "model.pt")["state"] for r in (base, tuned))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert json.loads((tuned / "config.json").read_text())["init"] == str(base / "model.pt")
+    assert _train(tiny_dataset, tmp_path / "wide", "--epochs", "1", "--width", "64", "--init",
+                  str(base / "model.pt")) == 2
+    assert "model options" in capsys.readouterr().err
+    assert main(["train", "--data", str(tiny_dataset), "--stage", "regression", "--out", str(tmp_path / "r"),
+                 "--threads", "1", "--init", str(base / "model.pt")]) == 2
+
+
 def test_checkpoint_of_other_stage_or_junk_is_refused(tiny_dataset, tmp_path):
     run = tmp_path / "run"
     _train(tiny_dataset, run, "--epochs", "1")

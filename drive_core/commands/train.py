@@ -17,7 +17,7 @@ def cmd_train(args) -> int:
     config = TrainConfig(stage=args.stage, data=args.data, out=args.out, epochs=args.epochs,
                          batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
                          limit_train=args.limit_train, limit_val=args.limit_val, max_steps=args.max_steps,
-                         mirror=not args.no_mirror, encoder=args.encoder or "", model=model)
+                         mirror=not args.no_mirror, encoder=args.encoder or "", init=args.init or "", model=model)
     best = train(config)
     print(json.dumps({"run": args.out, "best": best}, indent=1))
     return 0
@@ -43,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads in all (split across torchrun ranks)")
     p.add_argument("--encoder", metavar="BODY.pt", help="body-stage checkpoint whose encoders boneflow/skin reuse")
+    p.add_argument("--init", metavar="MODEL.pt", help="start from this checkpoint of the same stage (fine-tuning)")
     p.add_argument("--limit-train", type=int, default=0, metavar="N", help="train on the first N samples only")
     p.add_argument("--limit-val", type=int, default=64, metavar="N", help="validation samples scored per epoch")
     p.add_argument("--max-steps", type=int, default=0, help="stop after N optimiser steps")
