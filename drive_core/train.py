@@ -153,6 +153,8 @@ def train(config: TrainConfig) -> dict:
     last = out / "last.pt"
     if config.init and not last.exists():
         _start_from(model, config)
+        if hasattr(stage, "prepare"):  # this run's data is the distribution to standardise against
+            stage.prepare(model, arrays, train_rows)
     params = [p for p in model.parameters() if p.requires_grad]
     steps_per_epoch = max(1, (len(train_rows) // world) // config.batch_size)
     total_steps = steps_per_epoch * config.epochs
@@ -238,8 +240,10 @@ def train(config: TrainConfig) -> dict:
 
 
 def _start_from(model: torch.nn.Module, config: TrainConfig) -> None:
-    """Load the weights of config.init (same stage, same model options) into a new run's model,
-    data statistics included: a fine-tuned model keeps the space its weights were trained in."""
+    """Load the weights of config.init (same stage, same model options) into a new run's model.
+    The caller then recomputes the stage's data statistics from the new run's training rows: with
+    the old ones a body joint of the new data (an arm of an A-pose, against T-pose statistics)
+    can lie ten standard deviations out, far beyond what the diffusion noise covers."""
     payload = load_checkpoint(config.init, config.stage)
     theirs = payload.get("config", {}).get("model", {})
     if theirs != config.model:

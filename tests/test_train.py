@@ -41,8 +41,9 @@ def test_changed_settings_are_refused(tiny_dataset, tmp_path, capsys):
 
 
 def test_init_starts_a_run_from_a_checkpoint(tiny_dataset, tmp_path, capsys):
-    """With lr 0 a run started from a checkpoint keeps its weights, data statistics included;
-    other model options or another stage's checkpoint are refused."""
+    """With lr 0 a run started from a checkpoint on the same data keeps its weights (its data
+    statistics are recomputed, and equal); other model options or another stage's checkpoint
+    are refused."""
     base = tmp_path / "base"
     assert _train(tiny_dataset, base, "--epochs", "1") == 0
     tuned = tmp_path / "tuned"
