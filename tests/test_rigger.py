@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drive_core.cli import main
-from drive_core.data.synthetic import generate_character
+from drive_core.data.synthetic import SyntheticConfig, generate_character
 from drive_core.gaussians import Gaussians
 from drive_core.io import save_gaussians
 from drive_core.metrics import skeleton_scores
@@ -19,6 +19,8 @@ from drive_core.skeleton import BODY_JOINTS
 
 # An unseen character: the dataset's seeds come from seed 0's generator, this one is fixed here.
 CHARACTER_SEED = 424242
+# The shipped models were trained on T-posed characters (generator version 1, data/anime2400).
+T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +30,7 @@ def rigger() -> Rigger:
 
 @pytest.fixture(scope="module")
 def character():
-    return generate_character(CHARACTER_SEED, n_splats=20_000)
+    return generate_character(CHARACTER_SEED, n_splats=20_000, config=T_POSE)
 
 
 @pytest.fixture(scope="module")

@@ -146,7 +146,8 @@ def main(splats: Path, out: Path) -> None:
         ctx.item_click("Re-sample")
         ctx.mouse_move("//Viewport/##view")  # no tooltip in the progress picture
         report["resample"] = run_until_rigged(ctx, "the re-sampled prediction",
-                                              capture_at=("body joints", "other joints", "bones", "skinning"))
+                                              capture_at=("orientation", "views", "sampling", "encoders",
+                                                          "body joints", "other joints", "bones", "skinning"))
         report["second"] = rig_facts()
         report["second_is_new_rig"] = studio.state.rig is not before
         report["seed_after_resample"] = studio.rig_seed
