@@ -148,13 +148,11 @@ def train(config: TrainConfig) -> dict:
         model = stage.build(config.model, encoders)
     else:
         model = stage.build(config.model)
-    if hasattr(stage, "prepare"):  # data statistics the model keeps (before any resume overwrites them)
-        stage.prepare(model, arrays, train_rows)
     last = out / "last.pt"
     if config.init and not last.exists():
         _start_from(model, config)
-        if hasattr(stage, "prepare"):  # this run's data is the distribution to standardise against
-            stage.prepare(model, arrays, train_rows)
+    if hasattr(stage, "prepare"):  # data statistics the model keeps, from this run's data (a resume overwrites them)
+        stage.prepare(model, arrays, train_rows)
     params = [p for p in model.parameters() if p.requires_grad]
     steps_per_epoch = max(1, (len(train_rows) // world) // config.batch_size)
     total_steps = steps_per_epoch * config.epochs
@@ -241,9 +239,9 @@ def train(config: TrainConfig) -> dict:
 
 def _start_from(model: torch.nn.Module, config: TrainConfig) -> None:
     """Load the weights of config.init (same stage, same model options) into a new run's model.
-    The caller then recomputes the stage's data statistics from the new run's training rows: with
-    the old ones a body joint of the new data (an arm of an A-pose, against T-pose statistics)
-    can lie ten standard deviations out, far beyond what the diffusion noise covers."""
+    The stage's data statistics are then recomputed from the new run's training rows (`prepare`):
+    against the old ones a joint of the new data (an A-pose arm, against T-pose statistics) can
+    lie far outside what the diffusion noise covers."""
     payload = load_checkpoint(config.init, config.stage)
     theirs = payload.get("config", {}).get("model", {})
     if theirs != config.model:

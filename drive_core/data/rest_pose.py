@@ -13,7 +13,7 @@ Angles are degrees; the character faces +Z with its left side at +X (VRoid conve
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -31,9 +31,6 @@ class RestPose:
     arm_drop: float = 0.0
     elbow_bend: float = 0.0
     leg_spread: float = 0.0
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
     def local_rotations(self, skeleton: Skeleton) -> np.ndarray:
         """(J, 3, 3) rotations of each joint relative to the T-pose (identity for most)."""

@@ -309,7 +309,7 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
     description = {
         "hair": plan["hair"], "lower": plan["lower"], "extras": [e for e in EXTRA_KINDS if plan[e]],
         "ears": plan["ears"], "tail": plan["tail"], "secondary_joints": counts, "height": height,
-        "shape": dataclasses.asdict(shape), "rest_pose": pose.as_dict(), "floaters": int(is_floater.sum()),
+        "shape": dataclasses.asdict(shape), "rest_pose": dataclasses.asdict(pose), "floaters": int(is_floater.sum()),
     }
     return SyntheticCharacter(gaussians, skeleton, skin, is_floater, vertices, faces,
                               SkinWeights(vertices, mesh_index, mesh_weight), description)
