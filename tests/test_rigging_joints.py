@@ -204,14 +204,19 @@ def test_secondary_regression_baseline_fits_one_character(tiny_dataset):
     batch = make_batch(ts.arrays, np.array([row]))
     stage = OtherRegressionStage()
     model = stage.build({"width": 64, "layers": 1})
+    steps = 300
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    # the decaying rate settles the matching: with a constant rate the final slots jitter
+    # (CD 0.012-0.060 of the height across seeds and CPUs); decayed, 0.008-0.010 over 5 seeds
+    decay = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     gen = torch.Generator().manual_seed(0)
     losses = []
-    for _ in range(150):
+    for _ in range(steps):
         loss = stage.loss(model, batch, gen)
         opt.zero_grad()
         loss.backward()
         opt.step()
+        decay.step()
         losses.append(float(loss.detach()))
     assert np.mean(losses[-10:]) < 0.2 * np.mean(losses[:10]), losses[::10]
     model.eval()
@@ -219,4 +224,4 @@ def test_secondary_regression_baseline_fits_one_character(tiny_dataset):
         pos, grp = stage.predict(model, encode_batch(model.encoders, batch))[0]
     ref = batch["joints"][0, BODY_COUNT:int(batch["joint_count"][0])].numpy()
     cd, iou = _joint_scores(pos.numpy(), ref)
-    assert len(pos) > 0 and cd < 0.06, (len(pos), len(ref), cd, iou)
+    assert len(pos) > 0 and cd < 0.03, (len(pos), len(ref), cd, iou)
