@@ -198,12 +198,16 @@ def test_rigged_files_give_rows_errors_and_strict_json(untrained_models, tmp_pat
     assert ladder["error"] is None and not ladder["humanoid"] and ladder["body_names"] == []
     assert math.isnan(ladder["body"]["iou"]) and ladder["all"]["ref_joints"] == 3
     assert ladder["gaussians"] == 2000 and isinstance(ladder["orientation_ok"], bool)
+    # the regression baseline rigs the same files, scored the same way
+    assert ladder["regression"]["all"]["ref_joints"] == 3 and rig["notes"] == []
+    assert rig["mean"]["all_files"]["regression"]["all"]["count"] == 1
     assert {ladder["up_detected"], ladder["facing_detected"]} <= {"+X", "-X", "+Y", "-Y", "+Z", "-Z"}
     assert set(ladder["skin"]) == {"learned", "s_init", "nearest"}
     assert ladder["skin"]["nearest"]["points"] == 2000
     assert rig["mean"]["humanoid_files"]["body"]["count"] == 0
     text = "\n".join(ev.format_report(report))
     assert "broken.glb: FAILED" in text and "ladder.glb: detected up" in text
+    assert "regression baseline, mean (all scored)" in text
     out = tmp_path / "r.json"
     ev.write_report(out, report)
     doc = _strict_json(out.read_text())

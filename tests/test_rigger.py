@@ -129,6 +129,23 @@ def test_rig_and_skin_commands(tmp_path, character, capsys):
     assert l1 < 0.6, l1
 
 
+def test_regression_joints_rig_the_character_too(tmp_path, character, capsys):
+    """`drive rig --joints regression` rigs with the shipped regression baselines: the body is
+    found as well as GSDiff finds it, and the rig has hair or cloth joints."""
+    ply = tmp_path / "char.ply"
+    save_gaussians(ply, character.gaussians)
+    out = tmp_path / "regression.rig.json"
+    assert main(["rig", str(ply), "--joints", "regression", "-o", str(out)]) == 0
+    rig = read_rig(out)
+    body_ref, _ = character.skeleton.subset(character.skeleton.group_mask("body"))
+    body_pred, _ = rig.skeleton.subset(rig.skeleton.group_mask("body"))
+    scores = skeleton_scores(body_pred, body_ref, _height(character))
+    assert scores.cd_j2j < 0.03 and scores.iou > 0.6, scores
+    assert {"hair", "cloth"} & set(rig.skeleton.groups) and len(rig.skin) == len(character.gaussians)
+    with pytest.raises(Exception, match="unknown joint predictor"):
+        Rigger.from_pretrained(joints="mixed")
+
+
 def test_mesh_input_skins_its_vertices_in_file_order(tmp_path, character, capsys):
     import trimesh
 

@@ -96,6 +96,27 @@ def test_noise_pairing_is_a_minimum_cost_permutation():
     assert cost(pv) <= cost(swapped) + 1e-9
 
 
+def test_set_loss_scores_each_slot_against_the_joint_it_heads_for():
+    """An estimate holding every target, in another slot order, costs nothing under the set loss
+    (positions and existence; the group term is small with confident logits), while the plain
+    per-slot loss of the same estimate is large."""
+    from drive_core.rigging.gsdiff import other_loss, set_loss
+
+    gen = torch.Generator().manual_seed(2)
+    joints = torch.zeros(1, 90, 3)
+    joints[0, 25:85] = torch.rand(60, 3, generator=gen)
+    groups = torch.randint(1, 4, (1, 90), generator=gen)
+    values, g, e = slot_targets(joints, groups, torch.tensor([85]), gen)
+    perm = torch.randperm(SLOTS, generator=gen)
+    estimate = values[:, perm]
+    logits = torch.nn.functional.one_hot(g[:, perm], 3).float() * 20
+    assert float(set_loss(estimate, logits, values, g, e)) < 1e-3
+    assert float(other_loss(estimate, logits, values, g, e)) > 0.1
+    moved = estimate.clone()
+    moved[0, :, 0] += 0.1  # and it still measures how far the estimate is
+    assert float(set_loss(moved, logits, values, g, e)) > 0.02
+
+
 def test_merge_slots_joins_copies_only():
     pos = torch.tensor([[0.0, 0.0, 0.0], [0.004, 0.0, 0.0], [0.1, 0.0, 0.0]])
     merged, grp = merge_slots(pos, torch.tensor([0, 0, 1]))
@@ -141,6 +162,62 @@ def test_local_condition_makes_the_denoiser_see_the_geometry_near_each_joint():
         moved = den(x, torch.tensor([10]), e)
     change = (moved - base).norm(dim=-1)[0]
     assert float(change[0]) > 3 * float(change[1:].median())
+
+
+def _tiny_encoded(points: int = 128):
+    torch.manual_seed(0)
+    return Encoders()(torch.rand(2, points, 3), torch.rand(2, points, 3),
+                      torch.randint(0, 255, (2, 4, 64, 64, 3), dtype=torch.uint8), torch.rand(2, 4, points, 2) * 2 - 1)
+
+
+def test_self_conditioned_sampler_feeds_each_estimate_to_the_next_step():
+    """Sampling a self-conditioned head: the first step sees no estimate, every later step the
+    x_0 the step before produced, and that estimate changes the head's answer."""
+    from drive_core.rigging.joint_stages import sample_joints
+
+    den = Denoiser(DenoiserConfig("other", width=32, layers=1, self_condition=True)).eval()
+    torch.nn.init.normal_(den.out.weight)
+    e = _tiny_encoded()
+    schedule = NoiseSchedule()
+    seen, made = [], []
+
+    class Recording:
+        config = den.config
+        memory = den.memory
+
+        def __call__(self, x, t, enc, memory, x0_prev):
+            seen.append(None if x0_prev is None else x0_prev.clone())
+            v, logits = den(x, t, enc, memory, x0_prev)
+            made.append(schedule.x0_from_v(x, t, v))
+            return v, logits
+
+    with torch.no_grad():
+        x0, logits = sample_joints(schedule, Recording(), e, (2, 10, 4), steps=3,
+                                   generator=torch.Generator().manual_seed(0))
+        assert len(seen) == 3 and seen[0] is None
+        assert all(torch.equal(seen[i], made[i - 1]) for i in (1, 2))
+        assert torch.equal(x0, made[-1]) and logits.shape == (2, 10, 3)
+        x_t, t = torch.randn(2, 10, 4), torch.tensor([500, 500])
+        assert not torch.allclose(den(x_t, t, e)[0], den(x_t, t, e, x0_prev=made[0])[0])
+
+
+def test_self_condition_estimate_is_the_heads_own_answer_for_half_the_rows():
+    from drive_core.rigging.joint_stages import self_condition_estimate
+
+    schedule = NoiseSchedule()
+    plain = Denoiser(DenoiserConfig("body", width=32, layers=1))
+    x_t, t = torch.randn(64, BODY_COUNT, 3), torch.randint(0, 1000, (64,))
+    e = _tiny_encoded(64)
+    e = type(e)(*(x.repeat_interleave(32, 0) for x in (e.points, e.point_features, e.point_global, e.view_maps, e.uv)))
+    assert self_condition_estimate(schedule, plain, x_t, t, e, None) is None
+    den = Denoiser(DenoiserConfig("body", width=32, layers=1, self_condition=True))
+    torch.nn.init.normal_(den.out.weight)
+    est = self_condition_estimate(schedule, den, x_t, t, e, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        own = schedule.x0_from_v(x_t, t, den(x_t, t, e))
+    fed = est.abs().sum(dim=(1, 2)) > 0
+    assert 16 < int(fed.sum()) < 48 and not est.requires_grad
+    assert torch.allclose(est[fed], own[fed]) and bool((est[~fed] == 0).all())
 
 
 def test_canonical_order_puts_body_first_and_marks_missing_joints():

@@ -96,3 +96,15 @@ def test_publish_writes_a_small_checkpoint_and_its_card(tiny_dataset, tmp_path, 
     assert card.startswith("# Test body")
     assert f"drive train --data {tiny_dataset} --stage body --out {run} --epochs 1 --batch-size 4" in card
     assert "--width 32 --layers 1" in card and "| 1 |" in card
+
+
+def test_a_self_conditioned_model_is_published_with_its_flag(untrained_models):
+    """The shipped secondary model's options travel with it: its card's command repeats
+    --self-condition and the rigger builds the self-conditioned head from the checkpoint."""
+    from drive_core.rigging.rigger import Rigger
+
+    card = (untrained_models / "other.md").read_text()
+    assert "--stage other" in card and "--self-condition" in card
+    assert load_checkpoint(untrained_models / "other.pt", "other")["config"]["model"]["self_condition"] is True
+    rigger = Rigger.from_pretrained(untrained_models)
+    assert rigger.models["other"].head.config.self_condition

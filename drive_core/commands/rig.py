@@ -35,7 +35,7 @@ def _rigger(args):
     from drive_core.rigging.rigger import Rigger
 
     t0 = time.perf_counter()
-    rigger = Rigger.from_pretrained(args.models, threads=args.threads)
+    rigger = Rigger.from_pretrained(args.models, threads=args.threads, joints=getattr(args, "joints", "gsdiff"))
     return rigger, time.perf_counter() - t0
 
 
@@ -99,6 +99,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 2 for the body, "
                                              "3 for hair and cloth, chosen on the validation split)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
+                   help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "
+                        "baseline (higher all-joint IoU on the synthetic test split; see the README)")
     _common(p)
     p.set_defaults(func=cmd_rig)
 

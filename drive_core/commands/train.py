@@ -14,6 +14,9 @@ def cmd_train(args) -> int:
         value = getattr(args, key)
         if value is not None:
             model[key] = value
+    for key in ("self_condition", "set_loss"):
+        if getattr(args, key):
+            model[key] = True
     config = TrainConfig(stage=args.stage, data=args.data, out=args.out, epochs=args.epochs,
                          batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
                          limit_train=args.limit_train, limit_val=args.limit_val, max_steps=args.max_steps,
@@ -51,6 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--width", type=int, help="transformer width (default 128)")
     p.add_argument("--layers", type=int, help="transformer blocks (default 4)")
     p.add_argument("--local-k", type=int, help="eq. 2 neighbours; 0 trains the no-kNN ablation")
+    p.add_argument("--self-condition", action="store_true",
+                   help="GSDiff stages: feed each sampling step's x_0 estimate to the next (self-conditioning)")
+    p.add_argument("--set-loss", action="store_true",
+                   help="GSDiff other stage: score the x_0 estimate against the targets paired with it")
     p.set_defaults(func=cmd_train)
 
     pub = sub.add_parser("publish", help="copy a run's best checkpoint into the models folder with a model card")

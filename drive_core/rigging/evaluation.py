@@ -37,6 +37,9 @@ points (`drive_core.metrics.character_height`).
   names (the three *_End joints the rigger adds are in none of these files, so they drop out).
   "all" compares every predicted joint with every reference joint (fingers, twist bones and
   face joints included, which the rigger never predicts: expect low recall).
+* Regression baseline: when baselines/regression.pt and baselines/other_regression.pt exist,
+  the same `Rigger.rig` with those joint models (`Rigger.from_pretrained(joints="regression")`)
+  is scored the same way ("regression" in each row and in the means).
 * Orientation: the detected up and facing (`RigResult.rotation`, file -> canonical; its rows
   are the file axes that land on +X, +Y, +Z) and whether they are (+Y, +Z).
 * Skinning: the file's skeleton given as input, the orientation given as (+Y, +Z) so the
@@ -319,8 +322,9 @@ def rigged_files(folder: Path) -> list[Path]:
 
 
 def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
-                         tolerance: float = JOINT_TOLERANCE) -> dict:
-    """One real character's row (see the module docstring); raises on a file that fails."""
+                         tolerance: float = JOINT_TOLERANCE, baseline=None) -> dict:
+    """One real character's row (see the module docstring); raises on a file that fails.
+    `baseline`: a Rigger with the regression joint models, scored the same way ("regression")."""
     from drive_core.data.rigged_sample import rigged_sample
     from drive_core.io.gltf import load_rigged
     from drive_core.rig import Rig
@@ -343,6 +347,12 @@ def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int
     pb, rb = body_subsets(pred, ref)
     out["body"] = skeleton_figures(pb, rb, height, tolerance)
     out["all"] = skeleton_figures(pred, ref, height, tolerance)
+    out["regression"] = None
+    if baseline is not None:
+        other = baseline.rig(rs.gaussians, steps=steps, seed=seed, source=path.name).rig.skeleton
+        ob, orb = body_subsets(other, ref)
+        out["regression"] = {"body": skeleton_figures(ob, orb, height, tolerance),
+                             "all": skeleton_figures(other, ref, height, tolerance)}
     notes = []
     if not body_names:
         notes.append("no body joints named in the file: body figures undefined")
@@ -364,14 +374,15 @@ def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int
 
 
 def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
-                    tolerance: float = JOINT_TOLERANCE, progress: bool = True) -> dict:
-    """The real-character part of the report: a row per file (failures hold "error") and means."""
+                    tolerance: float = JOINT_TOLERANCE, progress: bool = True, baseline=None) -> dict:
+    """The real-character part of the report: a row per file (failures hold "error") and means;
+    with `baseline` (a regression-joints Rigger) its figures too."""
     files = rigged_files(folder)
     rows = []
     with Progress(len(files), "real characters", enabled=progress) as bar:
         for path in files:
             try:
-                rows.append(evaluate_rigged_file(rigger, path, n_splats, steps, seed, tolerance))
+                rows.append(evaluate_rigged_file(rigger, path, n_splats, steps, seed, tolerance, baseline))
             except Exception as exc:  # any failure of one file is that file's row, not the benchmark's end
                 rows.append({"file": path.name, "error": _error(exc)})
             bar.advance()
@@ -382,6 +393,9 @@ def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int | 
                       "all": mean_figures([r["all"] for r in subset], SKELETON_KEYS),
                       "skin": {m: mean_figures([r["skin"][m] for r in subset], SKIN_KEYS) for m, _ in SKIN_METHODS},
                       "orientation_ok": sum(bool(r["orientation_ok"]) for r in subset)}
+        if baseline is not None:
+            mean[name]["regression"] = {part: mean_figures([r["regression"][part] for r in subset], SKELETON_KEYS)
+                                        for part in ("body", "all")}
     return {"folder": str(folder), "splats": n_splats, "files": rows, "failed": [r["file"] for r in rows if r["error"]],
             "mean": mean}
 
@@ -405,7 +419,13 @@ def run_benchmark(models: str | Path | None = None, data: str | Path | None = No
         report["synthetic"] = evaluate_synthetic(rigger, models, Path(data), split, limit, steps, seed, tolerance,
                                                  progress)
     if rigged is not None:
-        report["rigged"] = evaluate_rigged(rigger, Path(rigged), n_splats, steps, seed, tolerance, progress)
+        baseline, note = None, ""
+        try:
+            baseline = Rigger.from_pretrained(models, joints="regression")
+        except DriveError as exc:
+            note = f"{_error(exc)}: the regression baseline is not run on the real characters"
+        report["rigged"] = evaluate_rigged(rigger, Path(rigged), n_splats, steps, seed, tolerance, progress, baseline)
+        report["rigged"]["notes"] = [note] if note else []
     return report
 
 
@@ -485,7 +505,12 @@ def format_report(report: dict) -> list[str]:
         rows = [(r["file"], [r["body"], r["all"]]) for r in ok]
         for name, label in (("all_files", "mean (all scored)"), ("humanoid_files", "mean (humanoid)")):
             rows.append((label, [rig["mean"][name]["body"], rig["mean"][name]["all"]]))
+        for name, label in (("all_files", "regression baseline, mean (all scored)"),
+                            ("humanoid_files", "regression baseline, mean (humanoid)")):
+            if "regression" in rig["mean"][name]:
+                rows.append((label, [rig["mean"][name]["regression"]["body"], rig["mean"][name]["regression"]["all"]]))
         lines += _table(rows, [("body joints", SKELETON_COLUMNS), ("all joints", SKELETON_COLUMNS)])
+        lines += [f"  note: {n}" for n in rig.get("notes", [])]
         lines += ["", "Skinning with the file's skeleton as input (orientation given)"]
         rows = [(r["file"], [r["skin"][m] for m, _ in SKIN_METHODS]) for r in ok]
         for name, label in (("all_files", "mean (all scored)"), ("humanoid_files", "mean (humanoid)")):

@@ -107,6 +107,8 @@ class DenoiserConfig:
     heads: int = 4
     local_k: int = 8              # eq. 2's k; 0 turns the local condition off (an ablation)
     feature_channels: int = 96    # the encoders' channel count
+    self_condition: bool = False  # each joint also sees the previous step's x_0 estimate (see Denoiser)
+    set_loss: bool = False        # other model's training loss: x_0 estimate vs targets paired with it
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -148,15 +150,21 @@ class ConditionTokens(nn.Module):
 
 
 class Denoiser(nn.Module):
-    """forward(x_t (B, J, D), t (B,), enc: Encoded) -> v prediction (B, J, D) (see
-    drive_core.rigging.diffusion) [and group logits (B, J, 3) for kind="other"]."""
+    """forward(x_t (B, J, D), t (B,), enc: Encoded, memory=None, x0_prev=None) -> v prediction
+    (B, J, D) (see drive_core.rigging.diffusion) [and group logits (B, J, 3) for kind="other"].
+
+    With config.self_condition each token's input also holds x0_prev (B, J, D), the x_0 estimate
+    of the previous sampling step (zeros at the first step and, half the time, in training), as
+    in Chen et al.'s self-conditioning: a slot then refines where the last step put it instead
+    of re-deriving it from x_t alone (`joint_stages.self_condition_estimate` trains it)."""
 
     def __init__(self, config: DenoiserConfig):
         super().__init__()
         self.config = config
         w = config.width
         self.value_dim = 3 if config.kind == "body" else 4
-        self.embed = nn.Sequential(nn.Linear(self.value_dim + 36, w), nn.GELU(), nn.Linear(w, w))
+        inputs = self.value_dim * (2 if config.self_condition else 1) + 36
+        self.embed = nn.Sequential(nn.Linear(inputs, w), nn.GELU(), nn.Linear(w, w))
         self.local = nn.Linear(config.feature_channels, w) if config.local_k > 0 else None
         self.time = nn.Sequential(nn.Linear(w, w), nn.GELU(), nn.Linear(w, w))
         self.identity = nn.Parameter(torch.randn(BODY_COUNT, w) * 0.02) if config.kind == "body" else None
@@ -172,10 +180,14 @@ class Denoiser(nn.Module):
     def memory(self, enc: Encoded) -> torch.Tensor:
         return self.condition(enc)
 
-    def forward(self, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded, memory: torch.Tensor | None = None):
+    def forward(self, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded, memory: torch.Tensor | None = None,
+                x0_prev: torch.Tensor | None = None):
         memory = self.memory(enc) if memory is None else memory
         position = self.frame.to_canonical(x_t[..., :3])  # where each noisy joint currently is
-        h = self.embed(torch.cat([x_t, fourier(to_normalised(position).clamp(-3, 3))], dim=-1))
+        values = [x_t]
+        if self.config.self_condition:
+            values.append(torch.zeros_like(x_t) if x0_prev is None else x0_prev)
+        h = self.embed(torch.cat([*values, fourier(to_normalised(position).clamp(-3, 3))], dim=-1))
         if self.local is not None:
             h = h + self.local(inverse_distance_features(position, enc.points, enc.point_features,
                                                          self.config.local_k))
@@ -285,6 +297,15 @@ def other_loss(pred, logits, values, target_groups, exists) -> torch.Tensor:
     if exists.any():
         loss = loss + 0.1 * F.cross_entropy(logits[exists], target_groups[exists])
     return loss
+
+
+def set_loss(x0, logits, values, target_groups, exists) -> torch.Tensor:
+    """x0 (B, SLOTS, 4) the denoiser's x_0 estimate, logits (B, SLOTS, 3); the slot targets as
+    `other_loss` takes them, in any order. The targets are re-paired with the estimate by a
+    minimum-cost matching (`pair_slots`) before `other_loss`: a slot is scored against the joint
+    it is heading for, as the regressor's are, not the one its noise was paired with."""
+    values, target_groups, exists = pair_slots(values, target_groups, exists, x0.detach())
+    return other_loss(x0, logits, values, target_groups, exists)
 
 
 def merge_slots(positions: torch.Tensor, groups: torch.Tensor, distance: float = MERGE_DISTANCE,

@@ -15,7 +15,8 @@ from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SLOTS, Denoiser, DenoiserConfig, Regressor,
-                                       body_loss, merge_slots, other_loss, pair_slots, slot_targets, to_canonical)
+                                       body_loss, merge_slots, other_loss, pair_slots, set_loss, slot_targets,
+                                       to_canonical)
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
 SURFACE_GAP = 0.02
@@ -32,6 +33,37 @@ NOISE_REPEATS = 2
 
 def encode_batch(encoders: Encoders, batch: dict) -> Encoded:
     return encoders(batch["points"], batch["colors"], batch["views"], batch["uv"])
+
+
+def self_condition_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.Tensor, t: torch.Tensor,
+                            enc: Encoded, generator: torch.Generator | None) -> torch.Tensor | None:
+    """Training's x0_prev for a self-conditioned head (None otherwise): for a random half of the
+    rows the head's own x_0 estimate at (x_t, t) without gradient, zeros for the rest, so the
+    head learns both the first sampling step and the later ones."""
+    if not head.config.self_condition:
+        return None
+    with torch.no_grad():
+        out = head(x_t, t, enc)
+        v = out[0] if isinstance(out, tuple) else out
+        x0 = schedule.x0_from_v(x_t, t, v)
+    use = torch.rand(len(x_t), generator=generator) < 0.5
+    return x0 * use.reshape(-1, *([1] * (x0.dim() - 1)))
+
+
+def sample_joints(schedule: NoiseSchedule, head: Denoiser, enc: Encoded, shape: tuple[int, ...], steps: int,
+                  generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """DDIM sampling with `head` (each step's x_0 estimate fed to the next when the head is
+    self-conditioned) -> (x_0 (shape), the last step's group logits or None)."""
+    memory = head.memory(enc)
+    last = {"x0": None, "logits": None}
+
+    def denoise(x, t):
+        out = head(x, t, enc, memory, last["x0"])
+        v, last["logits"] = out if isinstance(out, tuple) else (out, None)
+        last["x0"] = schedule.x0_from_v(x, t, v)
+        return last["x0"]
+
+    return schedule.sample(denoise, shape, steps, generator), last["logits"]
 
 
 def repeat_encoded(enc: Encoded, r: int) -> Encoded:
@@ -66,7 +98,8 @@ class BodyStage:
 
     def build(self, config: dict) -> JointModel:
         cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4),
-                             local_k=config.get("local_k", self.local_k))
+                             local_k=config.get("local_k", self.local_k),
+                             self_condition=config.get("self_condition", False))
         return JointModel(Denoiser(cfg), cfg.feature_channels)
 
     def prepare(self, model: JointModel, arrays: dict, rows: np.ndarray) -> None:
@@ -81,13 +114,12 @@ class BodyStage:
         t = self.schedule.sample_timesteps(len(x0), generator)
         noise = torch.randn(x0.shape, generator=generator)
         x_t = self.schedule.add_noise(x0, t, noise)
-        return body_loss(model.head(x_t, t, enc), self.schedule.v_target(x0, t, noise), present)
+        x0_prev = self_condition_estimate(self.schedule, model.head, x_t, t, enc, generator)
+        return body_loss(model.head(x_t, t, enc, x0_prev=x0_prev), self.schedule.v_target(x0, t, noise), present)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> torch.Tensor:
         """-> (B, 25, 3) canonical body joints."""
-        memory = model.head.memory(enc)
-        z = self.schedule.sample(lambda x, t: self.schedule.x0_from_v(x, t, model.head(x, t, enc, memory)),
-                                 (enc.points.shape[0], BODY_COUNT, 3), steps, generator)
+        z, _ = sample_joints(self.schedule, model.head, enc, (enc.points.shape[0], BODY_COUNT, 3), steps, generator)
         return model.head.frame.to_canonical(z)
 
     def validate(self, model, batch) -> dict:
@@ -153,7 +185,8 @@ class OtherStage:
 
     def build(self, config: dict) -> JointModel:
         cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4),
-                             local_k=config.get("local_k", 8))
+                             local_k=config.get("local_k", 8), self_condition=config.get("self_condition", False),
+                             set_loss=config.get("set_loss", False))
         return JointModel(Denoiser(cfg), cfg.feature_channels)
 
     def loss(self, model, batch, generator):
@@ -163,24 +196,21 @@ class OtherStage:
         values, groups, exists = pair_slots(values, groups, exists, noise)
         t = self.schedule.sample_timesteps(len(values), generator)
         x_t = self.schedule.add_noise(values, t, noise)
-        v, logits = model.head(x_t, t, enc)
-        return other_loss(v, logits, self.schedule.v_target(values, t, noise), groups, exists)
+        x0_prev = self_condition_estimate(self.schedule, model.head, x_t, t, enc, generator)
+        v, logits = model.head(x_t, t, enc, x0_prev=x0_prev)
+        if not model.head.config.set_loss:
+            return other_loss(v, logits, self.schedule.v_target(values, t, noise), groups, exists)
+        return set_loss(self.schedule.x0_from_v(x_t, t, v), logits, values, groups, exists)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS), from
         the consensus of CONSENSUS_SAMPLES sampled sets (see MIN_SUPPORT)."""
         r = CONSENSUS_SAMPLES
-        many = repeat_encoded(enc, r)
-        memory = model.head.memory(many)
         b = enc.points.shape[0]
-        last = {}
-
-        def denoise(x, t):
-            v, last["logits"] = model.head(x, t, many, memory)
-            return self.schedule.x0_from_v(x, t, v)
-
-        x = self.schedule.sample(denoise, (b * r, SLOTS, 4), steps, generator).reshape(b, r * SLOTS, 4)
-        groups = last["logits"].argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
+        x, logits = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), (b * r, SLOTS, 4), steps,
+                                  generator)
+        x = x.reshape(b, r * SLOTS, 4)
+        groups = logits.argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
         return slots_to_joints(x, groups, enc.points, MIN_SUPPORT)
 
     def validate(self, model, batch) -> dict:

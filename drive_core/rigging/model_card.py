@@ -36,6 +36,9 @@ def train_command(config: dict) -> str:
     for field, flag in _MODEL_FLAGS.items():
         if field in config.get("model", {}):
             parts += [flag, str(config["model"][field])]
+    for field, flag in (("self_condition", "--self-condition"), ("set_loss", "--set-loss")):
+        if config.get("model", {}).get(field):
+            parts.append(flag)
     return " ".join(parts)
 
 

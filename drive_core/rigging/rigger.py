@@ -27,6 +27,13 @@ from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
+#: The joint predictors `Rigger.from_pretrained(joints=...)` can load: {slot: (file, stage)} for the
+#: body and other slots. "regression" is the paper's "w/o diffusion" baseline, which on the
+#: synthetic test split scores higher on all joints (README); bones, skinning and orientation
+#: are the same models either way.
+JOINT_MODELS = {"gsdiff": {"body": ("body.pt", "body"), "other": ("other.pt", "other")},
+                "regression": {"body": ("baselines/regression.pt", "regression"),
+                               "other": ("baselines/other_regression.pt", "other_regression")}}
 #: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
 #: split (README: the steps/accuracy table): the body model is most accurate at 2 DDIM steps, the
 #: secondary model at 3 (validation IoU 0.34 at 2, 0.38 at 3, 0.37 at 5 and 10, 0.36 at 20).
@@ -143,19 +150,25 @@ class Rigger:
         self.stages, self.models, self.cards = stages, models, cards
 
     @classmethod
-    def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None) -> "Rigger":
+    def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
+                        joints: str = "gsdiff") -> "Rigger":
+        """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
+        predictors (JOINT_MODELS: "gsdiff" or "regression")."""
         from drive_core.train import stage_registry
 
+        if joints not in JOINT_MODELS:
+            raise DriveValueError(f"unknown joint predictor {joints!r}: use one of {', '.join(JOINT_MODELS)}")
         if threads:
             torch.set_num_threads(threads)
         directory = Path(directory) if directory else default_model_dir()
         registry = stage_registry()
         stages, models, cards, known = {}, {}, {}, []
         for name in ("body", "other", "boneflow", "skin", "orientation"):
-            path = directory / STAGE_FILES[name]
+            file, stage = JOINT_MODELS[joints].get(name, (STAGE_FILES.get(name), name))
+            path = directory / file
             if not path.exists():
-                raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {name}`)")
-            stages[name], models[name], payload = _load_stage(registry, path, name, known)
+                raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
+            stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
         return cls(stages, models, cards)
 
