@@ -40,7 +40,7 @@ def tiny_dataset(tmp_path_factory) -> Path:
 #: (stage, file name under the models folder, extra `drive train` options) of `untrained_models`.
 _UNTRAINED_STAGES = (
     ("body", "body.pt", ()),
-    ("other", "other.pt", ("--self-condition",)),
+    ("other", "other.pt", ()),
     ("regression", "baselines/regression.pt", ()),
     ("other_regression", "baselines/other_regression.pt", ()),
     ("body", "baselines/body_noknn.pt", ("--local-k", "0")),

@@ -98,13 +98,21 @@ def test_publish_writes_a_small_checkpoint_and_its_card(tiny_dataset, tmp_path, 
     assert "--width 32 --layers 1" in card and "| 1 |" in card
 
 
-def test_a_self_conditioned_model_is_published_with_its_flag(untrained_models):
-    """The shipped secondary model's options travel with it: its card's command repeats
-    --self-condition and the rigger builds the self-conditioned head from the checkpoint."""
+def test_training_options_travel_with_a_published_model(untrained_models, tiny_dataset, tmp_path):
+    """A secondary model trained with --self-condition --set-loss: its card's command repeats
+    both flags and the rigger builds the self-conditioned head from the checkpoint."""
+    import shutil
+
     from drive_core.rigging.rigger import Rigger
 
-    card = (untrained_models / "other.md").read_text()
-    assert "--stage other" in card and "--self-condition" in card
-    assert load_checkpoint(untrained_models / "other.pt", "other")["config"]["model"]["self_condition"] is True
-    rigger = Rigger.from_pretrained(untrained_models)
-    assert rigger.models["other"].head.config.self_condition
+    models = tmp_path / "models"
+    shutil.copytree(untrained_models, models)
+    run = tmp_path / "run"
+    assert _train(tiny_dataset, run, "--stage", "other", "--max-steps", "1", "--self-condition", "--set-loss") == 0
+    assert main(["publish", str(run), "--to", str(models / "other.pt")]) == 0
+    card = (models / "other.md").read_text()
+    assert "--stage other" in card and "--self-condition --set-loss" in card
+    config = load_checkpoint(models / "other.pt", "other")["config"]["model"]
+    assert config["self_condition"] is True and config["set_loss"] is True
+    head = Rigger.from_pretrained(models).models["other"].head
+    assert head.config.self_condition and head.config.set_loss
