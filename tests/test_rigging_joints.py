@@ -283,8 +283,9 @@ def test_secondary_regression_baseline_fits_one_character(tiny_dataset):
     model = stage.build({"width": 64, "layers": 1})
     steps = 300
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-    # the decaying rate settles the matching: with a constant rate the final slots jitter
-    # (CD 0.012-0.060 of the height across seeds and CPUs); decayed, 0.008-0.010 over 5 seeds
+    # the decaying rate settles the matching: with a constant rate over 150 steps the final
+    # slots jitter (CD 0.021-0.028 of the height here, 0.060 on CI); decayed over 300 steps,
+    # 0.008-0.010 over 5 seeds
     decay = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     gen = torch.Generator().manual_seed(0)
     losses = []

@@ -10,13 +10,10 @@ def cmd_train(args) -> int:
     from drive_core.train import TrainConfig, train
 
     model = {}
-    for key in ("width", "layers", "local_k"):
+    for key in ("width", "layers", "local_k", "self_condition", "set_loss"):
         value = getattr(args, key)
-        if value is not None:
+        if value is not None and value is not False:  # left out: the stage's default (0 is a value)
             model[key] = value
-    for key in ("self_condition", "set_loss"):
-        if getattr(args, key):
-            model[key] = True
     config = TrainConfig(stage=args.stage, data=args.data, out=args.out, epochs=args.epochs,
                          batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
                          limit_train=args.limit_train, limit_val=args.limit_val, max_steps=args.max_steps,

@@ -510,7 +510,7 @@ def format_report(report: dict) -> list[str]:
             if "regression" in rig["mean"][name]:
                 rows.append((label, [rig["mean"][name]["regression"]["body"], rig["mean"][name]["regression"]["all"]]))
         lines += _table(rows, [("body joints", SKELETON_COLUMNS), ("all joints", SKELETON_COLUMNS)])
-        lines += [f"  note: {n}" for n in rig.get("notes", [])]
+        lines += [f"  note: {n}" for n in rig["notes"]]
         lines += ["", "Skinning with the file's skeleton as input (orientation given)"]
         rows = [(r["file"], [r["skin"][m] for m, _ in SKIN_METHODS]) for r in ok]
         for name, label in (("all_files", "mean (all scored)"), ("humanoid_files", "mean (humanoid)")):

@@ -35,6 +35,14 @@ def encode_batch(encoders: Encoders, batch: dict) -> Encoded:
     return encoders(batch["points"], batch["colors"], batch["views"], batch["uv"])
 
 
+def x0_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded,
+                memory: torch.Tensor | None = None, x0_prev: torch.Tensor | None = None):
+    """The head's x_0 estimate at (x_t, t) -> (x_0 like x_t, group logits or None (body head))."""
+    out = head(x_t, t, enc, memory, x0_prev)
+    v, logits = out if isinstance(out, tuple) else (out, None)
+    return schedule.x0_from_v(x_t, t, v), logits
+
+
 def self_condition_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.Tensor, t: torch.Tensor,
                             enc: Encoded, generator: torch.Generator | None) -> torch.Tensor | None:
     """Training's x0_prev for a self-conditioned head (None otherwise): for a random half of the
@@ -43,9 +51,7 @@ def self_condition_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.
     if not head.config.self_condition:
         return None
     with torch.no_grad():
-        out = head(x_t, t, enc)
-        v = out[0] if isinstance(out, tuple) else out
-        x0 = schedule.x0_from_v(x_t, t, v)
+        x0, _ = x0_estimate(schedule, head, x_t, t, enc)
     use = torch.rand(len(x_t), generator=generator) < 0.5
     return x0 * use.reshape(-1, *([1] * (x0.dim() - 1)))
 
@@ -58,9 +64,7 @@ def sample_joints(schedule: NoiseSchedule, head: Denoiser, enc: Encoded, shape: 
     last = {"x0": None, "logits": None}
 
     def denoise(x, t):
-        out = head(x, t, enc, memory, last["x0"])
-        v, last["logits"] = out if isinstance(out, tuple) else (out, None)
-        last["x0"] = schedule.x0_from_v(x, t, v)
+        last["x0"], last["logits"] = x0_estimate(schedule, head, x, t, enc, memory, last["x0"])
         return last["x0"]
 
     return schedule.sample(denoise, shape, steps, generator), last["logits"]

@@ -19,7 +19,9 @@ from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint
 _FLAGS = {"epochs": "--epochs", "batch_size": "--batch-size", "lr": "--lr", "seed": "--seed", "threads": "--threads",
           "limit_train": "--limit-train", "limit_val": "--limit-val", "max_steps": "--max-steps",
           "encoder": "--encoder"}
-_MODEL_FLAGS = {"width": "--width", "layers": "--layers", "local_k": "--local-k"}
+#: Model options and their flags; a True option is a flag without a value.
+_MODEL_FLAGS = {"width": "--width", "layers": "--layers", "local_k": "--local-k",
+                "self_condition": "--self-condition", "set_loss": "--set-loss"}
 
 
 def train_command(config: dict) -> str:
@@ -33,12 +35,12 @@ def train_command(config: dict) -> str:
             parts += [flag, str(config[field])]
     if not config.get("mirror", True):
         parts.append("--no-mirror")
+    model = config.get("model", {})
     for field, flag in _MODEL_FLAGS.items():
-        if field in config.get("model", {}):
-            parts += [flag, str(config["model"][field])]
-    for field, flag in (("self_condition", "--self-condition"), ("set_loss", "--set-loss")):
-        if config.get("model", {}).get(field):
+        if model.get(field) is True:
             parts.append(flag)
+        elif field in model and model[field] is not False:
+            parts += [flag, str(model[field])]
     return " ".join(parts)
 
 

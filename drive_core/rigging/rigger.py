@@ -27,11 +27,11 @@ from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
-#: The joint predictors `Rigger.from_pretrained(joints=...)` can load: {slot: (file, stage)} for the
-#: body and other slots. "regression" is the paper's "w/o diffusion" baseline, which on the
-#: synthetic test split scores higher on all joints (README); bones, skinning and orientation
-#: are the same models either way.
-JOINT_MODELS = {"gsdiff": {"body": ("body.pt", "body"), "other": ("other.pt", "other")},
+#: The joint predictors `Rigger.from_pretrained(joints=...)` can load: {slot: (file, stage)} in
+#: place of STAGE_FILES' body and other models. "regression" is the paper's "w/o diffusion"
+#: baseline, which on the synthetic test split scores higher on all joints (README); bones,
+#: skinning and orientation are the same models either way.
+JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
 #: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
@@ -164,7 +164,7 @@ class Rigger:
         registry = stage_registry()
         stages, models, cards, known = {}, {}, {}, []
         for name in ("body", "other", "boneflow", "skin", "orientation"):
-            file, stage = JOINT_MODELS[joints].get(name, (STAGE_FILES.get(name), name))
+            file, stage = JOINT_MODELS[joints].get(name, (STAGE_FILES[name], name))
             path = directory / file
             if not path.exists():
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
