@@ -43,7 +43,7 @@ class TrainConfig:
     limit_val: int = 64           # validation rows scored each epoch
     max_steps: int = 0            # stop after N optimiser steps (0: no limit); for smoke runs
     mirror: bool = True           # left/right mirror augmentation
-    encoder: str = ""             # body-stage checkpoint whose frozen encoders this stage reuses
+    encoder: str = ""             # checkpoint whose frozen encoders this stage reuses (body's for boneflow/skin)
     init: str = ""                # a checkpoint of this stage whose weights a new run starts from (fine-tuning)
     model: dict = field(default_factory=dict)   # the stage's model options (width, layers, local_k, ...)
 
@@ -84,7 +84,7 @@ def _log(rank: int, text: str) -> None:
 
 
 def frozen_encoders(path: str):
-    """The body stage's encoders from checkpoint `path`, frozen, and their digest."""
+    """The encoders of checkpoint `path` (the body stage's, for boneflow and skin), frozen, and their digest."""
     from drive_core.rigging.features import Encoders
 
     payload = load_checkpoint(path)
@@ -140,9 +140,12 @@ def train(config: TrainConfig) -> dict:
         raise DriveValueError(f"{config.data}: no training samples")
 
     extra = {}
-    if getattr(stage, "needs_encoder", False):
-        if not config.encoder:
-            raise DriveValueError(f"stage {stage.name!r} reuses the body stage's encoders: pass --encoder BODY/model.pt")
+    needs_encoder = getattr(stage, "needs_encoder", False)
+    if config.encoder and not (needs_encoder or getattr(stage, "takes_encoder", False)):
+        raise DriveValueError(f"stage {stage.name!r} trains its own encoders: leave out --encoder")
+    if needs_encoder and not config.encoder:
+        raise DriveValueError(f"stage {stage.name!r} reuses the body stage's encoders: pass --encoder BODY/model.pt")
+    if config.encoder:
         encoders, digest = frozen_encoders(config.encoder)
         extra = {"encoder_digest": digest}
         model = stage.build(config.model, encoders)

@@ -42,7 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads in all (split across torchrun ranks)")
-    p.add_argument("--encoder", metavar="BODY.pt", help="body-stage checkpoint whose encoders boneflow/skin reuse")
+    p.add_argument("--encoder", metavar="MODEL.pt",
+                   help="checkpoint whose frozen encoders the stage reuses: the body's for boneflow/skin "
+                        "(required), any for other (optional)")
     p.add_argument("--init", metavar="MODEL.pt", help="start from this checkpoint of the same stage (fine-tuning)")
     p.add_argument("--limit-train", type=int, default=0, metavar="N", help="train on the first N samples only")
     p.add_argument("--limit-val", type=int, default=64, metavar="N", help="validation samples scored per epoch")

@@ -13,7 +13,7 @@ from torch import nn
 
 from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
-from drive_core.rigging.features import Encoded, Encoders
+from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
 from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SLOTS, Denoiser, DenoiserConfig, Regressor,
                                        body_loss, merge_slots, other_loss, pair_slots, set_loss, slot_targets,
                                        to_canonical)
@@ -33,6 +33,14 @@ NOISE_REPEATS = 2
 
 def encode_batch(encoders: Encoders, batch: dict) -> Encoded:
     return encoders(batch["points"], batch["colors"], batch["views"], batch["uv"])
+
+
+def encode_for_training(model: nn.Module, batch: dict) -> Encoded:
+    """The batch through the model's encoders, without gradients when they are frozen."""
+    if isinstance(model, FrozenEncoderModel):
+        with torch.no_grad():
+            return encode_batch(model.encoders, batch)
+    return encode_batch(model.encoders, batch)
 
 
 def x0_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.Tensor, t: torch.Tensor, enc: Encoded,
@@ -178,23 +186,30 @@ def slots_to_joints(x: torch.Tensor, groups: torch.Tensor, points: torch.Tensor,
 
 
 class OtherStage:
-    """GSDiff over the secondary (hair, cloth, accessory) joints with an existence channel."""
+    """GSDiff over the secondary (hair, cloth, accessory) joints with an existence channel.
+
+    It trains its own encoders, or (`drive train --encoder RUN.pt`) keeps another run's frozen:
+    on the secondary regression baseline's, GSDiff and the baseline differ only in their heads."""
 
     name = "other"
     metric = "iou"
+    takes_encoder = True
 
     def __init__(self, steps: int = 3):
         self.steps = steps
         self.schedule = NoiseSchedule()
 
-    def build(self, config: dict) -> JointModel:
+    def build(self, config: dict, encoders: Encoders | None = None) -> nn.Module:
+        """-> JointModel, or FrozenEncoderModel around `encoders` when given."""
         cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4),
                              local_k=config.get("local_k", 8), self_condition=config.get("self_condition", False),
                              set_loss=config.get("set_loss", False))
+        if encoders is not None:
+            return FrozenEncoderModel(encoders, Denoiser(cfg))
         return JointModel(Denoiser(cfg), cfg.feature_channels)
 
     def loss(self, model, batch, generator):
-        enc = encode_batch(model.encoders, batch)
+        enc = encode_for_training(model, batch)
         values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
         noise = torch.randn(values.shape, generator=generator)
         values, groups, exists = pair_slots(values, groups, exists, noise)
@@ -243,6 +258,7 @@ class OtherRegressionStage(OtherStage):
     Prediction merges and filters the slots like GSDiff's (`slots_to_joints`), from one pass."""
 
     name = "other_regression"
+    takes_encoder = False
     #: Slots that must merge for a joint (chosen on the validation split for the shipped baseline).
     min_support = 1
 
