@@ -118,31 +118,37 @@ def test_training_options_travel_with_a_published_model(untrained_models, tiny_d
     assert head.config.self_condition and head.config.set_loss
 
 
-def test_secondary_model_can_keep_another_runs_encoders_frozen(untrained_models, tiny_dataset, tmp_path, capsys):
-    """`--stage other --encoder X.pt` trains only the head: after two steps at a high rate the
-    encoders still equal X's, the card says so, and the rigger loads the model with them.
+@pytest.mark.parametrize("stage, baseline", [("body", "regression"), ("other", "other_regression")])
+def test_gsdiff_can_keep_the_baselines_encoders_frozen(untrained_models, tiny_dataset, tmp_path, capsys, stage,
+                                                       baseline):
+    """`--stage body|other --encoder X.pt` trains only the head: after two steps at a high rate
+    the encoders still equal X's, the card says so, and the rigger loads the model with them.
     Stages that train their own encoders refuse --encoder."""
     import shutil
 
     from drive_core.rigging.rigger import Rigger
 
-    source = untrained_models / "baselines" / "other_regression.pt"
+    source = untrained_models / "baselines" / f"{baseline}.pt"
     run = tmp_path / "run"
-    assert _train(tiny_dataset, run, "--stage", "other", "--max-steps", "2", "--lr", "0.1",
+    assert _train(tiny_dataset, run, "--stage", stage, "--max-steps", "2", "--lr", "0.1",
                   "--encoder", str(source)) == 0
     trained, given = (load_checkpoint(p)["state"] for p in (run / "model.pt", source))
     encoder_keys = [k for k in given if k.startswith("encoders.")]
     assert encoder_keys and all(torch.equal(trained[k].float(), given[k].float()) for k in encoder_keys)
     head_keys = [k for k in trained if k.startswith("head.") and trained[k].is_floating_point()]
-    untrained_head = load_checkpoint(untrained_models / "other.pt")["state"]
+    untrained_head = load_checkpoint(untrained_models / f"{stage}.pt")["state"]
     assert any(not torch.equal(trained[k].float(), untrained_head[k].float()) for k in head_keys)
 
     models = tmp_path / "models"
     shutil.copytree(untrained_models, models)
-    assert main(["publish", str(run), "--to", str(models / "other.pt")]) == 0
-    assert f"--encoder {source}" in (models / "other.md").read_text()
-    encoders = Rigger.from_pretrained(models).models["other"].encoders.state_dict()
+    assert main(["publish", str(run), "--to", str(models / f"{stage}.pt")]) == 0
+    assert f"--encoder {source}" in (models / f"{stage}.md").read_text()
+    rigger = Rigger.from_pretrained(models)
+    encoders = rigger.models[stage].encoders.state_dict()
     assert all(torch.equal(encoders[k[len("encoders."):]].float(), given[k].float()) for k in encoder_keys)
+    from drive_core.data.synthetic import generate_character
 
-    assert _train(tiny_dataset, tmp_path / "body", "--encoder", str(source)) == 2
+    assert len(rigger.rig(generate_character(5, n_splats=3000).gaussians).rig.skeleton.names) >= 25
+
+    assert _train(tiny_dataset, tmp_path / "reg", "--stage", baseline, "--encoder", str(source)) == 2
     assert "trains its own encoders" in capsys.readouterr().err

@@ -92,6 +92,13 @@ class JointModel(nn.Module):
         self.head = head
 
 
+def with_encoders(head: nn.Module, encoders: Encoders | None) -> nn.Module:
+    """A joint head with its own new encoders (JointModel), or around frozen `encoders`."""
+    if encoders is None:
+        return JointModel(head, head.config.feature_channels)
+    return FrozenEncoderModel(encoders, head)
+
+
 def _joint_scores(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     """Canonical (height 1) joints -> (CD-J2J, IoU at JOINT_TOLERANCE)."""
     if len(pred) == 0 or len(ref) == 0:
@@ -101,18 +108,23 @@ def _joint_scores(pred: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
 
 
 class BodyStage:
+    """GSDiff over the 25 body joints. Like OtherStage it trains its own encoders or keeps
+    another run's frozen (`--encoder`)."""
+
     name = "body"
     metric = "iou"
+    takes_encoder = True
 
     def __init__(self, local_k: int = 8, steps: int = 10):
         self.local_k, self.steps = local_k, steps
         self.schedule = NoiseSchedule()
 
-    def build(self, config: dict) -> JointModel:
+    def build(self, config: dict, encoders: Encoders | None = None) -> nn.Module:
+        """-> JointModel, or FrozenEncoderModel around `encoders` when given."""
         cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4),
                              local_k=config.get("local_k", self.local_k),
                              self_condition=config.get("self_condition", False))
-        return JointModel(Denoiser(cfg), cfg.feature_channels)
+        return with_encoders(Denoiser(cfg), encoders)
 
     def prepare(self, model: JointModel, arrays: dict, rows: np.ndarray) -> None:
         """Standardise against the training rows' body joints (stored in the model's buffers)."""
@@ -120,7 +132,7 @@ class BodyStage:
                                          torch.from_numpy(arrays["body_present"][rows]))
 
     def loss(self, model, batch, generator):
-        enc = repeat_encoded(encode_batch(model.encoders, batch), NOISE_REPEATS)
+        enc = repeat_encoded(encode_for_training(model, batch), NOISE_REPEATS)
         x0 = model.head.frame.to_z(batch["joints"][:, :BODY_COUNT]).repeat_interleave(NOISE_REPEATS, 0)
         present = batch["body_present"].repeat_interleave(NOISE_REPEATS, 0)
         t = self.schedule.sample_timesteps(len(x0), generator)
@@ -154,6 +166,7 @@ class RegressionStage(BodyStage):
     """The baseline: the same encoders and blocks, body joints regressed in one pass."""
 
     name = "regression"
+    takes_encoder = False
 
     def build(self, config: dict) -> JointModel:
         cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4), local_k=0)
@@ -189,7 +202,7 @@ class OtherStage:
     """GSDiff over the secondary (hair, cloth, accessory) joints with an existence channel.
 
     It trains its own encoders, or (`drive train --encoder RUN.pt`) keeps another run's frozen:
-    on the secondary regression baseline's, GSDiff and the baseline differ only in their heads."""
+    on the regression baseline's, GSDiff and the baseline differ only in their heads."""
 
     name = "other"
     metric = "iou"
@@ -204,9 +217,7 @@ class OtherStage:
         cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4),
                              local_k=config.get("local_k", 8), self_condition=config.get("self_condition", False),
                              set_loss=config.get("set_loss", False))
-        if encoders is not None:
-            return FrozenEncoderModel(encoders, Denoiser(cfg))
-        return JointModel(Denoiser(cfg), cfg.feature_channels)
+        return with_encoders(Denoiser(cfg), encoders)
 
     def loss(self, model, batch, generator):
         enc = encode_for_training(model, batch)
