@@ -27,6 +27,11 @@ SURFACE_GAP = 0.02
 #: merge 0.02, gap 0.02 and 3 steps; 0.381 with one sample (merge 0.015); 0.340 with the earlier
 #: one sample, 10 steps, merge 0.025 and gap 0.03; 8 samples with support 3 gave 0.434.
 CONSENSUS_SAMPLES, MIN_SUPPORT = 4, 2
+#: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
+#: validation characters the shipped model scores body IoU 0.9826 / CD 0.84% with 8 samples at
+#: 4 steps, 0.9790 with 4 at 2 steps, 0.9778 / 0.87% with one at 2 steps (its earlier default),
+#: 0.9622 with one at 10; the median of 8 is no better than their mean (0.9812).
+BODY_SAMPLES = 8
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2
 
@@ -142,9 +147,11 @@ class BodyStage:
         return body_loss(model.head(x_t, t, enc, x0_prev=x0_prev), self.schedule.v_target(x0, t, noise), present)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> torch.Tensor:
-        """-> (B, 25, 3) canonical body joints."""
-        z, _ = sample_joints(self.schedule, model.head, enc, (enc.points.shape[0], BODY_COUNT, 3), steps, generator)
-        return model.head.frame.to_canonical(z)
+        """-> (B, 25, 3) canonical body joints, the mean of BODY_SAMPLES samples."""
+        b, r = enc.points.shape[0], BODY_SAMPLES
+        z, _ = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), (b * r, BODY_COUNT, 3), steps,
+                             generator)
+        return model.head.frame.to_canonical(z).reshape(b, r, BODY_COUNT, 3).mean(dim=1)
 
     def validate(self, model, batch) -> dict:
         enc = encode_batch(model.encoders, batch)

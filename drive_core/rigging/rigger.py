@@ -35,9 +35,10 @@ JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
 #: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
-#: split (README: the steps/accuracy table): the body model is most accurate at 2 DDIM steps, the
-#: secondary model at 3 (validation IoU 0.34 at 2, 0.38 at 3, 0.37 at 5 and 10, 0.36 at 20).
-DEFAULT_STEPS = {"body": 2, "other": 3}
+#: split: the body model's mean of 8 samples is most accurate at 4 DDIM steps (joint_stages.
+#: BODY_SAMPLES), the secondary model at 3 (validation IoU 0.34 at 2, 0.38 at 3, 0.37 at 5 and
+#: 10, 0.36 at 20).
+DEFAULT_STEPS = {"body": 4, "other": 3}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
