@@ -56,37 +56,39 @@ bench: setup
 	$(PY) bench/animate.py
 
 # Rebuild the shipped models from scratch: the commands that made assets/models (each model card
-# repeats its own). Several hours on 2 cores with the runs side by side at --threads 1; boneflow
-# keeps runs/body's encoders frozen (the rigger then runs them once for both), skin those of
-# runs/encoder (a short regression run).
+# repeats its own). Several hours on 2 cores with the runs side by side at --threads 1. The GSDiff
+# body and secondary heads keep the regression baselines' published encoders frozen, so those are
+# trained and published first; boneflow keeps the encoders of runs/body (a GSDiff body run with
+# its own encoders) frozen, skin those of runs/encoder (a short regression run).
 DATA := data/anime2400
 DRIVE := $(VENV)/bin/drive
-OTHER_REGRESSION_NOTES := Inference settings chosen on all 200 validation characters, like the GSDiff secondary model's: slots merged at MERGE_DISTANCE 0.02 with support 1 (OtherRegressionStage.min_support) and the same SURFACE_GAP 0.02 give secondary IoU 0.507; support 2 gave 0.356-0.375, merge 0.015 0.504, 0.025 0.494. GSDiff's secondary model gets 0.431 on the same characters with its 4-sample consensus. Trained for 22 epochs, the number of epochs the GSDiff secondary run went through (its shipped checkpoint is epoch 18 of that run).
-OTHER_NOTES := **History of this run (resumed, so one \`drive train\` call does not replay it exactly):** epochs 1-5 are \`drive train --data data/anime2400 --stage other --out runs/other --epochs 5 --threads 1\`; that run directory was copied to runs/other30 and continued with \`--epochs 30\` to epoch 8, \`--epochs 26\` to epoch 14 and \`--epochs 22\` to epoch 22 (each change of --epochs restarts the cosine schedule from the current step; the best validation epoch, 18, is shipped). Inference settings chosen on all 200 validation characters: 3 DDIM steps and the consensus of 4 samples (slots merged at MERGE_DISTANCE 0.02, joints kept where at least 2 slots agree, within SURFACE_GAP 0.02 of the surface) give secondary IoU 0.431; one sample 0.381 (merge 0.015); the earlier one sample, 10 steps, merge 0.025, gap 0.03 gave 0.340. The validation figures in the table below were taken during training with that earlier sampler on 64 characters.
+OTHER_REGRESSION_NOTES := Inference settings chosen on all 200 validation characters: slots merged at MERGE_DISTANCE 0.02 with support 1 (OtherRegressionStage.min_support) and the same SURFACE_GAP 0.02 give secondary IoU 0.507; support 2 gave 0.356-0.375, merge 0.015 0.504, 0.025 0.494. Trained for 22 epochs.
+BODY_NOTES := The encoders are the regression baseline's (assets/models/baselines/regression.pt, trained 6 epochs with it), frozen: only the diffusion head is trained, so GSDiff and the baseline differ in their heads alone. Inference settings chosen on all 200 validation characters: the mean of 8 sampled skeletons (joint_stages.BODY_SAMPLES) at 4 DDIM steps gives body IoU 0.9856 / CD-J2J 0.82% (regression baseline 0.9828 / 0.79%); one sample at 2 steps 0.9816, at 10 steps 0.9670. The validation figures in the table were taken during training with that sampler on 64 characters.
+OTHER_NOTES := History: this run starts (--init) from runs/other_fe_sc, trained first by \`drive train --data data/anime2400 --stage other --out runs/other_fe_sc --encoder assets/models/baselines/other_regression.pt --self-condition --epochs 18 --threads 1\` (18 epochs, about 70 min wall sharing the machine; best validation epoch 18, secondary IoU 0.4407 on 64 characters), then continued 5 epochs at lr 3e-4 by the command above (about 17 min). The encoders are the secondary regression baseline's, frozen throughout: GSDiff and the baseline differ in their heads alone. Inference settings chosen on all 200 validation characters: 3 DDIM steps, the consensus of 16 samples (slots merged within 0.025, a joint kept where at least 7 slots agree, within SURFACE_GAP 0.02 of the surface) give secondary IoU 0.484 (runs/other_fe_sc: 0.479 with support 6; 8 samples 0.463, 4 samples 0.448, 32 samples 0.482). The secondary regression baseline scores 0.507 on the same characters.
 models: setup
 	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0
-	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
-	$(DRIVE) train --data $(DATA) --stage other --out runs/other --epochs 5 --threads 1
-	# other.pt continued that run as runs/other30 to epoch 22; its card gives the exact history (the
-	# schedule restarted at epochs 9 and 15), which these two lines replay with one restart only.
-	rm -rf runs/other30 && cp -r runs/other runs/other30 && sed -i 's#"runs/other"#"runs/other30"#' runs/other30/config.json
-	$(DRIVE) train --data $(DATA) --stage other --out runs/other30 --epochs 22 --threads 1
-	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage other_regression --out runs/other_regression --epochs 22 --threads 2
+	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
+	$(DRIVE) publish runs/other_regression --to assets/models/baselines/other_regression.pt \
+	  --title "Baseline: direct regression of the secondary joints" --notes "$(OTHER_REGRESSION_NOTES)"
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body_fe --encoder assets/models/baselines/regression.pt --epochs 10 --threads 1
+	$(DRIVE) train --data $(DATA) --stage other --out runs/other_fe_sc --encoder assets/models/baselines/other_regression.pt \
+	  --self-condition --epochs 18 --threads 1
+	$(DRIVE) train --data $(DATA) --stage other --out runs/other_fe_sc_ft --encoder assets/models/baselines/other_regression.pt \
+	  --self-condition --init runs/other_fe_sc/model.pt --lr 0.0003 --epochs 5 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
 	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow_body --encoder runs/body/model.pt --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_aug --epochs 6 --threads 1
-	$(DRIVE) publish runs/body --to assets/models/body.pt --title "GSDiff body joints"
-	$(DRIVE) publish runs/other30 --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints" \
+	$(DRIVE) publish runs/body_fe --to assets/models/body.pt --title "GSDiff body joints" --notes "$(BODY_NOTES)"
+	$(DRIVE) publish runs/other_fe_sc_ft --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints" \
 	  --notes "$(OTHER_NOTES)"
 	$(DRIVE) publish runs/boneflow_body --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
-	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
-	$(DRIVE) publish runs/other_regression --to assets/models/baselines/other_regression.pt \
-	  --title "Baseline: direct regression of the secondary joints" --notes "$(OTHER_REGRESSION_NOTES)"
 	$(DRIVE) publish runs/body_noknn --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 
 clean:

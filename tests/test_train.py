@@ -14,6 +14,7 @@ import torch
 from drive_core.cli import main
 from drive_core.errors import DriveFormatError
 from drive_core.rigging.checkpoints import load_checkpoint
+from drive_core.rigging.model_card import train_command
 
 
 def _train(data, out, *extra) -> int:
@@ -50,7 +51,9 @@ def test_init_starts_a_run_from_a_checkpoint(tiny_dataset, tmp_path, capsys):
     assert _train(tiny_dataset, tuned, "--epochs", "1", "--lr", "0", "--init", str(base / "model.pt")) == 0
     a, b = (load_checkpoint(r / "model.pt")["state"] for r in (base, tuned))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
-    assert json.loads((tuned / "config.json").read_text())["init"] == str(base / "model.pt")
+    config = json.loads((tuned / "config.json").read_text())
+    assert config["init"] == str(base / "model.pt")
+    assert f"--init {base / 'model.pt'}" in train_command(config)  # a model card's command repeats it
     assert _train(tiny_dataset, tmp_path / "wide", "--epochs", "1", "--width", "64", "--init",
                   str(base / "model.pt")) == 2
     assert "model options" in capsys.readouterr().err

@@ -21,12 +21,10 @@ from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SLOTS, Denois
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
 SURFACE_GAP = 0.02
 #: The secondary model draws CONSENSUS_SAMPLES sets per character; a joint is kept where at least
-#: MIN_SUPPORT of all their slots merge (MERGE_DISTANCE): a lone slot is usually noise, a joint
-#: the samples agree on is real. These, SURFACE_GAP and DEFAULT_STEPS["other"] were chosen on all
-#: 200 validation characters for the shipped model: secondary IoU 0.431 with 4 samples, support 2,
-#: merge 0.02, gap 0.02 and 3 steps; 0.381 with one sample (merge 0.015); 0.340 with the earlier
-#: one sample, 10 steps, merge 0.025 and gap 0.03; 8 samples with support 3 gave 0.434.
-CONSENSUS_SAMPLES, MIN_SUPPORT = 4, 2
+#: MIN_SUPPORT of all their slots merge (within CONSENSUS_MERGE): a lone slot is usually noise, a
+#: joint the samples agree on is real. These and DEFAULT_STEPS["other"] were chosen on all 200
+#: validation characters for the shipped model (README, "How the secondary joints are found").
+CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 16, 7, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9826 / CD 0.84% with 8 samples at
 #: 4 steps, 0.9790 with 4 at 2 steps, 0.9778 / 0.87% with one at 2 steps (its earlier default),
@@ -120,7 +118,7 @@ class BodyStage:
     metric = "iou"
     takes_encoder = True
 
-    def __init__(self, local_k: int = 8, steps: int = 10):
+    def __init__(self, local_k: int = 8, steps: int = 4):  # validation steps (BODY_SAMPLES: 4 is best)
         self.local_k, self.steps = local_k, steps
         self.schedule = NoiseSchedule()
 
@@ -248,7 +246,7 @@ class OtherStage:
                                   generator)
         x = x.reshape(b, r * SLOTS, 4)
         groups = logits.argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
-        return slots_to_joints(x, groups, enc.points, MIN_SUPPORT)
+        return slots_to_joints(x, groups, enc.points, MIN_SUPPORT, CONSENSUS_MERGE)
 
     def validate(self, model, batch) -> dict:
         enc = encode_batch(model.encoders, batch)

@@ -18,7 +18,7 @@ from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint
 #: The `drive train` flag of each TrainConfig field that differs from its default.
 _FLAGS = {"epochs": "--epochs", "batch_size": "--batch-size", "lr": "--lr", "seed": "--seed", "threads": "--threads",
           "limit_train": "--limit-train", "limit_val": "--limit-val", "max_steps": "--max-steps",
-          "encoder": "--encoder"}
+          "encoder": "--encoder", "init": "--init"}
 #: Model options and their flags; a True option is a flag without a value.
 _MODEL_FLAGS = {"width": "--width", "layers": "--layers", "local_k": "--local-k",
                 "self_condition": "--self-condition", "set_loss": "--set-loss"}
@@ -31,8 +31,9 @@ def train_command(config: dict) -> str:
     default = TrainConfig(stage="", data="", out="")
     parts = ["drive train", "--data", config["data"], "--stage", config["stage"], "--out", config["out"]]
     for field, flag in _FLAGS.items():
-        if config.get(field) != getattr(default, field):
-            parts += [flag, str(config[field])]
+        value = config.get(field, getattr(default, field))  # a run older than the field has its default
+        if value != getattr(default, field):
+            parts += [flag, str(value)]
     if not config.get("mirror", True):
         parts.append("--no-mirror")
     model = config.get("model", {})
@@ -68,8 +69,9 @@ def publish(run_dir: str | Path, dest: str | Path, title: str, notes: str = "") 
     keep = {k: payload[k] for k in ("stage", "config", "state", "metrics", "epoch", "encoder_digest") if k in payload}
     # float16 halves the committed files; load_state_dict copies them back into float32 parameters
     keep["state"] = {k: v.to(torch.float16) if v.is_floating_point() else v for k, v in keep["state"].items()}
-    save_checkpoint(dest, keep)
     config = payload["config"]
+    command = train_command(config)  # before anything is written: a failure leaves the old files
+    save_checkpoint(dest, keep)
     seconds = sum(e.get("epoch_seconds", 0.0) for e in log)
     params = sum(v.numel() for k, v in payload["state"].items() if not k.startswith("encoders.") or
                  "encoder_digest" not in payload)
@@ -82,7 +84,7 @@ def publish(run_dir: str | Path, dest: str | Path, title: str, notes: str = "") 
   trained in this stage{'; its encoders are kept frozen from ' + config['encoder'] + ', digest '
                          + payload['encoder_digest'] if 'encoder_digest' in payload else ''}).
 * **Data:** {_dataset_summary(config['data'])}.
-* **Command:** `{train_command(config)}`
+* **Command:** `{command}`
 * **Training time:** {seconds / 60:.1f} min over {len(log)} epochs on {platform.machine()} CPU
   ({config['threads']} torch thread(s); other jobs shared the machine, so this is an upper bound).
 * **Best epoch:** {best.get('epoch')} — validation ({config.get('limit_val') or 'all'} samples):
