@@ -65,6 +65,7 @@ DRIVE := $(VENV)/bin/drive
 OTHER_REGRESSION_NOTES := Inference settings chosen on all 200 validation characters: slots merged at MERGE_DISTANCE 0.02 with support 1 (OtherRegressionStage.min_support) and the same SURFACE_GAP 0.02 give secondary IoU 0.507; support 2 gave 0.356-0.375, merge 0.015 0.504, 0.025 0.494. Trained for 22 epochs.
 BODY_NOTES := The encoders are the regression baseline's (assets/models/baselines/regression.pt, trained 6 epochs with it), frozen: only the diffusion head is trained, so GSDiff and the baseline differ in their heads alone. Inference settings chosen on all 200 validation characters: the mean of 8 sampled skeletons (joint_stages.BODY_SAMPLES) at 4 DDIM steps gives body IoU 0.9856 / CD-J2J 0.82% (regression baseline 0.9828 / 0.79%); one sample at 2 steps 0.9816, at 10 steps 0.9670. The validation figures in the table were taken during training with that sampler on 64 characters.
 OTHER_NOTES := History: this run starts (--init) from runs/other_fe_sc, trained first by \`drive train --data data/anime2400 --stage other --out runs/other_fe_sc --encoder assets/models/baselines/other_regression.pt --self-condition --epochs 18 --threads 1\` (18 epochs, about 70 min wall sharing the machine; best validation epoch 18, secondary IoU 0.4407 on 64 characters), then continued 5 epochs at lr 3e-4 by the command above (about 17 min). The encoders are the secondary regression baseline's, frozen throughout: GSDiff and the baseline differ in their heads alone. Inference settings chosen on all 200 validation characters: 3 DDIM steps, the consensus of 16 samples (slots merged within 0.025, a joint kept where at least 7 slots agree, within SURFACE_GAP 0.02 of the surface) give secondary IoU 0.484 (runs/other_fe_sc: 0.479 with support 6; 8 samples 0.463, 4 samples 0.448, 32 samples 0.482). The secondary regression baseline scores 0.507 on the same characters.
+NOKNN_NOTES := The shipped body model without the eq. 2 local condition (--local-k 0), trained the same way: the regression baseline's encoders frozen, 10 epochs, sampled as the body model is (mean of 8 samples at 4 steps).
 models: setup
 	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
@@ -78,7 +79,8 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage other --out runs/other_fe_sc_ft --encoder assets/models/baselines/other_regression.pt \
 	  --self-condition --init runs/other_fe_sc/model.pt --lr 0.0003 --epochs 5 --threads 1
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
-	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn --local-k 0 --epochs 6 --threads 1
+	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn_fe --encoder assets/models/baselines/regression.pt \
+	  --local-k 0 --epochs 10 --threads 1
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/encoder --epochs 2 --seed 1 --threads 1
 	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow_body --encoder runs/body/model.pt --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
@@ -89,7 +91,8 @@ models: setup
 	$(DRIVE) publish runs/boneflow_body --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
-	$(DRIVE) publish runs/body_noknn --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
+	$(DRIVE) publish runs/body_noknn_fe --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2" \
+	  --notes "$(NOKNN_NOTES)"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
