@@ -13,7 +13,7 @@ from drive_core.rigging.boneflow import BoneFlowNet, boneflow_loss, flow_targets
 from drive_core.rigging.bones import connect
 from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
 from drive_core.rigging.gsdiff import BODY_COUNT
-from drive_core.rigging.joint_stages import encode_batch
+from drive_core.rigging.joint_stages import encode_batch, encode_for_training
 
 
 class BoneFlowStage:
@@ -31,8 +31,7 @@ class BoneFlowStage:
         return model.head(enc)
 
     def loss(self, model, batch, generator):
-        with torch.no_grad():
-            enc = encode_batch(model.encoders, batch)
+        enc = encode_for_training(model, batch)
         target = flow_targets(batch["points"], batch["joints"], batch["parents"], batch["joint_count"])
         return boneflow_loss(self.predict_flow(model, enc), target)
 

@@ -26,9 +26,9 @@ SURFACE_GAP = 0.02
 #: validation characters for the shipped model (README, "How the secondary joints are found").
 CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 16, 7, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
-#: validation characters the shipped model scores body IoU 0.9826 / CD 0.84% with 8 samples at
-#: 4 steps, 0.9790 with 4 at 2 steps, 0.9778 / 0.87% with one at 2 steps (its earlier default),
-#: 0.9622 with one at 10; the median of 8 is no better than their mean (0.9812).
+#: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
+#: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps (the earlier default), 0.9760
+#: with one at 4; the median of 8 is no better than their mean (0.9834).
 BODY_SAMPLES = 8
 #: Noisy copies of each character per training step: the encoders run once, the denoiser R times.
 NOISE_REPEATS = 2

@@ -34,10 +34,11 @@ STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt"
 JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
-#: Denoising steps of each diffusion model when the caller gives none, chosen on the validation
-#: split: the body model's mean of 8 samples is most accurate at 4 DDIM steps (joint_stages.
-#: BODY_SAMPLES), the secondary model at 3 (validation IoU 0.34 at 2, 0.38 at 3, 0.37 at 5 and
-#: 10, 0.36 at 20).
+#: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
+#: samples is most accurate at 4 DDIM steps on the validation split (joint_stages.BODY_SAMPLES);
+#: 3 for the secondary model was chosen on validation for an earlier model, and bench/rig.py's 16
+#: test characters agree for the shipped ones (all-joint IoU 61.3 at 2 steps, 67.7 at 3, 67.4 at
+#: 4, 5 and 10).
 DEFAULT_STEPS = {"body": 4, "other": 3}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
