@@ -27,6 +27,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from app.main import build_runner_params  # noqa: E402
+import app.viewport as viewport_module  # noqa: E402
 from app.panels import ERROR_POPUP  # noqa: E402
 from app.studio import Studio  # noqa: E402
 
@@ -86,9 +87,12 @@ def main(good: Path, bad: Path, out: Path) -> None:
         cam = studio.viewport.controller
         start = dict(yaw=cam.yaw, distance=cam.distance, target=cam.target.copy())
         ctx.mouse_move("//Viewport/##view")
+        settle = viewport_module.SETTLE_SECONDS
+        viewport_module.SETTLE_SECONDS = 30.0  # a slow frame on a loaded machine must not count as settled
         ctx.mouse_drag_with_delta((60.0, 0.0))
         report["yaw_change"] = studio.viewport.controller.yaw - start["yaw"]
         report["size_while_moving_vs_full"] = [list(studio.viewport.size), list(full_size)]
+        viewport_module.SETTLE_SECONDS = settle
         ctx.mouse_wheel_y(2.0)
         ctx.yield_()
         report["zoom_ratio"] = studio.viewport.controller.distance / start["distance"]
