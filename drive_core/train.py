@@ -2,7 +2,7 @@
 checkpoints and resume, single-process or under `torchrun` (DDP, gloo on CPU).
 
 RUN/ holds config.json (the TrainConfig), last.pt (resumable: model, optimiser, scheduler,
-epoch), model.pt (the best validation epoch, weights only) and log.jsonl (one line per epoch).
+epoch), model.pt (the best validation epoch, weights only: their average under --ema) and log.jsonl (one line per epoch).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ import math
 import os
 import sys
 import time
+from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from drive_core.io.atomic import atomic_output
 from drive_core.rigging.batches import make_batch, mirror_batch
 from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint, state_digest
 from drive_core.rigging.trainset import load_trainset
+from drive_core.weight_average import WeightAverage
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,7 @@ class TrainConfig:
     mirror: bool = True           # left/right mirror augmentation
     encoder: str = ""             # checkpoint whose frozen encoders this stage reuses (body's for boneflow/skin)
     init: str = ""                # a checkpoint of this stage whose weights a new run starts from (fine-tuning)
+    ema: float = 0.0              # decay of the weight average that validation and model.pt use (0: none)
     model: dict = field(default_factory=dict)   # the stage's model options (width, layers, local_k, ...)
 
     def to_json(self) -> str:
@@ -166,12 +169,15 @@ def train(config: TrainConfig) -> dict:
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: min(1.0, (s + 1) / warmup) * 0.5 * (1 + math.cos(math.pi * min(1.0, s / max(1, total_steps)))))
 
+    average = WeightAverage(model, config.ema) if config.ema else None
     start_epoch, best, best_metrics, step = 0, -math.inf, {}, 0
     if last.exists():
         ck = load_checkpoint(last, config.stage)
         model.load_state_dict(ck["state"], strict=False)
         opt.load_state_dict(ck["optimizer"])
         sched.load_state_dict(ck["scheduler"])
+        if average is not None:
+            average.load_state_dict(ck["weight_average"])
         start_epoch, best, best_metrics, step = ck["epoch"] + 1, ck["best"], ck["metrics"], ck["step"]
         _log(rank, f"resuming {out} at epoch {start_epoch + 1}")
 
@@ -201,6 +207,8 @@ def train(config: TrainConfig) -> dict:
             torch.nn.utils.clip_grad_norm_(params, 1.0)
             opt.step()
             sched.step()
+            if average is not None:
+                average.update(model)
             step += 1
             losses.append(float(loss.detach()))
             if rank == 0 and (b % 20 == 0 or b == n_batches - 1):
@@ -209,7 +217,11 @@ def train(config: TrainConfig) -> dict:
                       f"loss {np.mean(losses[-20:]):.4f} ({rate:.2f} batches/s)", end="", file=sys.stderr, flush=True)
         if rank == 0:
             print(file=sys.stderr)
-        metrics = evaluate(stage, model, arrays, val_rows, config.batch_size) if rank == 0 else {}
+        metrics, weights = {}, {}
+        if rank == 0:  # validated, and saved as model.pt, with the averaged weights under --ema
+            with average.applied(model) if average is not None else nullcontext():
+                metrics = evaluate(stage, model, arrays, val_rows, config.batch_size)
+                weights = {k: v.clone() for k, v in model.state_dict().items()}
         if rank == 0:
             metrics["train_loss"] = float(np.mean(losses)) if losses else float("nan")
             metrics["epoch_seconds"] = time.perf_counter() - t0
@@ -219,11 +231,12 @@ def train(config: TrainConfig) -> dict:
             if improved:
                 best, best_metrics = score, dict(metrics, epoch=epoch + 1)
                 save_checkpoint(out / "model.pt", {"stage": config.stage, "config": asdict(config),
-                                                   "state": model.state_dict(), "metrics": best_metrics,
+                                                   "state": weights, "metrics": best_metrics,
                                                    "epoch": epoch, **extra})
             save_checkpoint(last, {"stage": config.stage, "config": asdict(config), "state": model.state_dict(),
                                    "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "epoch": epoch, "step": step,
-                                   "best": best, "metrics": best_metrics, **extra})
+                                   "best": best, "metrics": best_metrics, **extra,
+                                   **({"weight_average": average.state_dict()} if average is not None else {})})
             with open(out / "log.jsonl", "a") as f:
                 f.write(json.dumps({"epoch": epoch + 1, "step": step, **metrics}) + "\n")
             _log(rank, f"{config.stage} epoch {epoch + 1}: " + ", ".join(

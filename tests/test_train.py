@@ -61,6 +61,23 @@ def test_init_starts_a_run_from_a_checkpoint(tiny_dataset, tmp_path, capsys):
                  "--threads", "1", "--init", str(base / "model.pt")]) == 2
 
 
+def test_ema_run_saves_the_average_and_resumes_it(tiny_dataset, tmp_path):
+    """--ema: model.pt holds the weight average (not last.pt's raw weights), last.pt holds the
+    average's state, a resumed run carries it on, and the card's command repeats the flag."""
+    run = tmp_path / "ema"
+    assert _train(tiny_dataset, run, "--epochs", "1", "--ema", "0.9") == 0
+    best, last = load_checkpoint(run / "model.pt"), load_checkpoint(run / "last.pt")
+    average = last["weight_average"]
+    assert average["updates"] == last["step"] > 0
+    moved = [k for k in average["shadow"] if not torch.equal(average["shadow"][k], last["state"][k])]
+    assert moved  # the average lags the raw weights
+    assert all(torch.allclose(best["state"][k].float(), average["shadow"][k].float(), atol=1e-3) for k in moved)
+    assert "--ema 0.9" in train_command(json.loads((run / "config.json").read_text()))
+    assert _train(tiny_dataset, run, "--epochs", "2", "--ema", "0.9") == 0
+    resumed = load_checkpoint(run / "last.pt")
+    assert resumed["weight_average"]["updates"] == resumed["step"] == 2 * last["step"]
+
+
 def test_checkpoint_of_other_stage_or_junk_is_refused(tiny_dataset, tmp_path):
     run = tmp_path / "run"
     _train(tiny_dataset, run, "--epochs", "1")

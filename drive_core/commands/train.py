@@ -17,7 +17,7 @@ def cmd_train(args) -> int:
     config = TrainConfig(stage=args.stage, data=args.data, out=args.out, epochs=args.epochs,
                          batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
                          limit_train=args.limit_train, limit_val=args.limit_val, max_steps=args.max_steps,
-                         mirror=not args.no_mirror, encoder=args.encoder or "", init=args.init or "", model=model)
+                         mirror=not args.no_mirror, encoder=args.encoder or "", init=args.init or "", ema=args.ema, model=model)
     best = train(config)
     print(json.dumps({"run": args.out, "best": best}, indent=1))
     return 0
@@ -46,6 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="checkpoint whose frozen encoders the stage reuses: the body's for boneflow/skin "
                         "(required), any for other (optional)")
     p.add_argument("--init", metavar="MODEL.pt", help="start from this checkpoint of the same stage (fine-tuning)")
+    p.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
+                   help="validate and keep an exponential moving average of the weights, e.g. 0.998 (default: off)")
     p.add_argument("--limit-train", type=int, default=0, metavar="N", help="train on the first N samples only")
     p.add_argument("--limit-val", type=int, default=64, metavar="N", help="validation samples scored per epoch")
     p.add_argument("--max-steps", type=int, default=0, help="stop after N optimiser steps")

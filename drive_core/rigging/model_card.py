@@ -18,7 +18,7 @@ from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint
 #: The `drive train` flag of each TrainConfig field that differs from its default.
 _FLAGS = {"epochs": "--epochs", "batch_size": "--batch-size", "lr": "--lr", "seed": "--seed", "threads": "--threads",
           "limit_train": "--limit-train", "limit_val": "--limit-val", "max_steps": "--max-steps",
-          "encoder": "--encoder", "init": "--init"}
+          "encoder": "--encoder", "init": "--init", "ema": "--ema"}
 #: Model options and their flags; a True option is a flag without a value.
 _MODEL_FLAGS = {"width": "--width", "layers": "--layers", "local_k": "--local-k",
                 "self_condition": "--self-condition", "set_loss": "--set-loss"}
