@@ -143,7 +143,7 @@ def test_gsdiff_can_keep_the_baselines_encoders_frozen(untrained_models, tiny_da
                                                        baseline):
     """`--stage body|other --encoder X.pt` trains only the head: after two steps at a high rate
     the encoders still equal X's, the card says so, and the rigger loads the model with them.
-    Stages that train their own encoders refuse --encoder."""
+    The baseline's head trains on them too; a stage that only trains its own encoders refuses --encoder."""
     import shutil
 
     from drive_core.rigging.rigger import Rigger
@@ -170,5 +170,14 @@ def test_gsdiff_can_keep_the_baselines_encoders_frozen(untrained_models, tiny_da
 
     assert len(rigger.rig(generate_character(5, n_splats=3000).gaussians).rig.skeleton.names) >= 25
 
-    assert _train(tiny_dataset, tmp_path / "reg", "--stage", baseline, "--encoder", str(source)) == 2
+    # the baseline's head alone can be trained on (its own) frozen encoders too: the control for
+    # a GSDiff head given extra epochs on them
+    control = tmp_path / "control"
+    assert _train(tiny_dataset, control, "--stage", baseline, "--max-steps", "2", "--lr", "0.1",
+                  "--encoder", str(source), "--init", str(source)) == 0
+    tuned = load_checkpoint(control / "model.pt")["state"]
+    assert all(torch.equal(tuned[k].float(), given[k].float()) for k in encoder_keys)
+    assert any(not torch.equal(tuned[k].float(), given[k].float()) for k in tuned if k.startswith("head."))
+    assert main(["train", "--data", str(tiny_dataset), "--stage", "orientation", "--out", str(tmp_path / "o"),
+                 "--threads", "1", "--encoder", str(source)]) == 2
     assert "trains its own encoders" in capsys.readouterr().err

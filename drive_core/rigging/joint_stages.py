@@ -1,7 +1,7 @@
 """Training stages that predict joints: GSDiff body, GSDiff other, and the regression baseline.
 
-Each stage module trains its own encoders with its head. A stage object provides build(config)
--> nn.Module, loss(model, batch, generator) -> loss tensor and validate(model, batch) -> dict of
+Each stage trains its own encoders with its head, or keeps another run's frozen (`drive train
+--encoder`: `takes_encoder`). A stage object provides build(config[, encoders]) -> nn.Module, loss(model, batch, generator) -> loss tensor and validate(model, batch) -> dict of
 per-row metric lists (see drive_core.train).
 """
 
@@ -171,14 +171,15 @@ class RegressionStage(BodyStage):
     """The baseline: the same encoders and blocks, body joints regressed in one pass."""
 
     name = "regression"
-    takes_encoder = False
 
-    def build(self, config: dict) -> JointModel:
+    def build(self, config: dict, encoders: Encoders | None = None) -> nn.Module:
+        """-> JointModel, or FrozenEncoderModel around `encoders` (the control for a GSDiff head
+        trained longer on these encoders: the same extra budget for the regressor's head)."""
         cfg = DenoiserConfig("body", width=config.get("width", 128), layers=config.get("layers", 4), local_k=0)
-        return JointModel(Regressor(cfg), cfg.feature_channels)
+        return with_encoders(Regressor(cfg), encoders)
 
     def loss(self, model, batch, generator):
-        enc = encode_batch(model.encoders, batch)
+        enc = encode_for_training(model, batch)
         loss = body_loss(model.head(enc), model.head.frame.to_z(batch["joints"][:, :BODY_COUNT]),
                          batch["body_present"])
         return loss
@@ -274,16 +275,16 @@ class OtherRegressionStage(OtherStage):
     Prediction merges and filters the slots like GSDiff's (`slots_to_joints`), from one pass."""
 
     name = "other_regression"
-    takes_encoder = False
     #: Slots that must merge for a joint (chosen on the validation split for the shipped baseline).
     min_support = 1
 
-    def build(self, config: dict) -> JointModel:
+    def build(self, config: dict, encoders: Encoders | None = None) -> nn.Module:
+        """-> JointModel, or FrozenEncoderModel around `encoders` (see RegressionStage.build)."""
         cfg = DenoiserConfig("other", width=config.get("width", 128), layers=config.get("layers", 4), local_k=0)
-        return JointModel(Regressor(cfg), cfg.feature_channels)
+        return with_encoders(Regressor(cfg), encoders)
 
     def loss(self, model, batch, generator):
-        enc = encode_batch(model.encoders, batch)
+        enc = encode_for_training(model, batch)
         values, groups, exists = slot_targets(batch["joints"], batch["groups"], batch["joint_count"], generator)
         pred, logits = model.head(enc)
         values, groups, exists = pair_slots(values, groups, exists, pred.detach())
