@@ -23,8 +23,9 @@ SURFACE_GAP = 0.02
 #: The secondary model draws CONSENSUS_SAMPLES sets per character; a joint is kept where at least
 #: MIN_SUPPORT of all their slots merge (within CONSENSUS_MERGE): a lone slot is usually noise, a
 #: joint the samples agree on is real. These and DEFAULT_STEPS["other"] were chosen on all 200
-#: validation characters for the shipped model (README, "How the secondary joints are found").
-CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 16, 7, 0.025
+#: validation characters for the shipped model (README, "How the secondary joints are found"):
+#: 32 samples beat 16 by about 0.01 secondary IoU, for about 0.35 s more per rig.
+CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 32, 12, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
 #: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps (the earlier default), 0.9760
