@@ -217,12 +217,10 @@ def train(config: TrainConfig) -> dict:
                       f"loss {np.mean(losses[-20:]):.4f} ({rate:.2f} batches/s)", end="", file=sys.stderr, flush=True)
         if rank == 0:
             print(file=sys.stderr)
-        metrics, weights = {}, {}
-        if rank == 0:  # validated, and saved as model.pt, with the averaged weights under --ema
-            with average.applied(model) if average is not None else nullcontext():
+        if rank == 0:
+            with average.applied(model) if average is not None else nullcontext():  # --ema: model.pt is the average
                 metrics = evaluate(stage, model, arrays, val_rows, config.batch_size)
                 weights = {k: v.clone() for k, v in model.state_dict().items()}
-        if rank == 0:
             metrics["train_loss"] = float(np.mean(losses)) if losses else float("nan")
             metrics["epoch_seconds"] = time.perf_counter() - t0
             score = metrics.get(stage.metric, -metrics["train_loss"])

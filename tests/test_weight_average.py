@@ -30,8 +30,9 @@ def test_average_follows_the_ramped_decay_by_hand():
         d = min(0.5, (1 + n) / (10 + n))
         expected = d * expected + (1 - d) * w
         assert avg.shadow["weight"].item() == pytest.approx(expected, rel=1e-6)
-    assert avg.shadow["frozen"].item() == m.frozen.item()  # constant weights stay bit-equal
-    assert "step_count" not in avg.shadow
+    assert "frozen" not in avg.shadow and "step_count" not in avg.shadow
+    with avg.applied(m):  # frozen weights stay bit-equal
+        assert m.frozen.item() == torch.tensor([0.1234567]).item()
 
 
 def test_applied_swaps_the_average_in_and_the_raw_weights_back():

@@ -44,10 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=2, help="torch threads in all (split across torchrun ranks)")
     p.add_argument("--encoder", metavar="MODEL.pt",
                    help="checkpoint whose frozen encoders the stage reuses: the body's for boneflow/skin "
-                        "(required), any for other (optional)")
+                        "(required), any for body, other and the regression stages (optional: head only)")
     p.add_argument("--init", metavar="MODEL.pt", help="start from this checkpoint of the same stage (fine-tuning)")
     p.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
-                   help="validate and keep an exponential moving average of the weights, e.g. 0.998 (default: off)")
+                   help="validate and keep an exponential moving average of the weights, e.g. 0.995 (default: off)")
     p.add_argument("--limit-train", type=int, default=0, metavar="N", help="train on the first N samples only")
     p.add_argument("--limit-val", type=int, default=64, metavar="N", help="validation samples scored per epoch")
     p.add_argument("--max-steps", type=int, default=0, help="stop after N optimiser steps")

@@ -1,8 +1,9 @@
 """Training stages that predict joints: GSDiff body, GSDiff other, and the regression baseline.
 
 Each stage trains its own encoders with its head, or keeps another run's frozen (`drive train
---encoder`: `takes_encoder`). A stage object provides build(config[, encoders]) -> nn.Module, loss(model, batch, generator) -> loss tensor and validate(model, batch) -> dict of
-per-row metric lists (see drive_core.train).
+--encoder`: `takes_encoder`). A stage object provides build(config[, encoders]) -> nn.Module,
+loss(model, batch, generator) -> loss tensor and validate(model, batch) -> dict of per-row
+metric lists (see drive_core.train).
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ SURFACE_GAP = 0.02
 #: MIN_SUPPORT of all their slots merge (within CONSENSUS_MERGE): a lone slot is usually noise, a
 #: joint the samples agree on is real. These and DEFAULT_STEPS["other"] were chosen on all 200
 #: validation characters for the shipped model (README, "How the secondary joints are found"):
-#: 32 samples beat 16 by about 0.01 secondary IoU, for about 0.35 s more per rig.
+#: 32 samples beat 16 by 0.011 secondary IoU (runs/other_fe_sc_ft2), and the other joints of a
+#: 100k rig take 0.79 s instead of 0.35 s (bench/rig.py). Training validation samples as many.
 CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 32, 12, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
