@@ -169,7 +169,7 @@ def rig_panel(studio: "Studio") -> None:
     _, studio.rig_steps = imgui.slider_int("Sampling steps", studio.rig_steps, *STEPS_RANGE,
                                            "auto" if studio.rig_steps == 0 else "%d",
                                            flags=imgui.SliderFlags_.always_clamp)
-    imgui.set_item_tooltip("Denoising steps of the diffusion models (auto: 4 for the body, 3 for hair and cloth, "
+    imgui.set_item_tooltip("Denoising steps of the diffusion models (auto: 4 for the body and for hair and cloth, "
                            "chosen on the validation split)")
     imgui.set_next_item_width(_label_width("Sampling steps"))
     _, seed = imgui.input_int("Seed", studio.rig_seed)

@@ -189,7 +189,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--split", default="test", choices=("train", "val", "test"), help="dataset split (default test)")
     b.add_argument("--limit", type=int, default=0, metavar="N", help="first N characters of the split only (0: all)")
     b.add_argument("--steps", type=int, help="diffusion sampling steps of every model (default: the rigger's, "
-                                             "4 for the body and 3 for hair and cloth)")
+                                             "4 for the body and for hair and cloth)")
     b.add_argument("--rigged", metavar="DIR", help="folder of rigged .glb/.gltf/.vrm files: rig and score each")
     b.add_argument("--splats", type=int, default=100_000, help="Gaussians sampled on each rigged file (default 100000)")
     b.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")

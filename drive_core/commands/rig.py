@@ -96,8 +96,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rig", help="predict a skeleton (body, hair, cloth joints) and skin weights")
     p.add_argument("input", help="3DGS .ply, .splat, compressed .ply, or a mesh (.glb, .obj, ...)")
     p.add_argument("-o", "--output", help="NAME.rig.json to write (default: beside the input)")
-    p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 4 for the body, "
-                                             "3 for hair and cloth, chosen on the validation split)")
+    p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 4 for the body "
+                                             "and for hair and cloth, chosen on the validation split)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
                    help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "

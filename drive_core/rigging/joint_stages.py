@@ -13,21 +13,22 @@ import torch
 from torch import nn
 
 from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
+from drive_core.rigging.consensus import consensus_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
-from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SLOTS, Denoiser, DenoiserConfig, Regressor,
+from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SECONDARY_GROUPS, SLOTS, Denoiser, DenoiserConfig, Regressor,
                                        body_loss, merge_slots, other_loss, pair_slots, set_loss, slot_targets,
                                        to_canonical)
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
 SURFACE_GAP = 0.02
-#: The secondary model draws CONSENSUS_SAMPLES sets per character; a joint is kept where at least
-#: MIN_SUPPORT of all their slots merge (within CONSENSUS_MERGE): a lone slot is usually noise, a
-#: joint the samples agree on is real. These and DEFAULT_STEPS["other"] were chosen on all 200
-#: validation characters for the shipped model (README, "How the secondary joints are found"):
-#: 32 samples beat 16 by 0.011 secondary IoU (runs/other_fe_sc_ft2), and the other joints of a
-#: 100k rig take 0.79 s instead of 0.35 s (bench/rig.py). Training validation samples as many.
-CONSENSUS_SAMPLES, MIN_SUPPORT, CONSENSUS_MERGE = 32, 12, 0.025
+#: The secondary model draws CONSENSUS_SAMPLES sets per character and keeps the joints that
+#: maximise the expected IoU over them (drive_core.rigging.consensus; clusters of slots within
+#: CONSENSUS_MERGE). These and DEFAULT_STEPS["other"] were chosen on all 200 validation characters
+#: for the shipped model (README, "How the secondary joints are found"): secondary IoU 0.528 with
+#: 48 samples at 4 steps, 0.524 with 32 at 4, 0.516 with 32 at 3; the other joints of a 100k rig
+#: take PLACEHOLDER (bench/rig.py). Training validation samples as many.
+CONSENSUS_SAMPLES, CONSENSUS_MERGE = 48, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
 #: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps (the earlier default), 0.9760
@@ -217,7 +218,7 @@ class OtherStage:
     metric = "iou"
     takes_encoder = True
 
-    def __init__(self, steps: int = 3):
+    def __init__(self, steps: int = 4):
         self.steps = steps
         self.schedule = NoiseSchedule()
 
@@ -242,15 +243,16 @@ class OtherStage:
         return set_loss(self.schedule.x0_from_v(x_t, t, v), logits, values, groups, exists)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS), from
-        the consensus of CONSENSUS_SAMPLES sampled sets (see MIN_SUPPORT)."""
+        """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS), the
+        expected-IoU consensus of CONSENSUS_SAMPLES sampled sets (drive_core.rigging.consensus)."""
         r = CONSENSUS_SAMPLES
         b = enc.points.shape[0]
         x, logits = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), (b * r, SLOTS, 4), steps,
                                   generator)
-        x = x.reshape(b, r * SLOTS, 4)
-        groups = logits.argmax(-1).reshape(b, r * SLOTS)  # the group logits of the final step
-        return slots_to_joints(x, groups, enc.points, MIN_SUPPORT, CONSENSUS_MERGE)
+        x = x.reshape(b, r, SLOTS, 4)
+        groups = logits.argmax(-1).reshape(b, r, SLOTS)  # the group logits of the final step
+        return [consensus_joints(to_canonical(x[i, ..., :3]), groups[i], x[i, ..., 3] > 0, enc.points[i],
+                                 CONSENSUS_MERGE, SURFACE_GAP, len(SECONDARY_GROUPS)) for i in range(b)]
 
     def validate(self, model, batch) -> dict:
         enc = encode_batch(model.encoders, batch)

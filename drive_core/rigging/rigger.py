@@ -36,10 +36,9 @@ JOINT_MODELS = {"gsdiff": {},
                                "other": ("baselines/other_regression.pt", "other_regression")}}
 #: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
 #: samples is most accurate at 4 DDIM steps on the validation split (joint_stages.BODY_SAMPLES);
-#: 3 for the secondary model was chosen on validation for an earlier model and not re-chosen for
-#: the shipped one; on bench/rig.py's 16 test characters the shipped models score all-joint IoU
-#: 65.2 at 2 steps, 69.6 at 3 and 70.2 at 4.
-DEFAULT_STEPS = {"body": 4, "other": 3}
+#: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
+#: 0.516 at 3 (32 samples, all 200 validation characters; joint_stages.CONSENSUS_SAMPLES).
+DEFAULT_STEPS = {"body": 4, "other": 4}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
