@@ -14,8 +14,9 @@ Two uses (`kind`):
   token's value is its position (3,).
 * **other**: SLOTS tokens with no identity (the set is permutation-equivariant), by
   duplicate-and-merge: every slot holds a secondary joint, the character's n joints each once
-  and the SLOTS − n remaining slots copies of random ones; sampling merges nearby slots
-  (joint_stages.CONSENSUS_MERGE) into one joint, so the count comes out of the geometry. A token's value is
+  and the SLOTS − n remaining slots copies of random ones; prediction clusters the nearby slots of
+  many samples into joints and keeps those the samples agree on (drive_core.rigging.consensus),
+  so the count comes out of the geometry. A token's value is
   (x, y, z, e): e = +1 when the character has secondary joints at all, −1 (every slot parked on
   the head) when it has none. Which slot learns which joint is set by optimal transport
   (`pair_slots`): each training step assigns the targets to the noise samples by a
@@ -44,7 +45,7 @@ SLOTS = 128
 SECONDARY_GROUPS = ("hair", "cloth", "accessory")
 #: Slots closer than this (canonical units, fraction of the height) merge into one joint: the
 #: regression baseline's setting, chosen on the validation split; GSDiff's consensus of several
-#: samples merges at joint_stages.CONSENSUS_MERGE.
+#: samples clusters at joint_stages.CONSENSUS_MERGE.
 MERGE_DISTANCE = 0.02
 GLOBAL_POINT_TOKENS = 64
 
