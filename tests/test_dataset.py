@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import numpy as np
@@ -80,6 +81,40 @@ def test_build_resume_show_and_export(fake_characters, tmp_path, capsys):
     np.testing.assert_allclose(g.means, original.gaussians.means, atol=1e-4)  # back in file units
     np.testing.assert_allclose(rig.skeleton.positions, original.skeleton.positions, atol=1e-4)
     assert len(rig.skin) == len(g)
+
+
+def test_tpose_builds_are_recorded_and_not_mixed(fake_characters, tmp_path):
+    """`--rest-poses tpose` (the shipped models' data) names its samples' origins apart, records
+    itself in the manifest, and a build with the other rest poses is refused in its folder."""
+    out = tmp_path / "ds"
+    spec = dataset.BuildSpec(out=out, count=3, seed=2, view_size=32, points=64, rest_poses="tpose")
+    manifest = dataset.build(spec, workers=1, log=lambda m: None)
+    assert manifest["rest_poses"] == "tpose" and dataset.read_manifest(out)["rest_poses"] == "tpose"
+    random = dataset.plan(dataset.BuildSpec(out=out, count=3, seed=2))
+    for s, r in zip(manifest["samples"], random):
+        assert s["origin"] == r["origin"].replace("synthetic:", "synthetic-tpose:")  # same seeds, same split
+        assert s["split"] == r["split"]
+    with pytest.raises(DriveError, match="other parameters"):
+        dataset.build(dataset.BuildSpec(out=out, count=3, seed=2, view_size=32, points=64), workers=1)
+    with pytest.raises(DriveError, match="unknown rest poses 'apose'"):
+        dataset.BuildSpec(out=out, rest_poses="apose")
+
+
+def test_tpose_origin_makes_the_unposed_character():
+    """A "synthetic-tpose:SEED" sample is the "synthetic:SEED" character with its rest pose
+    undone: the same design, the arms horizontal (hands at shoulder height)."""
+    if importlib.util.find_spec("anny") is None:
+        pytest.skip("MakeHuman body data missing: pip install --no-deps anny==0.6.2")
+    flat = dataset.make_character("synthetic-tpose:3", 3000)
+    posed = dataset.make_character("synthetic:3", 3000)
+    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0}
+    assert posed.description["rest_pose"]["arm_drop"] > 5  # seed 3 draws a visible drop
+    assert flat.skeleton.names == posed.skeleton.names and flat.description["hair"] == posed.description["hair"]
+    y = {n: flat.skeleton.positions[i, 1] for i, n in enumerate(flat.skeleton.names)}
+    yp = {n: posed.skeleton.positions[i, 1] for i, n in enumerate(posed.skeleton.names)}
+    for side in ("L", "R"):
+        assert abs(y[f"J_Bip_{side}_Hand"] - y[f"J_Bip_{side}_UpperArm"]) < 0.02
+        assert yp[f"J_Bip_{side}_UpperArm"] - yp[f"J_Bip_{side}_Hand"] > 0.05
 
 
 def test_show_reports_unbuilt_and_out_of_range_samples(fake_characters, tmp_path, capsys):

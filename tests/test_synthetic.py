@@ -16,8 +16,8 @@ if importlib.util.find_spec("anny") is None:
 from drive_core.data.accessories import EAR_KINDS, TAIL_KINDS  # noqa: E402
 from drive_core.data.augment import AugmentConfig  # noqa: E402
 from drive_core.data.hair import HAIR_KINDS  # noqa: E402
-from drive_core.data.synthetic import (EXTRA_KINDS, LOWER_KINDS, SyntheticConfig, generate_character,  # noqa: E402
-                                       preview_image, synthetic_sample)
+from drive_core.data.synthetic import (EXTRA_KINDS, LOWER_KINDS, T_POSE, SyntheticConfig,  # noqa: E402
+                                       generate_character, preview_image, synthetic_sample)
 from drive_core.errors import DriveValueError  # noqa: E402
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, group_from_name  # noqa: E402
 
@@ -30,7 +30,6 @@ NAME_PATTERNS = {
     "accessory": re.compile(r"J_Opt_(?:[LR]_(?:Cat|Fox|Rabbit)Ear|C_(?:Cat|Fox)Tail)(\d+)_01"),
 }
 EVERYTHING = SyntheticConfig(cape=1.0, sleeves=1.0, ribbon=1.0, ears=1.0, tail=1.0)
-T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
 
 
 @lru_cache(maxsize=None)

@@ -13,7 +13,7 @@ def cmd_build(args) -> int:
 
     spec = BuildSpec(out=Path(args.out), source="synthetic" if args.synthetic is not None else str(args.source),
                      count=args.synthetic or 0, seed=args.seed, splats=args.splats, view_size=args.view_size,
-                     points=args.points)
+                     points=args.points, rest_poses=args.rest_poses)
     manifest = build(spec, workers=args.workers)
     counts = {s: sum(1 for x in manifest["samples"] if x["split"] == s) for s in ("train", "val", "test")}
     built = sum(1 for x in manifest["samples"] if (Path(args.out) / x["file"]).exists())
@@ -69,6 +69,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--splats", type=int, default=20_000, help="Gaussians per character (default 20000)")
     b.add_argument("--view-size", type=int, default=128, help="canonical view resolution (default 128)")
     b.add_argument("--points", type=int, default=2048, help="farthest-point samples stored (default 2048)")
+    b.add_argument("--rest-poses", choices=("random", "tpose"), default="random",
+                   help="synthetic characters in random rest poses between T and A (default), or all in the "
+                        "T-pose (the data the shipped models were trained on)")
     b.set_defaults(func=cmd_build)
 
     s = dsub.add_parser("show", help="a sample's front and side views with its skeleton")

@@ -4,9 +4,14 @@ Layout of a dataset folder:
 
     manifest.json          {"format": "drive-dataset", "version": 1, "source": ...,
                             "generator": synthetic.GENERATOR_VERSION or null, "seed": ...,
-                            "view_size": ..., "points": ..., "splats": ...,
+                            "rest_poses": "random" | "tpose" (synthetic builds), "view_size": ...,
+                            "points": ..., "splats": ...,
                             "samples": [{"index", "file", "split", "origin"}, ...]}
     samples/000123.npz     one character each (drive_core/data/sample.py documents the arrays)
+
+A sample's origin names what it is built from: "synthetic:SEED" (a procedural character in a
+random rest pose), "synthetic-tpose:SEED" (the same character kept in its T-pose: what generator
+version 1 made, which the shipped models were trained on) or "file:PATH".
 
 The split is deterministic: a seeded permutation of the indices gives the first
 round(N·test_fraction) to "test", the next round(N·val_fraction) to "val", the rest to "train".
@@ -33,11 +38,14 @@ from drive_core.progress import Progress
 FORMAT = "drive-dataset"
 VERSION = 1
 RIGGED_EXTENSIONS = (".glb", ".gltf", ".vrm")
+#: Rest poses of a synthetic build -> the origin kind of its samples.
+REST_POSES = {"random": "synthetic", "tpose": "synthetic-tpose"}
 
 
 @dataclass(frozen=True)
 class BuildSpec:
-    """What to build. source: "synthetic" (count characters) or a folder of rigged files."""
+    """What to build. source: "synthetic" (count characters) or a folder of rigged files.
+    rest_poses (synthetic only): "random" (between T- and A-pose) or "tpose" (REST_POSES)."""
 
     out: Path
     source: str = "synthetic"
@@ -48,13 +56,19 @@ class BuildSpec:
     points: int = 2048
     val_fraction: float = 1 / 12
     test_fraction: float = 1 / 12
+    rest_poses: str = "random"
+
+    def __post_init__(self):
+        if self.rest_poses not in REST_POSES:
+            raise DriveError(f"unknown rest poses {self.rest_poses!r}: use one of {', '.join(REST_POSES)}")
 
     def parameters(self) -> dict:
         from drive_core.data.synthetic import GENERATOR_VERSION
 
-        generator = GENERATOR_VERSION if self.source == "synthetic" else None
-        return {"format": FORMAT, "version": VERSION, "source": self.source, "generator": generator, "seed": self.seed,
-                "splats": self.splats, "view_size": self.view_size, "points": self.points,
+        synthetic = self.source == "synthetic"
+        return {"format": FORMAT, "version": VERSION, "source": self.source,
+                "generator": GENERATOR_VERSION if synthetic else None,
+                "rest_poses": self.rest_poses if synthetic else None, "seed": self.seed, "splats": self.splats, "view_size": self.view_size, "points": self.points,
                 "val_fraction": self.val_fraction, "test_fraction": self.test_fraction}
 
 
@@ -75,7 +89,7 @@ def assign_splits(count: int, seed: int, val_fraction: float, test_fraction: flo
 def plan(spec: BuildSpec) -> list[dict]:
     """The manifest's sample list for `spec`."""
     if spec.source == "synthetic":
-        origins = [f"synthetic:{character_seed(spec.seed, i)}" for i in range(spec.count)]
+        origins = [f"{REST_POSES[spec.rest_poses]}:{character_seed(spec.seed, i)}" for i in range(spec.count)]
     else:
         folder = Path(spec.source)
         if not folder.is_dir():
@@ -90,12 +104,12 @@ def plan(spec: BuildSpec) -> list[dict]:
 
 
 def make_character(origin: str, splats: int):
-    """The CharacterSample an origin string names ("synthetic:SEED" or "file:PATH")."""
+    """The CharacterSample an origin string names (see the module docstring)."""
     kind, _, value = origin.partition(":")
-    if kind == "synthetic":
-        from drive_core.data.synthetic import synthetic_sample
+    if kind in ("synthetic", "synthetic-tpose"):
+        from drive_core.data.synthetic import T_POSE, synthetic_sample
 
-        return synthetic_sample(int(value), splats)
+        return synthetic_sample(int(value), splats, T_POSE if kind == "synthetic-tpose" else None)
     if kind == "file":
         from drive_core.data.rigged_sample import rigged_sample
         from drive_core.data.sample import CharacterSample

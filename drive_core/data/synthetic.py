@@ -100,6 +100,11 @@ class SyntheticConfig:
                                       f"got {getattr(self, name)}")
 
 
+#: Every character kept in its T-pose: generator version 1's characters (equal to float rounding:
+#: one splat of 60,000 moved in three characters checked), which the shipped models were trained on.
+T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
+
+
 @dataclass(frozen=True)
 class SyntheticCharacter:
     """A rigged synthetic character in its rest pose, metres, +Y up, facing +Z, feet at y=0.

@@ -53,7 +53,11 @@ def _dataset_summary(data_dir: str) -> str:
     splits = {}
     for s in manifest.get("samples", []):
         splits[s["split"]] = splits.get(s["split"], 0) + 1
-    return (f"`{data_dir}`: {manifest.get('source', '?')} dataset, seed {manifest.get('seed')}, "
+    source = manifest.get("source", "?")
+    if source == "synthetic":  # generator 1 made T-poses only; version 2 records its rest poses
+        poses = manifest.get("rest_poses") or ("tpose" if manifest.get("generator") == 1 else "?")
+        source = f"synthetic (generator {manifest.get('generator')}, rest poses {poses})"
+    return (f"`{data_dir}`: {source} dataset, seed {manifest.get('seed')}, "
             f"{manifest.get('splats')} Gaussians per character, views {manifest.get('view_size')} px; "
             + ", ".join(f"{n} {k}" for k, n in sorted(splits.items())))
 
