@@ -16,7 +16,7 @@ Per joint (the order matters, unlike CD-J2J), so it tells where in the sampling 
 accuracy, e.g. whether the kNN gather at a noisy joint adds noise early on.
 
     .venv/bin/python bench/denoise_error.py [--models assets/models/body.pt assets/models/baselines/body_noknn.pt]
-                                            [--data data/anime2400] [--split val] [--timesteps 999 666 333 100 20]
+                                            [--data data/anime2400] [--split val] [--timesteps 999 900 ... 20] [--steps 4]
 """
 
 from __future__ import annotations
@@ -33,10 +33,11 @@ DEFAULT_MODELS = [REPO / "assets" / "models" / "body.pt", REPO / "assets" / "mod
 DEFAULT_TIMESTEPS = [999, 900, 800, 666, 500, 333, 200, 100, 20]
 
 
-def joint_error(stage, model, estimate_z: torch.Tensor, ref: torch.Tensor, present: torch.Tensor) -> np.ndarray:
-    """x_0 estimate (B, 25, 3) in the head's standardised space, reference joints (B, 25, 3)
-    canonical, present (B, 25) bool -> (B,) mean distance over the present joints."""
-    d = (model.head.frame.to_canonical(estimate_z) - ref).norm(dim=-1)
+def joint_error(frame, estimate_z: torch.Tensor, ref: torch.Tensor, present: torch.Tensor) -> np.ndarray:
+    """x_0 estimate (B, 25, 3) in the head's standardised space (`frame`: its JointFrame),
+    reference joints (B, 25, 3) canonical, present (B, 25) bool -> (B,) mean distance over the
+    present joints."""
+    d = (frame.to_canonical(estimate_z) - ref).norm(dim=-1)
     w = present.float()
     return ((d * w).sum(1) / w.sum(1).clamp_min(1)).numpy()
 
@@ -59,14 +60,16 @@ def denoise_errors(stage, model, batches, timesteps: list[int], steps: int, seed
             for t in timesteps:
                 tt = torch.full((len(x0),), t, dtype=torch.long)
                 x_t = schedule.add_noise(x0, tt, torch.randn(x0.shape, generator=gen))
-                at_t[t].append(joint_error(stage, model, x0_estimate(schedule, head, x_t, tt, enc, memory)[0], ref, present))
-            times = schedule.inference_timesteps(steps)
-            x = torch.randn(x0.shape, generator=gen)
-            for i, t in enumerate(times):
-                tt = torch.full((len(x0),), t, dtype=torch.long)
-                estimate = x0_estimate(schedule, head, x, tt, enc, memory)[0]
-                along[i].append(joint_error(stage, model, estimate, ref, present))
-                x = schedule.step(x, estimate, t, times[i + 1] if i + 1 < len(times) else None)
+                estimate = x0_estimate(schedule, head, x_t, tt, enc, memory)[0]
+                at_t[t].append(joint_error(head.frame, estimate, ref, present))
+            last = []  # each step's estimate, fed back as x0_prev as joint_stages.sample_joints does
+
+            def denoise(x, t):
+                last.append(x0_estimate(schedule, head, x, t, enc, memory, last[-1] if last else None)[0])
+                along[len(last) - 1].append(joint_error(head.frame, last[-1], ref, present))
+                return last[-1]
+
+            schedule.sample(denoise, tuple(x0.shape), steps, gen)
     return {"x0_error_at_t": {str(t): float(np.concatenate(v).mean()) for t, v in at_t.items()},
             "sampling_step_error": [float(np.concatenate(v).mean()) for v in along]}
 

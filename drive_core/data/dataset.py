@@ -68,7 +68,8 @@ class BuildSpec:
         synthetic = self.source == "synthetic"
         return {"format": FORMAT, "version": VERSION, "source": self.source,
                 "generator": GENERATOR_VERSION if synthetic else None,
-                "rest_poses": self.rest_poses if synthetic else None, "seed": self.seed, "splats": self.splats, "view_size": self.view_size, "points": self.points,
+                "rest_poses": self.rest_poses if synthetic else None, "seed": self.seed, "splats": self.splats,
+                "view_size": self.view_size, "points": self.points,
                 "val_fraction": self.val_fraction, "test_fraction": self.test_fraction}
 
 
@@ -106,10 +107,10 @@ def plan(spec: BuildSpec) -> list[dict]:
 def make_character(origin: str, splats: int):
     """The CharacterSample an origin string names (see the module docstring)."""
     kind, _, value = origin.partition(":")
-    if kind in ("synthetic", "synthetic-tpose"):
+    if kind in REST_POSES.values():
         from drive_core.data.synthetic import T_POSE, synthetic_sample
 
-        return synthetic_sample(int(value), splats, T_POSE if kind == "synthetic-tpose" else None)
+        return synthetic_sample(int(value), splats, T_POSE if kind == REST_POSES["tpose"] else None)
     if kind == "file":
         from drive_core.data.rigged_sample import rigged_sample
         from drive_core.data.sample import CharacterSample
