@@ -1,4 +1,4 @@
-"""`drive dataset build | show | export`: training data for the rigger."""
+"""`drive dataset build | show | export | fetch-real`: training data for the rigger."""
 
 from __future__ import annotations
 
@@ -55,6 +55,40 @@ def cmd_export(args) -> int:
     return 0
 
 
+#: `drive dataset fetch-real`'s manifest when --manifest is not given (relative to the cwd).
+DEFAULT_REAL_MANIFEST = Path("../shared/data/real/real_characters.tsv")
+
+
+def cmd_fetch_real(args) -> int:
+    from drive_core.data.real_characters import fetch
+    from drive_core.errors import DriveFormatError
+
+    manifest = Path(args.manifest)
+    if not manifest.is_file():
+        raise DriveFormatError(manifest, "no such manifest; pass --manifest PATH (the list of real characters, "
+                                         "real_characters.tsv)")
+    formats = args.formats.split(",") if args.formats else None
+    index = fetch(manifest, args.out, mirrors=args.mirrors, formats=formats)
+    for line in fetch_report(index, Path(args.out)):
+        print(line)
+    return min(index["counts"]["failed"], 100)
+
+
+def fetch_report(index: dict, out: Path) -> list[str]:
+    """Lines summing up a fetch index: statuses, kept files per format and split, failures."""
+    kept = [e for e in index["rows"] if e["status"] in ("written", "present")]
+    counts = ", ".join(f"{n} {s}" for s, n in index["counts"].items())
+    size = sum(e["bytes"] for e in kept)
+    lines = [f"{out}: {len(index['rows'])} rows: {counts}; {len(kept)} files, {size / 1e6:.1f} MB "
+             f"(index: {out / 'index.json'})"]
+    for fmt in sorted({e["format"] for e in kept}):
+        per_split = {s: sum(e["format"] == fmt and e["split"] == s for e in kept) for s in ("train", "val", "test")}
+        lines.append(f"  {fmt}: " + ", ".join(f"{s} {n}" for s, n in per_split.items()))
+    lines += [f"  failed line {e['line']} ({e['source']}): {e['error']}" for e in index["rows"]
+              if e["status"] == "failed"]
+    return lines
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("dataset", help="build and inspect training datasets")
     dsub = p.add_subparsers(dest="dataset_command", required=True)
@@ -85,3 +119,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--index", type=int, required=True)
     e.add_argument("--out", required=True, metavar="PREFIX")
     e.set_defaults(func=cmd_export)
+
+    f = dsub.add_parser("fetch-real", help="fetch (or resume) the real rigged characters of a manifest, "
+                                           "checking each file's sha256")
+    f.add_argument("--manifest", default=str(DEFAULT_REAL_MANIFEST), metavar="PATH",
+                   help=f"the manifest TSV (default {DEFAULT_REAL_MANIFEST})")
+    f.add_argument("--out", required=True, metavar="DIR",
+                   help="folder written: SPLIT/CATEGORY/IDENTITY/FILE + index.json")
+    f.add_argument("--mirrors", metavar="DIR", help="folder of git mirrors (OWNER+NAME/...); repositories "
+                                                     "without one are fetched from GitHub")
+    f.add_argument("--formats", metavar="LIST", help="comma-separated formats or extensions to fetch, e.g. "
+                                                     "glb,gltf,vrm (default: all)")
+    f.set_defaults(func=cmd_fetch_real)
