@@ -18,9 +18,9 @@ Coordinates ("file coordinates") are the scene's world frame **at the bind pose*
 Skins are merged by node (VRoid files carry several). A joint's parent is its nearest
 ancestor node that is a joint. All JOINTS_n/WEIGHTS_n sets are read, mapped to the merged
 joints, summed per joint, cut to the top 4 and renormalised; vertices whose weights are all
-zero are bound to their nearest joint (with a warning). Vertices are listed primitive by
-primitive, nodes in index order; primitives of one node that share their vertex attributes
-share the vertices. Morph targets are ignored (the base shape is the rest shape). Points and
+zero (or NaN, as some exporters write them) are bound to their nearest joint (with a warning).
+Vertices are listed primitive by primitive, nodes in index order; primitives of one node that
+share their vertex attributes share the vertices. Morph targets are ignored (the base shape is the rest shape). Points and
 lines keep their vertices but give no faces.
 
 Body joints are renamed to VRoid names and the facing is found as `drive_core.io.humanoid`
@@ -302,6 +302,17 @@ def _attributes(primitive) -> dict:
     return {k: v for k, v in attrs.items() if v is not None}
 
 
+def _without_nan(doc: GltfDocument, weights: np.ndarray, what: str) -> np.ndarray:
+    """(n, 4) weights with NaN read as no weight (some exporters write NaN rows for unweighted
+    vertices; those vertices then go to their nearest joint), with a warning."""
+    nan = np.isnan(weights)
+    if not nan.any():
+        return weights
+    warnings.warn(f"{doc.path}: {what}: {int(nan.any(axis=1).sum())} vertices have NaN weights; read as zero",
+                  stacklevel=5)
+    return np.where(nan, 0.0, weights)
+
+
 def _vertex_weights(doc: GltfDocument, attrs: dict, n: int, n_joints: int, what: str):
     """(point, joint, weight) entries of all JOINTS_n/WEIGHTS_n sets, joints indexing the skin's
     joint list; None when the primitive has no JOINTS_0."""
@@ -316,8 +327,9 @@ def _vertex_weights(doc: GltfDocument, attrs: dict, n: int, n_joints: int, what:
             raise doc.fail(f"{what}: JOINTS_{k} must be unsigned integers and WEIGHTS_{k} floats or normalised")
         if joints.shape != (n, 4) or weights.shape != (n, 4):
             raise doc.fail(f"{what}: JOINTS_{k}/WEIGHTS_{k} must be VEC4 with one entry per vertex")
+        weights = _without_nan(doc, weights, f"{what} WEIGHTS_{k}")
         if not np.all(np.isfinite(weights)) or weights.min(initial=0) < 0:
-            raise doc.fail(f"{what}: WEIGHTS_{k} holds negative, NaN or infinite weights")
+            raise doc.fail(f"{what}: WEIGHTS_{k} holds negative or infinite weights")
         used = weights > 0
         if np.any(joints[used] >= n_joints):
             raise doc.fail(f"{what}: JOINTS_{k} refers to joint {joints[used].max()} of a {n_joints}-joint skin")
@@ -475,8 +487,8 @@ def _load(doc: GltfDocument) -> RiggedMesh:
 def load_rigged(path: str | os.PathLike) -> RiggedMesh:
     """Read a skinned .glb/.gltf/.vrm file (see the module docstring for the coordinates).
 
-    Raises DriveFormatError naming the file for anything malformed, for files without skins,
-    and for meshopt/Draco-compressed geometry."""
+    Raises DriveFormatError naming the file for anything malformed (compressed data that does not
+    decode included), for files without skins, and for required extensions it cannot read."""
     return rigged_from_document(read_gltf(path))
 
 
