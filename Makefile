@@ -46,14 +46,22 @@ demo: setup
 
 # Fast, meaningful suite (GL tests on EGL, GUI tests under Xvfb); `make test-all` adds the slow ones.
 test: setup
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest -q
 
 test-all: setup
+	$(VENV)/bin/lint-imports --no-cache
 	$(PY) -m pytest -q -m "slow or not slow"
 
 bench: setup
 	$(PY) bench/render.py
 	$(PY) bench/animate.py
+
+# The documentation's pictures: docs/images/studio.png (the studio with the rigged demo, under
+# Xvfb) and docs/images/walk_frames.png (the rigged demo walking).
+.PHONY: pictures
+pictures: setup
+	$(PY) docs/pictures.py
 
 # Rebuild the shipped models from scratch: the commands that made assets/models (each model card
 # repeats its own). Several hours on 2 cores with the runs side by side at --threads 1. The GSDiff
@@ -62,18 +70,13 @@ bench: setup
 # its own encoders) frozen, skin those of runs/encoder (a short regression run).
 DATA := data/anime2400
 DRIVE := $(VENV)/bin/drive
-OTHER_REGRESSION_FIRST_NOTES := Inference settings chosen on all 200 validation characters: slots merged at MERGE_DISTANCE 0.02 with support 1 (OtherRegressionStage.min_support) and the same SURFACE_GAP 0.02 give secondary IoU 0.507; support 2 gave 0.356-0.375, merge 0.015 0.504, 0.025 0.494. Trained for 22 epochs.
-OTHER_REGRESSION_NOTES := The control for the GSDiff secondary head's extra epochs: the baseline as first published (runs/other_regression, 22 epochs with its own encoders; make models publishes it to this path first, and this file replaces it) had its head trained 10 more epochs at lr 3e-4 with --ema 0.995 on its own frozen encoders (--encoder and --init name that first file), about 42 min wall, shared; best epoch 5. Inference settings chosen on all 200 validation characters: slots merged at MERGE_DISTANCE 0.02 with support 1 (OtherRegressionStage.min_support) and SURFACE_GAP 0.02 give secondary IoU 0.522 (0.507 before the extra epochs; merge 0.015 0.520, 0.025 0.507; support 2 0.386). The encoders are bit-equal to the first file's, which the GSDiff secondary head keeps frozen.
-BODY_NOTES := The encoders are the regression baseline's (assets/models/baselines/regression.pt, trained 6 epochs with it), frozen: only the diffusion head is trained, so GSDiff and the baseline differ in their heads alone. Inference settings chosen on all 200 validation characters: the mean of 8 sampled skeletons (joint_stages.BODY_SAMPLES) at 4 DDIM steps gives body IoU 0.9856 / CD-J2J 0.82% (regression baseline 0.9828 / 0.79%); one sample at 2 steps 0.9816, at 10 steps 0.9670. The validation figures in the table were taken during training with that sampler on 64 characters.
-OTHER_NOTES := History: this run starts (--init) from runs/other_fe_sc_ft2, which started from runs/other_fe_sc_ft, which started from runs/other_fe_sc (the three commands before it in make models: 18 epochs at lr 1e-3, 70 min; 5 at lr 3e-4, 17 min; 10 at lr 3e-4, 45 min, best epoch 7), all on the secondary regression baseline's frozen encoders, so GSDiff and the baseline differ in their heads alone; this last run adds the weight average (--ema 0.995), 8 epochs, 56 min (best epoch 7), all wall times with other runs sharing the 2 cores. Inference settings chosen on all 200 validation characters: 4 DDIM steps and the expected-IoU consensus of 48 samples (drive_core/rigging/consensus.py: slots clustered within 0.025, clusters within SURFACE_GAP 0.02 of the surface, the top clusters by share of samples that maximise the expected IoU) give secondary IoU 0.528 (32 samples at 4 steps 0.524, at 3 steps 0.516; the fixed-support consensus used before, a joint where 12 of 32 samples' slots merge at 3 steps: 0.508, and 18 of 48 at 4 steps: 0.515; runs/other_fe_sc_ft2 with it: 0.506, the previous other.pt 0.484 with 16 samples). The secondary regression baseline scores 0.507 as first trained (22 epochs) and 0.522 after the same kind of extra training on its frozen encoders (baselines/other_regression.md).
-NOKNN_NOTES := The shipped body model without the eq. 2 local condition (--local-k 0), trained the same way: the regression baseline's encoders frozen, 10 epochs, sampled as the body model is (mean of 8 samples at 4 steps).
 models: setup
 	test -f $(DATA)/manifest.json || $(DRIVE) dataset build --synthetic 2400 --out $(DATA) --workers 2 --seed 0 --rest-poses tpose
 	$(DRIVE) train --data $(DATA) --stage regression --out runs/regression --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage other_regression --out runs/other_regression --epochs 22 --threads 2
 	$(DRIVE) publish runs/regression --to assets/models/baselines/regression.pt --title "Baseline: direct regression"
 	$(DRIVE) publish runs/other_regression --to assets/models/baselines/other_regression.pt \
-	  --title "Baseline: direct regression of the secondary joints" --notes "$(OTHER_REGRESSION_FIRST_NOTES)"
+	  --title "Baseline: direct regression of the secondary joints"
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body_fe --encoder assets/models/baselines/regression.pt --epochs 10 --threads 1
 	$(DRIVE) train --data $(DATA) --stage other --out runs/other_fe_sc --encoder assets/models/baselines/other_regression.pt \
 	  --self-condition --epochs 18 --threads 1
@@ -86,7 +89,7 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage other_regression --out runs/other_regression_ft --epochs 10 --lr 0.0003 --threads 1 \
 	  --encoder assets/models/baselines/other_regression.pt --init assets/models/baselines/other_regression.pt --ema 0.995
 	$(DRIVE) publish runs/other_regression_ft --to assets/models/baselines/other_regression.pt \
-	  --title "Baseline: direct regression of the secondary joints" --notes "$(OTHER_REGRESSION_NOTES)"
+	  --title "Baseline: direct regression of the secondary joints"
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage body --out runs/body_noknn_fe --encoder assets/models/baselines/regression.pt \
 	  --local-k 0 --epochs 10 --threads 1
@@ -94,14 +97,12 @@ models: setup
 	$(DRIVE) train --data $(DATA) --stage boneflow --out runs/boneflow_body --encoder runs/body/model.pt --epochs 6 --threads 1
 	$(DRIVE) train --data $(DATA) --stage skin --out runs/skin --encoder runs/encoder/model.pt --epochs 3 --threads 1
 	$(DRIVE) train --data $(DATA) --stage orientation --out runs/orientation_aug --epochs 6 --threads 1
-	$(DRIVE) publish runs/body_fe --to assets/models/body.pt --title "GSDiff body joints" --notes "$(BODY_NOTES)"
-	$(DRIVE) publish runs/other_fe_sc_ft3 --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints" \
-	  --notes "$(OTHER_NOTES)"
+	$(DRIVE) publish runs/body_fe --to assets/models/body.pt --title "GSDiff body joints"
+	$(DRIVE) publish runs/other_fe_sc_ft3 --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
 	$(DRIVE) publish runs/boneflow_body --to assets/models/boneflow.pt --title "BoneFlow"
 	$(DRIVE) publish runs/skin --to assets/models/skin.pt --title "Skinning refinement"
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
-	$(DRIVE) publish runs/body_noknn_fe --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2" \
-	  --notes "$(NOKNN_NOTES)"
+	$(DRIVE) publish runs/body_noknn_fe --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache

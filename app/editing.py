@@ -28,7 +28,8 @@ from typing import Mapping
 
 import numpy as np
 
-from drive_core.animation.springs import SpringParams, default_params, find_chains
+from drive_core.animation.springs import find_chains
+from drive_core.spring_params import SpringParams, default_params
 from drive_core.errors import DriveValueError
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import GROUPS, Skeleton

@@ -2,7 +2,7 @@
 a clip, and the rig (.rig.json), a rigged GLB and a retargeted BVH, all from the rig as edited.
 
 The work is the library's: `clip_for_rig` retargets the clip (spring bones included),
-`skinning_matrices` poses it, `camera_path` frames it (drive_core.animation.animate.CAMERA_MODES),
+`skinning_matrices` poses it, `camera_path` frames it (drive_core.workflows.animate.CAMERA_MODES),
 `SplatRenderer` renders it, `write_video`, `write_rigged_glb`, `write_bvh`, `write_rig` write it.
 The frame loop is ours rather than `animation_frames` because it keeps the alpha channel for
 transparent PNG frames and stops between frames when cancelled. It renders on the export worker
@@ -21,8 +21,8 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from drive_core.animation.animate import CAMERA_MODES, camera_path, hips_path
-from drive_core.animation.clip import Character, clip_for_rig, turned_springs
+from drive_core.workflows.animate import CAMERA_MODES, camera_path, hips_path
+from drive_core.workflows.character import Character, clip_for_rig, turned_springs
 from drive_core.errors import DriveError, DriveValueError
 from drive_core.rig import Rig, SkinWeights, write_rig
 
@@ -100,7 +100,7 @@ def write_gif(path: Path, frames, fps: float) -> int:
     """Frames (H, W, 3) uint8 as a looping GIF (Pillow, adaptive palette), atomically; the count."""
     from PIL import Image
 
-    from drive_core.io.atomic import atomic_output
+    from drive_core.atomic import atomic_output
 
     images = [Image.fromarray(f) for f in frames]
     if not images:
@@ -115,8 +115,8 @@ def export_video(ctx, character: Character, settings: VideoSettings,
                  progress: Callable[[float], bool] = lambda f: True) -> int:
     """Render `character` (+Y up) playing settings.clip and write it. `progress(fraction)` is called
     after every frame; False cancels (raises ExportCancelled). Returns the frame count."""
-    from drive_core.animation.animate import write_png_sequence
-    from drive_core.animation.pose import skinning_matrices
+    from drive_core.workflows.animate import write_png_sequence
+    from drive_core.pose import skinning_matrices
     from drive_core.io.video import write_video
 
     motion = clip_for_rig(character.skeleton, settings.clip, fps=settings.fps, points=character.skin.points,
@@ -144,7 +144,7 @@ def export_video(ctx, character: Character, settings: VideoSettings,
 
 # ---------------------------------------------------------------------- rig, GLB, BVH
 def export_rig(rig: Rig, path: Path) -> Path:
-    """NAME.rig.json (+ .rig.npz), in the input file's frame (DESIGN §4)."""
+    """NAME.rig.json (+ .rig.npz), in the input file's frame (docs/rig_format.md)."""
     path = Path(path)
     if not path.name.endswith(".rig.json"):
         path = path.with_name(path.name.removesuffix(".json").removesuffix(".rig") + ".rig.json")

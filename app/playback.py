@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drive_core.animation.clip import clip_for_rig
-from drive_core.animation.pose import skinning_matrices, skinning_matrices_in_frame
+from drive_core.workflows.character import clip_for_rig
+from drive_core.pose import skinning_matrices, skinning_matrices_in_frame
 from drive_core.rig import Rig
 from drive_core.resources import asset_path
 

@@ -1,7 +1,7 @@
 """A pose preview: local rotations added at some joints on top of the shown pose (the rotate gizmo
 in pose mode). It never edits the rest skeleton; "Reset to rest" clears it. Pure numpy.
 
-The shown pose comes as skinning matrices M_j = G_j · T(−rest_j) (drive_core.animation.pose: the
+The shown pose comes as skinning matrices M_j = G_j · T(−rest_j) (drive_core.pose: the
 bind transform of a joint is the translation to its rest head), so the joint's global transform
 is G_j = M_j · T(rest_j). A local rotation L_k at joint k is inserted forward-kinematics style:
 every joint keeps its transform relative to its parent,

@@ -17,7 +17,7 @@ import sys
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 
 CONFIG_ENV = "DRIVE_STUDIO_CONFIG_DIR"
 APP_FOLDER = "drive-studio"

@@ -1,7 +1,7 @@
 """`.drive` project files: what the studio needs to resume work on a character.
 
 `NAME.drive` (JSON) holds the source file (absolute path, path relative to the project file,
-SHA-256 and size), the orientation, the rig as a rig file's JSON object ("rig": DESIGN §4 via
+SHA-256 and size), the orientation, the rig as a rig file's JSON object ("rig": docs/rig_format.md via
 drive_core.rig.rig_document, file frame, with its spring settings), whether its skin is stale
 ("skin_stale"), the chosen motion, the camera (any JSON object the UI gives) and the format
 version. `NAME.drive.npz` beside it holds the skin in the rig format's arrays. Both are written
@@ -30,7 +30,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.rig import Rig, rig_document, rig_from_document, write_skin
 
 FORMAT = "drive-project"

@@ -28,7 +28,7 @@ import numpy as np
 
 from app.editing import RigEditor
 from app.project import Project, SourceInfo, clear_recovery, save_project
-from drive_core.animation.clip import skin_for
+from drive_core.workflows.character import skin_for
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.io import load_gaussians

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from drive_core.animation.animate import animate_file
+from drive_core.workflows.animate import animate_file
 from drive_core.animation.lbs import skin_gaussians
-from drive_core.animation.pose import skinning_matrices
+from drive_core.pose import skinning_matrices
 from drive_core.animation.springs import simulate
 from drive_core.animation.retarget import retarget
 from drive_core.data.synthetic import generate_character

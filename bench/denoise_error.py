@@ -8,7 +8,7 @@ baselines/body_noknn.pt, without) on the --split characters of --data:
   truth, in units of the character height, for each of --timesteps;
 * `sampling_step_error`: the same distance of each step's x_0 estimate along one DDIM sample of
   --steps steps from pure noise (the last entry is the sample's answer, before the mean over
-  joint_stages.BODY_SAMPLES samples that `drive rig` takes);
+  predictors.BODY_SAMPLES samples that `drive rig` takes);
 * `body_cd_j2j`, `body_iou`: what `drive rig` scores with the model (BodyStage.validate: the mean
   of BODY_SAMPLES samples at the stage's validation steps, tolerance JOINT_TOLERANCE).
 
@@ -44,8 +44,8 @@ def joint_error(frame, estimate_z: torch.Tensor, ref: torch.Tensor, present: tor
 
 def denoise_errors(stage, model, batches, timesteps: list[int], steps: int, seed: int = 0) -> dict:
     """The two curves of the module docstring for one body model over `batches` (dicts from
-    drive_core.rigging.batches.make_batch) -> {"x0_error_at_t": {t: mean}, "sampling_step_error": [mean per step]}."""
-    from drive_core.rigging.joint_stages import BODY_COUNT, encode_batch, x0_estimate
+    drive_core.training.batches.make_batch) -> {"x0_error_at_t": {t: mean}, "sampling_step_error": [mean per step]}."""
+    from drive_core.rigging.predictors import BODY_COUNT, encode_batch, x0_estimate
 
     at_t = {t: [] for t in timesteps}
     along = [[] for _ in range(steps)]
@@ -62,7 +62,7 @@ def denoise_errors(stage, model, batches, timesteps: list[int], steps: int, seed
                 x_t = schedule.add_noise(x0, tt, torch.randn(x0.shape, generator=gen))
                 estimate = x0_estimate(schedule, head, x_t, tt, enc, memory)[0]
                 at_t[t].append(joint_error(head.frame, estimate, ref, present))
-            last = []  # each step's estimate, fed back as x0_prev as joint_stages.sample_joints does
+            last = []  # each step's estimate, fed back as x0_prev as predictors.sample_joints does
 
             def denoise(x, t):
                 last.append(x0_estimate(schedule, head, x, t, enc, memory, last[-1] if last else None)[0])
@@ -85,9 +85,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
 
-    from drive_core.rigging.batches import make_batch
-    from drive_core.rigging.evaluation import load_baseline
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.batches import make_batch
+    from drive_core.evaluation.benchmark import load_baseline
+    from drive_core.training.trainset import load_trainset
 
     ts = load_trainset(args.data, progress=False)
     rows = ts.indices(args.split)

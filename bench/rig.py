@@ -11,7 +11,7 @@
   `rig_rss_mb` their difference. Model loading (`Rigger.from_pretrained`) is timed separately.
 * the sampling-steps vs accuracy trade-off: for each of --steps-list on the first --rows
   characters of the test split of --data (the packed rows, canonical frame, height 1),
-  GSDiff's body CD-J2J and IoU and all-joint IoU (drive_core.rigging.evaluation, tolerance
+  GSDiff's body CD-J2J and IoU and all-joint IoU (drive_core.evaluation.benchmark, tolerance
   JOINT_TOLERANCE of the height) and the seconds per character of `Rigger.predict_canonical`
   (encoders, body and other joints, bones; no view rendering, point sampling or skinning).
 
@@ -98,9 +98,9 @@ def steps_tradeoff(args) -> dict:
 
     torch.set_num_threads(args.threads)
     from drive_core.metrics import JOINT_TOLERANCE
-    from drive_core.rigging.evaluation import body_subsets, row_inputs, row_skeleton, skeleton_figures
+    from drive_core.evaluation.benchmark import body_subsets, row_inputs, row_skeleton, skeleton_figures
     from drive_core.rigging.rigger import Rigger
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.trainset import load_trainset
 
     data = Path(args.data)
     if not (data / "manifest.json").exists():

@@ -1,4 +1,4 @@
-"""Skeleton and skinning metrics (DESIGN §6), defined as RigNet's author's code computes them.
+"""Skeleton and skinning metrics (docs/method.md#metrics), defined as RigNet's author's code computes them.
 
 Units. Every distance is divided by the character height H, so figures are fractions of H
 (the table of `drive eval` shows them in %). `score_rigs` takes H as an argument; without

@@ -1,4 +1,4 @@
-"""Rig = Skeleton + sparse top-4 skin weights, and the rig file format (DESIGN §4).
+"""Rig = Skeleton + sparse top-4 skin weights, and the rig file format (docs/rig_format.md).
 
 `NAME.rig.json` holds the joints and, optionally, "springs": per-chain spring-bone settings
 {first joint name: {"stiffness", "drag", "gravity_power", "gravity_dir": [x, y, z], "hit_radius"}}
@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.atomic import atomic_output, write_atomic
+from drive_core.atomic import atomic_output, write_atomic
 from drive_core.skeleton import GROUPS, Skeleton
+from drive_core.spring_params import SpringParams
 
 FORMAT = "drive-rig"
 VERSION = 1
@@ -203,8 +204,6 @@ def rig_from_document(doc, path: str | os.PathLike) -> Rig:
 
 
 def _read_springs(path: Path, entries) -> dict:
-    from drive_core.animation.springs import SpringParams
-
     if not isinstance(entries, dict):
         raise DriveFormatError(path, '"springs" must be an object of joint name -> settings')
     keys = {"stiffness", "drag", "gravity_power", "gravity_dir", "hit_radius"}

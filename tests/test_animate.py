@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from rigged_fixtures import WALK, write_rigged_character
 
-from drive_core.animation.animate import animation_frames, camera_path, hips_path
-from drive_core.animation.clip import NO_RIG, clip_for_rig, load_character
-from drive_core.animation.pose import skeleton_motion
+from drive_core.workflows.animate import animation_frames, camera_path, hips_path
+from drive_core.workflows.character import NO_RIG, clip_for_rig, load_character
+from drive_core.pose import skeleton_motion
 from drive_core.cli import main
 from drive_core.io.bvh import read_bvh
 
@@ -169,7 +169,7 @@ def test_mesh_input_animates(rigged, tmp_path, gl_ctx):
 
 
 def test_up_axis_turns_splats_and_rig_together(rigged):
-    from drive_core.orientation import up_axis_matrix
+    from drive_core.axes import up_axis_matrix
 
     turned = load_character(rigged.splats, rigged.splat_rig, up="+Z")
     m = up_axis_matrix("+Z")[:3, :3]

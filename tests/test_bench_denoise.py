@@ -23,9 +23,9 @@ def _bench():
 
 
 def test_denoise_errors_match_a_hand_computed_zero_v_head(tiny_dataset):
-    from drive_core.rigging.batches import make_batch
-    from drive_core.rigging.joint_stages import BODY_COUNT, BodyStage
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.batches import make_batch
+    from drive_core.training.stages.joints import BODY_COUNT, BodyStage
+    from drive_core.training.trainset import load_trainset
 
     ts = load_trainset(tiny_dataset, progress=False)
     stage = BodyStage()

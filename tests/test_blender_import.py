@@ -15,7 +15,7 @@ from rigged_fixtures import WALK, write_rigged_character
 BLENDER = shutil.which("blender")
 pytestmark = pytest.mark.skipif(BLENDER is None, reason="Blender is not installed (apt-get install blender python3-numpy)")
 
-# Debian's Blender 3.4 glTF importer still uses numpy.bool, removed in numpy 2 (NOTES.md).
+# Debian's Blender 3.4 glTF importer still uses numpy.bool, removed in numpy 2.
 SCRIPT = """
 import json, sys, numpy
 numpy.bool = getattr(numpy, "bool", bool)

@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from drive_core.animation.motion import Motion, leg_length
+from drive_core.motion import Motion, leg_length
 from drive_core.errors import DriveError, DriveFormatError, DriveValueError
 from drive_core.io.bvh import UNIT_SCALES, BVHWarning, read_bvh, write_bvh
 from drive_core.rotation import axis_angle_matrix, matrix_to_quat, quat_to_matrix

@@ -13,7 +13,8 @@ import torch
 from app.editing import RigEditor, default_mirror_plane, fresh_name
 from app.reskin import DEBOUNCE_S, ReskinJob
 from app.state import AppState
-from drive_core.animation.springs import SpringParams, SpringRig, default_params
+from drive_core.animation.springs import SpringRig
+from drive_core.spring_params import SpringParams, default_params
 from drive_core.errors import DriveValueError
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, Skeleton

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from rigged_fixtures import WALK, write_rigged_character
 
-from drive_core.animation.clip import clip_for_rig
+from drive_core.workflows.character import clip_for_rig
 from drive_core.cli import main
 from drive_core.io.gltf_export import EXTENSION
 from drive_core.rig import read_rig
@@ -193,7 +193,7 @@ def test_bvh_export_reads_back_with_the_rig_joints(rigged, tmp_path):
 
 def test_ply_sequence_frames_are_the_lbs_posed_means(rigged, tmp_path):
     from drive_core.animation.lbs import skin_points
-    from drive_core.animation.pose import skinning_matrices
+    from drive_core.pose import skinning_matrices
     from drive_core.io import load_gaussians
 
     out = tmp_path / "seq"

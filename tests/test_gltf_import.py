@@ -117,15 +117,14 @@ def test_unweighted_vertices_are_bound_to_their_nearest_joint(tmp_path):
     assert rigged.skin.joint_index[0, 0] == 0 and rigged.skin.joint_weight[0, 0] == 1.0
 
 
-@pytest.mark.parametrize("extension", ["EXT_meshopt_compression", "KHR_meshopt_compression",
-                                       "KHR_draco_mesh_compression"])
-def test_compressed_geometry_is_refused_with_a_hint(tmp_path, extension):
-    doc = {"asset": {"version": "2.0"}, "extensionsUsed": [extension], "extensionsRequired": [extension],
+def test_an_unknown_required_extension_is_refused_by_name(tmp_path):
+    doc = {"asset": {"version": "2.0"}, "extensionsUsed": ["EXT_made_up"], "extensionsRequired": ["EXT_made_up"],
            "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
            "accessors": [{"componentType": 5126, "count": 3, "type": "VEC3"}]}
     path = tmp_path / "packed.gltf"
     path.write_text(json.dumps(doc))
-    with pytest.raises(DriveFormatError, match=f"packed.gltf: {extension} .*is not supported; decompress it first"):
+    with pytest.raises(DriveFormatError, match="packed.gltf: the file requires extension EXT_made_up, which the "
+                                               "importer does not support"):
         load_rigged(path)
 
 

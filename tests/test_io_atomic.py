@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from drive_core.errors import DriveError
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.io.image import save_image
 from drive_core.io.video import write_video
 

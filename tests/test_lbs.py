@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg
 
 from drive_core.animation import lbs
-from drive_core.animation.pose import skeleton_motion, skinning_matrices
+from drive_core.pose import skeleton_motion, skinning_matrices
 from drive_core.data.synthetic import generate_character
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from drive_core.animation import procedural
+from drive_core.workflows import motion_assets
 from drive_core.errors import DriveValueError
 from drive_core.io.bvh import read_bvh
 from drive_core.resources import asset_path
@@ -115,7 +116,7 @@ def test_spin_turns_the_root_once_about_up(clips):
 
 
 def test_regenerated_files_are_byte_identical(tmp_path):
-    written = procedural.write_motion_assets(tmp_path / "motions")
+    written = motion_assets.write_motion_assets(tmp_path / "motions")
     assert [p.name for p in written] == [f"{name}.bvh" for name in NAMES]
     for path in written:
         assert path.read_bytes() == asset_path("motions", path.name).read_bytes(), path.name

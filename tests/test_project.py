@@ -15,7 +15,7 @@ import torch
 from app.project import (Project, ProjectFileError, SourceInfo, clear_recovery, find_recovery, load_project,
                          recovery_path, save_project, write_recovery)
 from app.state import AppState
-from drive_core.animation.springs import SpringParams
+from drive_core.spring_params import SpringParams
 from drive_core.errors import DriveError, DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.io import save_gaussians

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from drive_core.animation.bvh_names import TABLES, bare_name
-from drive_core.animation.motion import Motion
-from drive_core.animation.pose import skeleton_motion
+from drive_core.motion import Motion
+from drive_core.pose import skeleton_motion
 from drive_core.animation.retarget import FUZZY, match_names, retarget
 from drive_core.errors import DriveValueError
 from drive_core.io.bvh import BVHWarning, read_bvh

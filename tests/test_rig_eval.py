@@ -1,4 +1,4 @@
-"""The rigger benchmark (drive_core.rigging.evaluation, `drive eval --models --data --rigged`) on the
+"""The rigger benchmark (drive_core.evaluation.benchmark, `drive eval --models --data --rigged`) on the
 tiny dataset with untrained models: the report's structure, the skinning baselines against a
 direct numpy computation, missing baselines, failing files and strict JSON."""
 
@@ -16,9 +16,9 @@ from conftest import shared_file
 from drive_core.cli import main
 from drive_core.data.sample import read_sample
 from drive_core.metrics import skin_scores
-from drive_core.rigging import evaluation as ev
+from drive_core.evaluation import benchmark as ev
 from drive_core.rigging.skinning import OVERSHOOT_WEIGHT, SIMILARITY_TEMPERATURE
-from drive_core.rigging.trainset import load_trainset
+from drive_core.training.trainset import load_trainset
 from drive_core.skeleton import BODY_JOINTS, Skeleton
 from skinned_gltf_builder import build, write_glb
 

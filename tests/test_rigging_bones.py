@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from drive_core.errors import DriveValueError
-from drive_core.rigging.bone_stage import BoneFlowStage
+from drive_core.training.stages.boneflow import BoneFlowStage
 from drive_core.rigging.boneflow import flow_targets
 from drive_core.rigging.bones import connect, reindex_parents, topological_order
 from drive_core.rigging.naming import secondary_names
@@ -82,8 +82,8 @@ def test_flow_decides_where_distance_is_ambiguous():
 def test_connect_recovers_most_dataset_parents_from_true_flow():
     if not (DATA / "manifest.json").exists():
         pytest.skip(f"{DATA} is absent")
-    from drive_core.rigging.batches import make_batch
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.batches import make_batch
+    from drive_core.training.trainset import load_trainset
 
     ts = load_trainset(DATA, progress=False)
     rows = ts.indices("val")[:8]
@@ -150,9 +150,9 @@ def test_secondary_names_stay_unique_on_dense_random_trees():
 def test_boneflow_stage_learns_on_real_rows():
     if not (DATA / "manifest.json").exists():
         pytest.skip(f"{DATA} is absent")
-    from drive_core.rigging.batches import make_batch
+    from drive_core.training.batches import make_batch
     from drive_core.rigging.features import Encoders
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.trainset import load_trainset
 
     torch.manual_seed(0)
     ts = load_trainset(DATA, progress=False)

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 import torch
 
-from drive_core.rigging.batches import BODY_MIRROR, make_batch, mirror_batch
+from drive_core.training.batches import BODY_MIRROR, make_batch, mirror_batch
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoders, inverse_distance_features
 from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, pair_slots,
                                        slot_targets, to_canonical, to_normalised)
 from drive_core.rigging.inputs import view_coordinates
-from drive_core.rigging.trainset import canonical_order, load_trainset
+from drive_core.training.trainset import canonical_order, load_trainset
 from drive_core.skeleton import BODY_JOINTS, Skeleton
 
 torch.set_num_threads(1)
@@ -173,7 +173,7 @@ def _tiny_encoded(points: int = 128):
 def test_self_conditioned_sampler_feeds_each_estimate_to_the_next_step():
     """Sampling a self-conditioned head: the first step sees no estimate, every later step the
     x_0 the step before produced, and that estimate changes the head's answer."""
-    from drive_core.rigging.joint_stages import sample_joints
+    from drive_core.rigging.predictors import sample_joints
 
     den = Denoiser(DenoiserConfig("other", width=32, layers=1, self_condition=True)).eval()
     torch.nn.init.normal_(den.out.weight)
@@ -202,7 +202,7 @@ def test_self_conditioned_sampler_feeds_each_estimate_to_the_next_step():
 
 
 def test_self_condition_estimate_is_the_heads_own_answer_for_half_the_rows():
-    from drive_core.rigging.joint_stages import self_condition_estimate
+    from drive_core.training.stages.joints import self_condition_estimate
 
     schedule = NoiseSchedule()
     plain = Denoiser(DenoiserConfig("body", width=32, layers=1))
@@ -273,7 +273,8 @@ def test_view_coordinates_land_on_the_character(tiny_dataset):
 def test_secondary_regression_baseline_fits_one_character(tiny_dataset):
     """The set regressor (targets paired with its own predictions) learns one character's
     secondary joints: its loss falls and the merged slots land on them."""
-    from drive_core.rigging.joint_stages import OtherRegressionStage, _joint_scores, encode_batch
+    from drive_core.rigging.predictors import encode_batch
+    from drive_core.training.stages.joints import OtherRegressionStage, _joint_scores
 
     torch.manual_seed(0)
     ts = load_trainset(tiny_dataset, progress=False)

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from drive_core.orientation import AXES
-from drive_core.rigging.orientation_net import (CUBE_ROTATIONS, OrientationNet, detect_orientation,
+from drive_core.axes import AXES
+from drive_core.rigging.orientation import (CUBE_ROTATIONS, OrientationNet, detect_orientation,
                                                 normalise_cloud, rotation_axes)
-from drive_core.rigging.orientation_stage import OrientationStage, random_tilts
+from drive_core.training.stages.orientation import OrientationStage, random_tilts
 
 torch.set_num_threads(1)
 
@@ -91,8 +91,8 @@ def test_detect_orientation_returns_a_proper_cube_rotation():
 def test_stage_loss_decreases_on_real_rows():
     if not (DATA / "manifest.json").exists():
         pytest.skip(f"{DATA} is not available")
-    from drive_core.rigging.batches import make_batch
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.batches import make_batch
+    from drive_core.training.trainset import load_trainset
 
     ts = load_trainset(DATA, progress=False)
     batch = make_batch(ts.arrays, ts.indices("train")[:16])
@@ -117,7 +117,7 @@ def test_stage_loss_decreases_on_real_rows():
 
 
 def test_random_colours_restyle_rows_within_range():
-    from drive_core.rigging.orientation_stage import FLAT_SHARE, GREY_SHARE, random_colours
+    from drive_core.training.stages.orientation import FLAT_SHARE, GREY_SHARE, random_colours
 
     colors = torch.rand(400, 50, 3)
     out = random_colours(colors, torch.Generator().manual_seed(0))

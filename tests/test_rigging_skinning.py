@@ -12,7 +12,7 @@ import torch
 
 from drive_core.metrics import skin_scores
 from drive_core.rigging.features import Encoders
-from drive_core.rigging.skin_stage import SkinStage
+from drive_core.training.stages.skinning import SkinStage
 from drive_core.rigging.skinning import (SkinNet, bone_distances, candidate_targets, initial_weights, skin_loss,
                                          skin_points, smoothness, top4)
 
@@ -31,7 +31,7 @@ ARM_PARENTS = torch.tensor([-1, 0, 1])
 def _trainset():
     if not (DATA / "manifest.json").exists():
         pytest.skip(f"{DATA} holds no dataset")
-    from drive_core.rigging.trainset import load_trainset
+    from drive_core.training.trainset import load_trainset
 
     return load_trainset(DATA, progress=False)
 
@@ -147,7 +147,7 @@ def test_s_init_l1_on_real_rows_is_well_below_uniform_weights():
 
 def test_skin_stage_loss_decreases_on_real_rows_with_frozen_encoders():
     ts = _trainset()
-    from drive_core.rigging.batches import make_batch
+    from drive_core.training.batches import make_batch
 
     batch = make_batch(ts.arrays, ts.indices("train")[:8])
     # a farthest-point prefix of each row is itself a farthest-point sample: keep the test fast

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from drive_core.animation.colliders import body_colliders, segment_distance
-from drive_core.animation.pose import skeleton_motion
+from drive_core.pose import skeleton_motion
 from drive_core.animation.procedural import reference_skeleton, walk_cycle
 from drive_core.animation.retarget import retarget
-from drive_core.animation.springs import (H_REF, SpringParams, SpringRig, default_params, find_chains, simulate)
+from drive_core.animation.springs import H_REF, SpringRig, find_chains, simulate
+from drive_core.spring_params import SpringParams, default_params
 from drive_core.data.synthetic import SyntheticConfig, generate_character
 from drive_core.errors import DriveValueError
 from drive_core.skeleton import Skeleton

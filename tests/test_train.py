@@ -14,7 +14,7 @@ import torch
 from drive_core.cli import main
 from drive_core.errors import DriveFormatError
 from drive_core.rigging.checkpoints import load_checkpoint
-from drive_core.rigging.model_card import train_command
+from drive_core.training.model_card import train_command
 
 
 def _train(data, out, *extra) -> int:
@@ -117,6 +117,22 @@ def test_publish_writes_a_small_checkpoint_and_its_card(tiny_dataset, tmp_path, 
     assert f"drive train --data {tiny_dataset} --stage body --out {run} --epochs 1 --batch-size 4" in card
     assert "--width 32 --layers 1" in card and "| 1 |" in card
     assert "synthetic (generator 2, rest poses random) dataset, seed 3" in card  # what the data was
+
+
+def test_a_fine_tuned_models_card_lists_the_runs_it_continues(tiny_dataset, tmp_path):
+    """Two --init hops: the card names both earlier runs, oldest first, with their commands and
+    epoch counts, read from the run folders (no prose passed in)."""
+    first, second, third = (tmp_path / name for name in ("first", "second", "third"))
+    assert _train(tiny_dataset, first, "--epochs", "1") == 0
+    assert _train(tiny_dataset, second, "--epochs", "1", "--init", str(first / "model.pt")) == 0
+    assert _train(tiny_dataset, third, "--epochs", "1", "--init", str(second / "model.pt")) == 0
+    dest = tmp_path / "models" / "body.pt"
+    assert main(["publish", str(third), "--to", str(dest), "--title", "Tuned"]) == 0
+    card = dest.with_suffix(".md").read_text()
+    history = card.split("## Training history", 1)[1]
+    one, two = history.index(f"--out {first} "), history.index(f"--out {second} ")
+    assert one < two and f"--init {first / 'model.pt'}" in history[two - 200:]
+    assert history.count(": 1 epochs,") == 2
 
 
 def test_training_options_travel_with_a_published_model(untrained_models, tiny_dataset, tmp_path):

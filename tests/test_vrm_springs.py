@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from conftest import shared_file
 
-from drive_core.animation.springs import SpringParams
+from drive_core.spring_params import SpringParams
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.io.vrm_springs import vrm_springs
 from drive_core.rig import Rig, read_rig, write_rig
@@ -75,8 +75,8 @@ def test_bad_spring_entries_name_the_file(tmp_path, bad):
 def test_stiff_file_settings_hold_a_chain_the_defaults_let_sag():
     """Godette's hair buns: stiffness 4 in the file. Over a walk they stay nearer their rest
     direction than with the hair defaults."""
-    from drive_core.animation.clip import clip_for_rig
-    from drive_core.animation.pose import skinning_matrices
+    from drive_core.workflows.character import clip_for_rig
+    from drive_core.pose import skinning_matrices
     from drive_core.io.gltf import load_rigged
     from drive_core.resources import asset_path
 

@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from drive_core.weight_average import WeightAverage
+from drive_core.training.weight_average import WeightAverage
 
 
 def _model() -> nn.Module:

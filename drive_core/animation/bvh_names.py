@@ -8,8 +8,7 @@ to the last ":" or "|", so "mixamorig:Hips", "mixamorig1:Hips" and "Character1:H
 `signature` lists names that map to no body joint but identify the convention (CMU's
 `LHipJoint`, Bandai's `joint_Root`); they break ties when two tables match as many body joints.
 
-The tables were checked against every clip in shared/data/bvh (see NOTES.md, "Real BVH files
-are messy"):
+The tables were checked against real clips of each convention:
 
 * `biovision` (Biovision classic, also the A-Frame VRM samples, mocapbank and the assimp boxing
   clip): Hips > [Ab] > Chest > [Chest2] > Neck > Head; LeftCollar is the clavicle and

@@ -31,7 +31,7 @@ import numpy as np
 
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
-from drive_core.render.twin import blend_matrices
+from drive_core.pose import blend_matrices
 from drive_core.rotation import matrix_to_quat, polar_rotations, quat_to_matrix
 from drive_core.sh import rotate_sh
 

@@ -1,10 +1,10 @@
 """Motions the project authors itself: walk, idle, wave, jump and spin on the 25-joint body skeleton.
 
-    python -m drive_core.animation.procedural assets/motions    # writes {walk,idle,wave,jump,spin}.bvh
+    python -m drive_core.workflows.motion_assets assets/motions    # writes {walk,idle,wave,jump,spin}.bvh
 
 Skeleton. `reference_skeleton()` is BODY_JOINTS in a T-pose, 1.62 m to the top of the head,
 metres, +Y up, facing +Z, the character's left at +X, arms straight out along ±X, feet flat with
-the ankles 8 cm and the toe joints 2 cm above the ground (y = 0). Like a rig (drive_core.animation.pose)
+the ankles 8 cm and the toe joints 2 cm above the ground (y = 0). Like a rig (drive_core.pose)
 every joint's rest orientation is the world frame, so a local rotation turns the bones below a
 joint about that joint, in its parent's posed frame (the world frame at rest).
 
@@ -34,17 +34,13 @@ give the same bytes.
 
 from __future__ import annotations
 
-import argparse
 import math
-import os
-from pathlib import Path
 
 import numpy as np
 
-from drive_core.animation.motion import Motion
-from drive_core.animation.pose import skeleton_motion
+from drive_core.motion import Motion
+from drive_core.pose import skeleton_motion
 from drive_core.errors import DriveValueError
-from drive_core.io.bvh import write_bvh
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, Skeleton
 
 #: Rest positions (metres) of the left and centre joints; right joints mirror the left ones in x.
@@ -344,27 +340,3 @@ def spin(fps: float = 30, seconds: float = 2.0) -> Motion:
 
 #: File stem -> the function that makes the clip (with its default arguments).
 MOTIONS = {"walk": walk_cycle, "idle": idle_sway, "wave": wave, "jump": jump, "spin": spin}
-
-
-def write_motion_assets(folder: str | os.PathLike) -> list[Path]:
-    """Write every clip in MOTIONS with its defaults as `folder`/<name>.bvh (centimetres, ZXY
-    Euler angles); the folder is created if needed. Returns the paths written."""
-    paths = []
-    for name, make in MOTIONS.items():
-        path = Path(folder) / f"{name}.bvh"
-        write_bvh(path, make(), units="cm")
-        paths.append(path)
-    return paths
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="write the project's procedural motions as BVH files")
-    parser.add_argument("folder", help="output folder, e.g. assets/motions")
-    args = parser.parse_args(argv)
-    for path in write_motion_assets(args.folder):
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

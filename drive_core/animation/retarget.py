@@ -58,8 +58,8 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from drive_core.animation.bvh_names import TABLES, NameTable, bare_name
-from drive_core.animation.motion import Motion, leg_length
-from drive_core.animation.pose import rest_offsets, skeleton_motion
+from drive_core.motion import Motion, leg_length
+from drive_core.pose import rest_offsets, skeleton_motion
 from drive_core.errors import DriveValueError
 from drive_core.rotation import matrix_to_quat, quat_to_matrix
 from drive_core.skeleton import CORE_BODY_JOINTS, Skeleton

@@ -3,7 +3,7 @@
 Every joint outside group "body" is simulated. Its bone runs to its first simulated child, or,
 for the last joint of a chain, to a virtual tail continuing its incoming bone with that bone's
 length (VRM 0's 7 cm, straight down, when the incoming bone is shorter than 1 mm). Per joint and time step h,
-with the tail's current and previous world positions (NOTES.md, "VRM SpringBone update"):
+with the tail's current and previous world positions (the VRM SpringBone update):
 
     next = cur + (cur - prev) · keep + (stiffness · rest_dir + gravity_power · gravity_dir) · h² / H_REF
     next = head + normalize(next - head) · length; push out of colliders; re-normalise
@@ -33,10 +33,11 @@ from typing import Mapping
 import numpy as np
 
 from drive_core.animation.colliders import Capsule, body_colliders, segment_distance
-from drive_core.animation.motion import Motion
+from drive_core.motion import Motion
 from drive_core.errors import DriveValueError
 from drive_core.rotation import matrix_to_quat, normalize_quats, quat_to_matrix
 from drive_core.skeleton import Skeleton
+from drive_core.spring_params import SpringParams, default_params
 
 #: The step at which the VRM parameters are read, seconds.
 H_REF = 1.0 / 60.0
@@ -52,46 +53,6 @@ COLLISION_PASSES = 3
 REST_CLEARANCE_M = 1e-4
 #: ...unless that is below this fraction of the radius: then the joint ignores the collider.
 REST_SHRINK = 0.5
-
-
-@dataclass(frozen=True)
-class SpringParams:
-    """VRM SpringBone parameters (read at H_REF). stiffness: pull toward the rest direction;
-    drag: share of the tail's velocity lost per H_REF, 0..1; gravity_power: pull along
-    gravity_dir (3,) (normalised); hit_radius: the tail's collision radius, metres."""
-
-    stiffness: float = 1.0
-    drag: float = 0.4
-    gravity_power: float = 0.0
-    gravity_dir: tuple[float, float, float] = (0.0, -1.0, 0.0)
-    hit_radius: float = 0.02
-
-    def __post_init__(self):
-        d = np.asarray(self.gravity_dir, dtype=np.float64)
-        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
-            raise DriveValueError("SpringParams.gravity_dir must be a non-zero (3,) vector")
-        object.__setattr__(self, "gravity_dir", tuple(float(v) for v in d / np.linalg.norm(d)))
-        if not 0.0 <= self.drag <= 1.0:
-            raise DriveValueError(f"SpringParams.drag must be in 0..1, got {self.drag}")
-        for name in ("stiffness", "gravity_power", "hit_radius"):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0:
-                raise DriveValueError(f"SpringParams.{name} must be finite and >= 0, got {value}")
-
-
-_DEFAULTS = {
-    "hair": SpringParams(stiffness=0.8, drag=0.4, gravity_power=0.05, hit_radius=0.015),
-    "cloth": SpringParams(stiffness=1.5, drag=0.5, gravity_power=0.3, hit_radius=0.02),
-    "accessory": SpringParams(stiffness=1.0, drag=0.4, gravity_power=0.1, hit_radius=0.02),
-}
-
-
-def default_params(group: str) -> SpringParams:
-    """Defaults for a group: hair soft with little gravity; cloth (skirts) stiffer, heavier,
-    with a larger hit radius; accessories in between."""
-    if group not in _DEFAULTS:
-        raise DriveValueError(f"no spring defaults for group {group!r}: use {', '.join(_DEFAULTS)}")
-    return _DEFAULTS[group]
 
 
 @dataclass(frozen=True)

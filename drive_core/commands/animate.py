@@ -6,7 +6,7 @@ import argparse
 
 
 def cmd_animate(args) -> int:
-    from drive_core.animation.animate import animate_file
+    from drive_core.workflows.animate import animate_file
 
     count = animate_file(args.file, args.rig, args.motion, output=args.output, frames_dir=args.frames,
                          camera=args.camera, size=tuple(args.size), fps=args.fps, in_place=args.in_place,

@@ -13,7 +13,8 @@ def cmd_build(args) -> int:
 
     spec = BuildSpec(out=Path(args.out), source="synthetic" if args.synthetic is not None else str(args.source),
                      count=args.synthetic or 0, seed=args.seed, splats=args.splats, view_size=args.view_size,
-                     points=args.points, rest_poses=args.rest_poses)
+                     points=args.points, rest_poses=args.rest_poses,
+                     categories=tuple(c for c in (args.categories or "").split(",") if c))
     manifest = build(spec, workers=args.workers)
     counts = {s: sum(1 for x in manifest["samples"] if x["split"] == s) for s in ("train", "val", "test")}
     built = sum(1 for x in manifest["samples"] if (Path(args.out) / x["file"]).exists())
@@ -96,7 +97,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b = dsub.add_parser("build", help="build (or resume) a dataset of rigged characters")
     what = b.add_mutually_exclusive_group(required=True)
     what.add_argument("--synthetic", type=int, metavar="N", help="N procedural characters")
-    what.add_argument("--from", dest="source", metavar="DIR", help="a folder of rigged .glb/.gltf/.vrm files")
+    what.add_argument("--from", dest="source", metavar="DIR",
+                      help="a folder of rigged .glb/.gltf/.vrm files (a `dataset fetch-real` folder keeps its splits)")
     b.add_argument("--out", required=True, metavar="DIR")
     b.add_argument("--workers", type=int, default=2)
     b.add_argument("--seed", type=int, default=0)
@@ -106,6 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--rest-poses", choices=("random", "tpose"), default="random",
                    help="synthetic characters in random rest poses between T and A (default), or all in the "
                         "T-pose (the data the shipped models were trained on)")
+    b.add_argument("--categories", metavar="LIST",
+                   help="with --from a `dataset fetch-real` folder: only these categories, e.g. realistic,stylised")
     b.set_defaults(func=cmd_build)
 
     s = dsub.add_parser("show", help="a sample's front and side views with its skeleton")

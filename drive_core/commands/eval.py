@@ -9,7 +9,7 @@ columns; --json also writes every figure (the "secondary" subset included) and t
 with null where a figure is undefined (NaN).
 
 `drive eval --models DIR --data DATASET [--split test] [--limit N] [--steps K] [--rigged DIR]`:
-the rigger's benchmark instead (drive_core.rigging.evaluation): GSDiff, the regression and
+the rigger's benchmark instead (drive_core.evaluation.benchmark): GSDiff, the regression and
 no-kNN baselines and three skinning methods on a dataset split, and the full rig of real
 rigged files; --json writes the whole report. PRED/REF and the benchmark options exclude
 each other.
@@ -23,7 +23,7 @@ import math
 from pathlib import Path
 
 from drive_core.errors import DriveError, DriveFormatError
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.metrics import JOINT_TOLERANCE, SUBSETS, evaluate_rigs
 from drive_core.rig import read_rig
 
@@ -118,7 +118,7 @@ BENCHMARK_OPTIONS = ("models", "data", "rigged")
 
 
 def cmd_benchmark(args) -> int:
-    from drive_core.rigging.evaluation import format_report, run_benchmark, write_report
+    from drive_core.evaluation.benchmark import format_report, run_benchmark, write_report
 
     if args.height is not None:
         raise DriveError("--height is for scoring PRED against REF; the benchmark takes heights from the references")

@@ -6,7 +6,7 @@ import argparse
 
 
 def cmd_glb(args) -> int:
-    from drive_core.io.rig_export import export_glb
+    from drive_core.workflows.export import export_glb
 
     info = export_glb(args.file, args.rig, args.output, motion_path=args.motion, up=args.up)
     clip = f", animation of {info['frames']} frames" if info["frames"] else ""
@@ -15,7 +15,7 @@ def cmd_glb(args) -> int:
 
 
 def cmd_bvh(args) -> int:
-    from drive_core.io.rig_export import export_bvh
+    from drive_core.workflows.export import export_bvh
 
     frames = export_bvh(args.rig, args.motion, args.output, fps=args.fps, in_place=args.in_place)
     print(f"wrote {args.output} ({frames} frames retargeted onto {args.rig})")
@@ -23,7 +23,7 @@ def cmd_bvh(args) -> int:
 
 
 def cmd_ply_sequence(args) -> int:
-    from drive_core.io.rig_export import export_ply_sequence
+    from drive_core.workflows.export import export_ply_sequence
 
     frames = export_ply_sequence(args.file, args.rig, args.motion, args.out, fps=args.fps, up=args.up,
                                  in_place=args.in_place)

@@ -12,7 +12,7 @@ from drive_core.gaussians import Gaussians
 
 def _load(path: str, up: str) -> Gaussians:
     from drive_core.io import load_gaussians
-    from drive_core.orientation import up_axis_matrix
+    from drive_core.axes import up_axis_matrix
 
     g = load_gaussians(path)
     return g if up == "+Y" else g.transformed(up_axis_matrix(up))

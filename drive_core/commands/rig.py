@@ -20,7 +20,7 @@ def default_output(input_path: str) -> Path:
 def load_input(path: str):
     """(Gaussians, points to skin (N, 3), what they are): splats skin their means, meshes their
     vertices in file order."""
-    from drive_core.animation.clip import is_mesh_file
+    from drive_core.workflows.character import is_mesh_file
     from drive_core.io import load_gaussians
     from drive_core.io.mesh import mesh_to_gaussians
 
@@ -101,7 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
                    help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "
-                        "baseline (higher all-joint IoU on the synthetic test split; see the README)")
+                        "baseline (docs/results.md compares them)")
     _common(p)
     p.set_defaults(func=cmd_rig)
 

@@ -1,4 +1,4 @@
-"""`drive train`: train one rigger stage (see drive_core.train)."""
+"""`drive train`: train one rigger stage (see drive_core.training.loop)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 
 
 def cmd_train(args) -> int:
-    from drive_core.train import TrainConfig, train
+    from drive_core.training.loop import TrainConfig, train
 
     model = {}
     for key in ("width", "layers", "local_k", "self_condition", "set_loss"):
@@ -24,7 +24,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_publish(args) -> int:
-    from drive_core.rigging.model_card import publish
+    from drive_core.training.model_card import publish
 
     dest = publish(args.run, args.to, args.title or f"DRiVE {args.run}", args.notes)
     print(f"wrote {dest} and {dest.with_suffix('.md')}")

@@ -15,6 +15,8 @@ version 1 made, which the shipped models were trained on) or "file:PATH".
 
 The split is deterministic: a seeded permutation of the indices gives the first
 round(N·test_fraction) to "test", the next round(N·val_fraction) to "val", the rest to "train".
+A folder written by `drive dataset fetch-real` (it has an index.json) keeps the split and the
+category of its manifest instead (`categories` picks some of them; samples carry "category").
 Sample files are written atomically, so an interrupted build resumes by skipping the files that
 exist; the manifest is written before any sample, and a build with other parameters into the
 same folder is refused.
@@ -32,8 +34,10 @@ from typing import Callable
 import numpy as np
 
 from drive_core.errors import DriveError, DriveFormatError
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.progress import Progress
+from drive_core.data.sample import encode_sample, write_sample
+from drive_core.data.synthetic import GENERATOR_VERSION
 
 FORMAT = "drive-dataset"
 VERSION = 1
@@ -57,20 +61,20 @@ class BuildSpec:
     val_fraction: float = 1 / 12
     test_fraction: float = 1 / 12
     rest_poses: str = "random"
+    categories: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.rest_poses not in REST_POSES:
             raise DriveError(f"unknown rest poses {self.rest_poses!r}: use one of {', '.join(REST_POSES)}")
 
     def parameters(self) -> dict:
-        from drive_core.data.synthetic import GENERATOR_VERSION
-
         synthetic = self.source == "synthetic"
         return {"format": FORMAT, "version": VERSION, "source": self.source,
                 "generator": GENERATOR_VERSION if synthetic else None,
                 "rest_poses": self.rest_poses if synthetic else None, "seed": self.seed, "splats": self.splats,
                 "view_size": self.view_size, "points": self.points,
-                "val_fraction": self.val_fraction, "test_fraction": self.test_fraction}
+                "val_fraction": self.val_fraction, "test_fraction": self.test_fraction,
+                **({"categories": list(self.categories)} if self.categories else {})}
 
 
 def character_seed(seed: int, index: int) -> int:
@@ -95,6 +99,8 @@ def plan(spec: BuildSpec) -> list[dict]:
         folder = Path(spec.source)
         if not folder.is_dir():
             raise DriveError(f"{folder}: not a folder of rigged files")
+        if (folder / "index.json").is_file():
+            return _plan_fetched(folder, spec.categories)
         files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in RIGGED_EXTENSIONS)
         if not files:
             raise DriveError(f"{folder}: no .glb, .gltf or .vrm files")
@@ -102,6 +108,27 @@ def plan(spec: BuildSpec) -> list[dict]:
     splits = assign_splits(len(origins), spec.seed, spec.val_fraction, spec.test_fraction)
     return [{"index": i, "file": f"samples/{i:06d}.npz", "split": s, "origin": o}
             for i, (o, s) in enumerate(zip(origins, splits))]
+
+
+def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
+    """The sample list of a `drive dataset fetch-real` folder: its fetched glTF/VRM rows (in
+    index order) with the manifest's split and category."""
+    index_path = folder / "index.json"
+    try:
+        rows = json.loads(index_path.read_text())["rows"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DriveFormatError(index_path, f"not a fetch index: {exc}") from None
+    known = {str(r.get("category")) for r in rows if isinstance(r, dict)}
+    unknown = set(categories) - known
+    if unknown:
+        raise DriveError(f"{index_path}: no category {', '.join(sorted(unknown))} (it has {', '.join(sorted(known))})")
+    keep = [r for r in rows if isinstance(r, dict) and r.get("status") in ("written", "present")
+            and Path(str(r.get("file", ""))).suffix.lower() in RIGGED_EXTENSIONS
+            and (not categories or r.get("category") in categories)]
+    if not keep:
+        raise DriveError(f"{index_path}: no fetched .glb, .gltf or .vrm rows to build from")
+    return [{"index": i, "file": f"samples/{i:06d}.npz", "split": r["split"], "category": r["category"],
+             "origin": f"file:{(folder / r['file']).resolve()}"} for i, r in enumerate(keep)]
 
 
 def make_character(origin: str, splats: int):
@@ -122,7 +149,6 @@ def make_character(origin: str, splats: int):
 
 def _build_one(job: tuple[str, str, int, int, int]) -> tuple[str, str | None]:
     """Worker: build and write one sample. Returns (file, error message or None)."""
-    from drive_core.data.sample import encode_sample, write_sample
 
     path, origin, splats, view_size, points = job
     try:

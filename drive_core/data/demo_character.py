@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+from drive_core.io import save_gaussians
+from drive_core.io.mesh import mesh_to_gaussians
 
 SKIN = (0.96, 0.80, 0.69)
 HAIR = (0.33, 0.20, 0.45)
@@ -88,14 +90,10 @@ def build_demo_mesh():
 
 
 def build_demo_gaussians(n_splats: int = 40_000, seed: int = 0):
-    from drive_core.io.mesh import mesh_to_gaussians
-
     return mesh_to_gaussians(build_demo_mesh(), n_splats=n_splats, seed=seed).gaussians
 
 
 def main(argv: list[str] | None = None) -> int:
-    from drive_core.io import save_gaussians
-
     parser = argparse.ArgumentParser(description="write the bundled demo character")
     parser.add_argument("output")
     parser.add_argument("--splats", type=int, default=40_000)

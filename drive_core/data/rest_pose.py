@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drive_core.animation.pose import skeleton_motion, skinning_matrices
+from drive_core.pose import skeleton_motion, skinning_matrices
 from drive_core.rotation import axis_angle_matrix, matrix_to_quat
 from drive_core.skeleton import Skeleton
 

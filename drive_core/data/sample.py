@@ -29,10 +29,12 @@ import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import CanonicalFrame, Gaussians
-from drive_core.io.atomic import atomic_output
+from drive_core.atomic import atomic_output
 from drive_core.pointcloud import farthest_point_sample
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import GROUPS, Skeleton
+from drive_core.render.offscreen import render_images, to_uint8
+from drive_core.render.views import canonical_cameras
 
 VIEW_NAMES = ("front", "back", "left", "right")
 SAMPLE_KEYS = ("means", "log_scales", "quats", "opacity_logits", "sh_dc", "fps_index", "views", "joint_names",
@@ -82,8 +84,6 @@ def encode_sample(sample: CharacterSample, view_size: int = 128, points: int = 2
                   min_opacity: float = 0.1) -> dict[str, np.ndarray]:
     """Put a character in its canonical frame, render the four views, sample points; returns the
     arrays of a sample file."""
-    from drive_core.render.offscreen import render_images, to_uint8
-    from drive_core.render.views import canonical_cameras
 
     frame = sample.gaussians.canonical_frame()
     g = sample.gaussians.transformed(frame.matrix)

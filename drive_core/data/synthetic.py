@@ -32,6 +32,11 @@ from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, CORE_BODY_JOINTS, GROUPS, Skeleton
+from drive_core.data.sample import CharacterSample
+from drive_core.io.mesh import mesh_to_gaussians
+from drive_core.render.offscreen import render_images, to_uint8
+from drive_core.render.overlay import draw_skeleton
+from drive_core.render.views import canonical_cameras
 
 #: Bumped whenever the same seed stops giving the same character (2: random rest poses), so a
 #: dataset build does not resume with a different generator (drive_core.data.dataset).
@@ -243,7 +248,6 @@ def _splats(vertices: np.ndarray, faces: np.ndarray, rgb: np.ndarray, vertex_wei
     splat lies on; a floater takes the nearest of body_joints (22, 3)) and the floater mask (N,)."""
     import trimesh
 
-    from drive_core.io.mesh import mesh_to_gaussians
 
     n_surface, n_float = aug.surface_budget(n_splats, aug.draw(noise, config.floaters))
     colors = np.concatenate([np.round(rgb * 255), np.full((len(rgb), 1), 255)], axis=1).astype(np.uint8)
@@ -323,9 +327,6 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
 def preview_image(character: SyntheticCharacter, size: int = 256) -> np.ndarray:
     """(size, 2 * size, 3) uint8: the front and left canonical views on white with the skeleton
     drawn over them (drive_core.render.overlay)."""
-    from drive_core.render.offscreen import render_images, to_uint8
-    from drive_core.render.overlay import draw_skeleton
-    from drive_core.render.views import canonical_cameras
 
     frame = character.gaussians.canonical_frame()
     canonical = character.gaussians.transformed(frame.matrix)
@@ -339,7 +340,6 @@ def preview_image(character: SyntheticCharacter, size: int = 256) -> np.ndarray:
 
 def synthetic_sample(seed: int, n_splats: int = 30_000, config: SyntheticConfig | None = None):
     """generate_character as a dataset CharacterSample (drive_core.data.sample)."""
-    from drive_core.data.sample import CharacterSample
 
     character = generate_character(seed, n_splats, config)
     description = {"source": "synthetic", "seed": int(seed), **character.description}

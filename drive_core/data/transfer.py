@@ -22,6 +22,7 @@ from drive_core.errors import DriveValueError
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import Skeleton
 from drive_core.sparse_weights import barycentric_rows
+from drive_core.io.mesh import mesh_to_gaussians
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,6 @@ def transfer_labels(vertices: np.ndarray, faces: np.ndarray, skeleton: Skeleton,
     The same seed gives the same result."""
     import trimesh
 
-    from drive_core.io.mesh import mesh_to_gaussians
 
     vertices = np.asarray(vertices, dtype=np.float64)
     if len(skin) != len(vertices):

@@ -38,9 +38,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drive_core.animation.motion import Motion, leg_length
+from drive_core.motion import Motion, leg_length
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.rotation import matrix_to_quat, quat_to_matrix
 
 #: Metres per file unit for the `units` names read_bvh and write_bvh accept.

@@ -24,11 +24,11 @@ import struct
 
 import numpy as np
 
-from drive_core.animation.motion import Motion
-from drive_core.animation.pose import rest_offsets
+from drive_core.motion import Motion
+from drive_core.pose import rest_offsets
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.rig import SkinWeights
 from drive_core.sh import SH_C0
 from drive_core.skeleton import Skeleton

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.errors import DriveError
-from drive_core.io.atomic import atomic_output
+from drive_core.atomic import atomic_output
 
 
 def save_image(path: str | os.PathLike, pixels: np.ndarray) -> None:

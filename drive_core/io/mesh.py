@@ -23,6 +23,9 @@ from drive_core.errors import DriveError, DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rotation import matrix_to_quat
 from drive_core.sh import rgb_to_sh_dc
+from drive_core.io.gltf import rigged_from_document
+from drive_core.io.gltf_document import read_gltf
+from drive_core.io.gltf_scene import bind_pose_scene
 
 MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".vrm", ".ply", ".stl", ".off")
 _FILE_TYPES = {".vrm": "glb"}  # extensions trimesh does not know by name
@@ -91,8 +94,6 @@ def _skinned_file(path: str | None):
     is the surface: trimesh would place a skinned mesh by its node's transform, which glTF says to
     ignore. A file the strict glTF reader refuses, or a skinned one the importer refuses (with a
     warning), is left to trimesh."""
-    from drive_core.io.gltf import rigged_from_document
-    from drive_core.io.gltf_document import read_gltf
 
     if path is None or os.path.splitext(path)[1].lower() not in (".glb", ".gltf", ".vrm"):
         return None
@@ -192,7 +193,6 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
         raise DriveValueError(f"n_splats must be at least 1, got {n_splats}")
     path = os.fspath(source) if isinstance(source, (str, os.PathLike)) else None
     rigged = _skinned_file(path)
-    from drive_core.io.gltf_scene import bind_pose_scene
 
     try:
         parts = _parts(_load_scene(source, path) if rigged is None else bind_pose_scene(rigged)[0])

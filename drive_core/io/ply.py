@@ -1,7 +1,7 @@
 """PLY files: a header parser and element reader shared by every PLY flavour, and the INRIA
 3DGS layout (read and write).
 
-INRIA layout (see shared/NOTES.md): per vertex `x y z [nx ny nz] f_dc_0..2 f_rest_0..M-1
+INRIA layout: per vertex `x y z [nx ny nz] f_dc_0..2 f_rest_0..M-1
 opacity scale_0..2 rot_0..3`, M in {0, 9, 24, 45} for SH degree 0-3, `f_rest` channel-major
 (all red coefficients, then green, then blue). Any other vertex property (normals included) is
 kept in `Gaussians.extras` and written back after the standard ones, normals in their usual
@@ -23,7 +23,7 @@ from numpy.lib import recfunctions
 
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 
 #: PLY scalar type names -> numpy type codes (without byte order).
 PLY_TYPES = {

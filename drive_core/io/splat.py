@@ -1,4 +1,4 @@
-"""antimatter15 `.splat` files: 32 bytes a splat, no header (see shared/NOTES.md).
+"""antimatter15 `.splat` files: 32 bytes a splat, no header.
 
 Per splat: position 3 x f32, scale 3 x f32 (activated, not log), RGBA 4 x u8 (alpha =
 sigmoid(opacity) * 255), rotation 4 x u8 = (q / |q|) * 128 + 128, w first. All little-endian.
@@ -14,7 +14,7 @@ import numpy as np
 
 from drive_core.errors import DriveFormatError
 from drive_core.gaussians import Gaussians
-from drive_core.io.atomic import write_atomic
+from drive_core.atomic import write_atomic
 from drive_core.io.ply import check_writable, read_file_bytes
 from drive_core.sh import SH_C0
 

@@ -9,7 +9,7 @@ from typing import Iterable
 import numpy as np
 
 from drive_core.errors import DriveError
-from drive_core.io.atomic import atomic_output
+from drive_core.atomic import atomic_output
 
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float = 24.0, quality: int = 8) -> int:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import warnings
 from typing import Mapping
 
-from drive_core.animation.springs import SpringParams
+from drive_core.spring_params import SpringParams
 from drive_core.errors import DriveValueError
 
 

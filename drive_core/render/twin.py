@@ -8,13 +8,9 @@ from __future__ import annotations
 import numpy as np
 
 from drive_core.gaussians import Gaussians
+from drive_core.pose import blend_matrices
 from drive_core.render.camera import Camera
 from drive_core.sh import sh_to_rgb
-
-
-def blend_matrices(bones: np.ndarray, joint_index: np.ndarray, joint_weight: np.ndarray) -> np.ndarray:
-    """A = Σ_k w_k M_k per splat: bones (B, 4, 4), joint_index/joint_weight (N, 4) -> (N, 4, 4)."""
-    return np.einsum("nk,nkij->nij", joint_weight.astype(np.float64), bones.astype(np.float64)[joint_index])
 
 
 def prepare(g: Gaussians, camera: Camera, bones: np.ndarray | None = None,

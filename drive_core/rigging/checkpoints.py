@@ -15,7 +15,7 @@ from pathlib import Path
 import torch
 
 from drive_core.errors import DriveFormatError
-from drive_core.io.atomic import atomic_output
+from drive_core.atomic import atomic_output
 
 FORMAT = "drive-model"
 

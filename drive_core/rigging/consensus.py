@@ -20,8 +20,8 @@ A fixed support threshold (the earlier design: keep clusters of at least 12 of 3
 treats a character whose samples agree on every joint like one whose samples scatter; the
 expected-IoU rule keeps fewer joints where the model is unsure. On all 200 validation characters
 of the shipped model it scores 0.528 secondary IoU against 0.515 for the fixed threshold (18 of
-48 samples' slots, the same share; 21: 0.515) on the same 48 samples at 4 steps (README, "How the
-secondary joints are found").
+48 samples' slots, the same share; 21: 0.515) on the same 48 samples at 4 steps
+(docs/results.md#sampler-settings-validation-split).
 """
 
 from __future__ import annotations

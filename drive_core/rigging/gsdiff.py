@@ -45,7 +45,7 @@ SLOTS = 128
 SECONDARY_GROUPS = ("hair", "cloth", "accessory")
 #: Slots closer than this (canonical units, fraction of the height) merge into one joint: the
 #: regression baseline's setting, chosen on the validation split; GSDiff's consensus of several
-#: samples clusters at joint_stages.CONSENSUS_MERGE.
+#: samples clusters at predictors.CONSENSUS_MERGE.
 MERGE_DISTANCE = 0.02
 GLOBAL_POINT_TOKENS = 64
 

@@ -2,7 +2,7 @@
 the four canonical views, and where each point lands in each view.
 
 Training and inference build these the same way (`RigInputs.from_gaussians` at run time,
-`drive_core.rigging.trainset` from dataset samples), so a model sees the same thing in both.
+`drive_core.training.trainset` from dataset samples), so a model sees the same thing in both.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import numpy as np
 from drive_core.gaussians import Gaussians
 from drive_core.pointcloud import farthest_point_sample
 from drive_core.sh import SH_C0
+from drive_core.render.views import canonical_cameras
 
 #: Points the encoders read (a farthest-point sample; any prefix of one is itself one).
 POINTS = 1024
@@ -35,7 +36,6 @@ def downsample_views(views: np.ndarray, size: int = VIEW_SIZE) -> np.ndarray:
 def view_coordinates(points: np.ndarray) -> np.ndarray:
     """points: (P, 3) canonical -> (V, P, 2) float32 in [-1, 1] (grid_sample order: x right, y down),
     the projection of each point into each canonical view."""
-    from drive_core.render.views import canonical_cameras
 
     cams = canonical_cameras(VIEW_SIZE, VIEW_SIZE)
     out = np.empty((len(VIEW_ORDER), len(points), 2), dtype=np.float32)

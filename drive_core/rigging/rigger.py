@@ -1,7 +1,7 @@
 """The end-to-end predictor: Gaussians in any frame -> Rig (skeleton with hair/cloth joints and
 top-4 skin weights) in the input's own coordinates.
 
-Pipeline (DESIGN §5): detect up/facing (or take --up/--facing) -> canonical frame -> render the
+Pipeline (docs/method.md#pipeline): detect up/facing (or take --up/--facing) -> canonical frame -> render the
 four canonical views -> sample opaque means -> encoders -> GSDiff body + GSDiff other joints ->
 BoneFlow + MST bones -> names -> learned skinning of every Gaussian (or mesh vertex) -> back to the
 file's frame.
@@ -21,23 +21,33 @@ from drive_core.errors import DriveError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.rigging.checkpoints import load_checkpoint
-from drive_core.rigging.features import Encoded
+from drive_core.rigging.features import Encoded, Encoders
+from drive_core.rigging.predictors import predictor_registry
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
+from drive_core.axes import AXES, axes_rotation, axis_vector
+from drive_core.metrics import point_segment_distances, skeleton_segments
+from drive_core.render.offscreen import render_images, to_uint8
+from drive_core.render.views import canonical_cameras
+from drive_core.resources import asset_path
+from drive_core.rigging.bones import connect, reindex_parents, topological_order
+from drive_core.rigging.naming import secondary_names
+from drive_core.rigging.orientation import detect_orientation
+from drive_core.rigging.skinning import skin_points
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
                "orientation": "orientation.pt"}
 #: The joint predictors `Rigger.from_pretrained(joints=...)` can load: {slot: (file, stage)} in
 #: place of STAGE_FILES' body and other models. "regression" is the paper's "w/o diffusion"
-#: baseline, which on the synthetic test split scores higher on all joints (README); bones,
-#: skinning and orientation are the same models either way.
+#: baseline (docs/results.md compares the two); bones, skinning and orientation are the same
+#: models either way.
 JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
 #: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
-#: samples is most accurate at 4 DDIM steps on the validation split (joint_stages.BODY_SAMPLES);
+#: samples is most accurate at 4 DDIM steps on the validation split (predictors.BODY_SAMPLES);
 #: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
-#: 0.516 at 3 (32 samples, all 200 validation characters; joint_stages.CONSENSUS_SAMPLES).
+#: 0.516 at 3 (32 samples, all 200 validation characters; predictors.CONSENSUS_SAMPLES).
 DEFAULT_STEPS = {"body": 4, "other": 4}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
@@ -51,8 +61,6 @@ MAX_BONE_GAP = 0.1
 
 
 def default_model_dir() -> Path:
-    from drive_core.resources import asset_path
-
     return asset_path("models")
 
 
@@ -102,7 +110,6 @@ def _load_stage(stages: dict, path: Path, name: str, known_encoders: list):
     """(stage, model in eval mode, checkpoint payload). A stage trained on frozen encoders gets
     them from its own file; encoders equal to ones already loaded (`known_encoders`: (state,
     Encoders) pairs, extended here) are shared, so they run once per character."""
-    from drive_core.rigging.features import Encoders
 
     payload = load_checkpoint(path, name)
     stage = stages[name]
@@ -155,14 +162,12 @@ class Rigger:
                         joints: str = "gsdiff") -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression")."""
-        from drive_core.train import stage_registry
-
         if joints not in JOINT_MODELS:
             raise DriveValueError(f"unknown joint predictor {joints!r}: use one of {', '.join(JOINT_MODELS)}")
         if threads:
             torch.set_num_threads(threads)
         directory = Path(directory) if directory else default_model_dir()
-        registry = stage_registry()
+        registry = predictor_registry()
         stages, models, cards, known = {}, {}, {}, []
         for name in ("body", "other", "boneflow", "skin", "orientation"):
             file, stage = JOINT_MODELS[joints].get(name, (STAGE_FILES[name], name))
@@ -177,8 +182,6 @@ class Rigger:
 
     def orientation(self, g: Gaussians, up: str | None, facing: str | None) -> tuple[np.ndarray, float]:
         """(3, 3) rotation taking the file's axes to +Y up / +Z facing, and its confidence."""
-        from drive_core.orientation import axes_rotation
-        from drive_core.rigging.orientation_net import detect_orientation
 
         if up is not None and facing is not None:
             return axes_rotation(up, facing), 1.0
@@ -194,9 +197,6 @@ class Rigger:
     # -- prediction -----------------------------------------------------------------------------
 
     def _canonical_inputs(self, g: Gaussians, clock: _Clock, seed: int) -> RigInputs:
-        from drive_core.render.offscreen import render_images, to_uint8
-        from drive_core.render.views import canonical_cameras
-
         cams = canonical_cameras(128, 128)
         views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in ("front", "back", "left",
                                                                                     "right")])])
@@ -236,8 +236,6 @@ class Rigger:
                        inputs: RigInputs, enc: Encodings) -> Skeleton:
         """Canonical body joints (25, 3) and secondary joints (K, 3) with group indices (K,) into
         SECONDARY_GROUPS -> the named skeleton, bones by BoneFlow + MST, in topological order."""
-        from drive_core.rigging.bones import connect, reindex_parents, topological_order
-        from drive_core.rigging.naming import secondary_names
 
         joints = np.concatenate([body, secondary.reshape(-1, 3)]).astype(np.float32)
         groups = np.concatenate([np.zeros(len(body), dtype=np.int64), np.asarray(secondary_groups, np.int64) + 1])
@@ -252,7 +250,6 @@ class Rigger:
     @torch.no_grad()
     def skin_canonical(self, enc: Encodings, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Top-4 rows (joint_index (N, 4), joint_weight (N, 4)) for canonical points (N, 3)."""
-        from drive_core.rigging.skinning import skin_points
 
         uv = view_coordinates(points)
         groups = np.array([GROUPS.index(g) for g in skeleton.groups])
@@ -332,7 +329,6 @@ def _humanoid_warnings(skeleton: Skeleton, points: np.ndarray, confidence: float
     """Warnings for inputs unlike the characters the models know: an unsure orientation, or a
     surface that is not wrapped around the predicted body bones (on a humanoid almost every
     surface point is within MAX_BONE_GAP of a bone; limbs and torso are thin)."""
-    from drive_core.metrics import point_segment_distances, skeleton_segments
 
     out = []
     if confidence < MIN_ORIENTATION_CONFIDENCE:
@@ -351,7 +347,6 @@ def _closest_axis(detected: np.ndarray, perpendicular_to: str) -> str:
     """The axis name nearest the detected direction (3,) (file axes) among those perpendicular
     to the given axis: keeps the detected facing under a given up, or the detected up under a
     given facing."""
-    from drive_core.orientation import AXES, axis_vector
 
     given = axis_vector(perpendicular_to)
     return max((a for a in AXES if abs(np.dot(AXES[a], given)) < 0.5),
