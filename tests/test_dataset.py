@@ -146,3 +146,28 @@ def test_build_from_real_rigged_files(tmp_path):
     assert len(godette.skeleton) == 68 and godette.skeleton.groups.count("hair") == 14
     assert godette.views[0].max() > 50  # the front view shows the character
     np.testing.assert_allclose(godette.skin.joint_weight.sum(axis=1), 1, atol=1e-3)
+
+
+def test_a_fetched_real_folder_keeps_its_manifest_split_and_category(tmp_path):
+    """`--from` a `dataset fetch-real` folder: the rows' own splits and categories, fbx rows and
+    failed rows left out, `categories` picking some; an unknown category is refused by name."""
+    from skinned_gltf_builder import build, write_glb
+
+    real = tmp_path / "real"
+    rows = []
+    for i, (split, category) in enumerate([("val", "realistic"), ("train", "nonhuman"), ("test", "stylised")]):
+        path = real / split / category / f"c{i}" / f"c{i}.glb"
+        path.parent.mkdir(parents=True)
+        write_glb(path, build())
+        rows.append({"split": split, "category": category, "file": str(path.relative_to(real)), "status": "present"})
+    rows.append({"split": "train", "category": "realistic", "file": "train/realistic/x/x.fbx", "status": "present"})
+    rows.append({"split": "train", "category": "realistic", "file": "train/realistic/y/y.glb", "status": "failed"})
+    (real / "index.json").write_text(json.dumps({"rows": rows}))
+    samples = dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real)))
+    assert [(s["split"], s["category"]) for s in samples] == [("val", "realistic"), ("train", "nonhuman"),
+                                                               ("test", "stylised")]
+    assert all(s["origin"].endswith(f"c{i}.glb") for i, s in enumerate(samples))
+    picked = dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real), categories=("stylised",)))
+    assert [s["category"] for s in picked] == ["stylised"]
+    with pytest.raises(DriveError, match="no category animal"):
+        dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real), categories=("animal",)))

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
@@ -198,3 +199,18 @@ def test_gsdiff_can_keep_the_baselines_encoders_frozen(untrained_models, tiny_da
     assert main(["train", "--data", str(tiny_dataset), "--stage", "orientation", "--out", str(tmp_path / "o"),
                  "--threads", "1", "--encoder", str(source)]) == 2
     assert "trains its own encoders" in capsys.readouterr().err
+
+
+def test_a_training_mix_stacks_datasets_and_repeats_their_training_rows(tiny_dataset):
+    from drive_core.training.trainset import load_trainset, load_training_mix, parse_mix
+
+    assert parse_mix(f"{tiny_dataset}*3, other") == [(str(tiny_dataset), 3), ("other", 1)]
+    with pytest.raises(DriveFormatError, match="repeat count"):
+        parse_mix(f"{tiny_dataset}*0")
+    one = load_trainset(tiny_dataset, progress=False)
+    mix, rows = load_training_mix(f"{tiny_dataset}*2,{tiny_dataset}", progress=False)
+    n, train = len(one), one.indices("train")
+    assert len(mix) == 2 * n
+    np.testing.assert_array_equal(rows, np.concatenate([train, train, train + n]))
+    np.testing.assert_array_equal(mix.arrays["joints"][n:], one.arrays["joints"])
+    assert list(mix.indices("val")) == list(one.indices("val")) + list(one.indices("val") + n)

@@ -33,7 +33,9 @@ def cmd_publish(args) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a rigger stage on a dataset built by `drive dataset build`")
-    p.add_argument("--data", required=True, metavar="DIR", help="dataset directory (with manifest.json)")
+    p.add_argument("--data", required=True, metavar="DIR[,DIR*K...]",
+                   help="dataset directory (with manifest.json), or several separated by commas; DIR*K shows "
+                        "that folder's training rows K times an epoch")
     p.add_argument("--stage", required=True,
                    help="body | other | boneflow | skin | orientation | regression | other_regression (the baselines)")
     p.add_argument("--out", required=True, metavar="RUN", help="run directory (resumed if it exists)")

@@ -24,7 +24,7 @@ from drive_core.errors import DriveValueError
 from drive_core.atomic import atomic_output
 from drive_core.training.batches import make_batch, mirror_batch
 from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint, state_digest
-from drive_core.training.trainset import load_trainset
+from drive_core.training.trainset import load_training_mix
 from drive_core.training.weight_average import WeightAverage
 from drive_core.rigging.features import Encoders
 from drive_core.training.stages.boneflow import BoneFlowStage
@@ -133,9 +133,8 @@ def train(config: TrainConfig) -> dict:
             tmp.write_text(config.to_json())
 
     torch.manual_seed(config.seed)
-    data = load_trainset(config.data, progress=rank == 0)
+    data, train_rows = load_training_mix(config.data, progress=rank == 0)
     arrays = data.arrays
-    train_rows = data.indices("train")
     if config.limit_train:
         train_rows = train_rows[:config.limit_train]
     val_rows = data.indices("val")[:config.limit_val] if config.limit_val else data.indices("val")

@@ -16,6 +16,7 @@ from drive_core.errors import DriveFormatError
 from drive_core.atomic import write_atomic
 from drive_core.rigging.checkpoints import load_checkpoint, save_checkpoint
 from drive_core.training.loop import TrainConfig
+from drive_core.training.trainset import parse_mix
 
 #: The `drive train` flag of each TrainConfig field that differs from its default.
 _FLAGS = {"epochs": "--epochs", "batch_size": "--batch-size", "lr": "--lr", "seed": "--seed", "threads": "--threads",
@@ -46,21 +47,33 @@ def train_command(config: dict) -> str:
     return " ".join(parts)
 
 
-def _dataset_summary(data_dir: str) -> str:
+def _dataset_summary(spec: str) -> str:
+    """What `drive train --data SPEC` trained on, one clause per dataset folder."""
+    return "; ".join(_one_dataset(folder, repeats) for folder, repeats in parse_mix(spec))
+
+
+def _one_dataset(data_dir: str, repeats: int) -> str:
     try:
         manifest = json.loads((Path(data_dir) / "manifest.json").read_text())
     except (OSError, ValueError):
         return f"`{data_dir}` (manifest not readable here)"
-    splits = {}
+    splits, categories = {}, {}
     for s in manifest.get("samples", []):
         splits[s["split"]] = splits.get(s["split"], 0) + 1
+        if "category" in s and s["split"] == "train":
+            categories[s["category"]] = categories.get(s["category"], 0) + 1
     source = manifest.get("source", "?")
     if source == "synthetic":  # generator 1 made T-poses only; version 2 records its rest poses
         poses = manifest.get("rest_poses") or ("tpose" if manifest.get("generator") == 1 else "?")
         source = f"synthetic (generator {manifest.get('generator')}, rest poses {poses})"
+    else:
+        source = f"rigged files from `{source}`"
+        if categories:
+            source += " (train: " + ", ".join(f"{n} {k}" for k, n in sorted(categories.items())) + ")"
+    shown = f", training rows shown {repeats}x an epoch" if repeats > 1 else ""
     return (f"`{data_dir}`: {source} dataset, seed {manifest.get('seed')}, "
             f"{manifest.get('splats')} Gaussians per character, views {manifest.get('view_size')} px; "
-            + ", ".join(f"{n} {k}" for k, n in sorted(splits.items())))
+            + ", ".join(f"{n} {k}" for k, n in sorted(splits.items())) + shown)
 
 
 def _run_log(run_dir: Path) -> list[dict] | None:

@@ -141,3 +141,35 @@ def load_trainset(data_dir: str | Path, progress: bool = True) -> TrainSet:
     with atomic_output(cache, suffix=".npz") as tmp:
         np.savez(tmp, **arrays)
     return TrainSet(arrays)
+
+
+def parse_mix(spec: str) -> list[tuple[str, int]]:
+    """`drive train --data` -> [(dataset dir, repeats)]: comma-separated folders, each optionally
+    `DIR*K` to show its training rows K times an epoch (e.g. "data/real_humanoid*4,data/posed1200")."""
+    parts = []
+    for item in (x.strip() for x in spec.split(",")):
+        if not item:
+            continue
+        folder, star, count = item.rpartition("*") if "*" in item else (item, "", "1")
+        if not count.isdigit() or int(count) < 1:
+            raise DriveFormatError(spec, f"{item!r}: a repeat count must be a whole number >= 1 (DIR*K)")
+        parts.append((folder, int(count)))
+    if not parts:
+        raise DriveFormatError(spec, "no dataset folder given")
+    return parts
+
+
+def load_training_mix(spec: str, progress: bool = True) -> tuple[TrainSet, np.ndarray]:
+    """The datasets of `spec` (parse_mix) stacked in order -> (TrainSet of all their rows, training
+    row indices with each dataset's train rows repeated as asked). Validation and test rows
+    appear once, first dataset first."""
+    sets, train_rows, offset = [], [], 0
+    for folder, repeats in parse_mix(spec):
+        ts = load_trainset(folder, progress)
+        sets.append(ts)
+        train_rows.append(np.tile(ts.indices("train") + offset, repeats))
+        offset += len(ts)
+    if len(sets) == 1:
+        return sets[0], train_rows[0]
+    arrays = {k: np.concatenate([t.arrays[k] for t in sets]) for k in KEYS}
+    return TrainSet(arrays), np.concatenate(train_rows)
