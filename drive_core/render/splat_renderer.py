@@ -1,7 +1,7 @@
 """The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (instanced quads).
 
 Per frame the CPU uploads only uniforms (and bone matrices when a rig is bound); the splats
-live on the GPU from `set_gaussians` on. See DESIGN §3 and the shaders in shaders/.
+live on the GPU from `set_gaussians` on. See docs/method.md#renderer and the shaders in shaders/.
 """
 
 from __future__ import annotations
@@ -112,6 +112,15 @@ class SplatRenderer:
         lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
         self._center = 0.5 * (lo + hi)
         self._radius = 0.5 * float(np.linalg.norm(hi - lo)) + 3.0 * float(g.scales.max())
+
+    def set_colors(self, sh: np.ndarray) -> None:
+        """Replace the uploaded set's colours: sh (N, K, 3) SH coefficients of the same count and
+        degree as `set_gaussians` uploaded. Only the colour buffer is written; the geometry, the
+        skin binding and the bone matrices stay."""
+        sh = np.ascontiguousarray(sh, dtype=np.float32)
+        if self.count == 0 or sh.shape != (self.count, self.sh_coeffs, 3):
+            raise DriveValueError(f"colours must be ({self.count}, {self.sh_coeffs}, 3), got {sh.shape}")
+        self._buffers["sh"].write(sh.tobytes())
 
     def set_skin(self, joint_index: np.ndarray, joint_weight: np.ndarray) -> None:
         """Bind top-4 skinning: joint_index (N, 4) int, joint_weight (N, 4) float (rows sum to 1)."""
