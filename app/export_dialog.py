@@ -1,8 +1,8 @@
 """The Export window: a video (MP4, GIF) or PNG frames of the character playing a clip, and the rig
 (.rig.json), a rigged GLB and a retargeted BVH, all from the rig as edited.
 
-The work runs on `studio.exporter` (app/exporting.py ExportJob: a worker thread with its own GL
-context) with a progress bar and Cancel; the UI keeps drawing. Paths are typed (the native save
+The work runs on the Exporter (app/export_control.py; its ExportJob, app/exporting.py, is a worker
+thread with its own GL context) with a progress bar and Cancel; the UI keeps drawing. Paths are typed (the native save
 dialog fills them where one exists).
 """
 
@@ -14,11 +14,11 @@ from typing import TYPE_CHECKING
 from imgui_bundle import imgui
 
 from app.exporting import FORMAT_LABELS, VIDEO_FORMATS, VideoSettings
-from drive_core.animation.animate import CAMERA_MODES
+from drive_core.workflows.animate import CAMERA_MODES
 from drive_core.errors import DriveValueError
 
 if TYPE_CHECKING:
-    from app.studio import Studio
+    from app.export_control import Exporter
 
 WINDOW = "Export"
 VIDEO_PATH_FIELD = "Output##video"
@@ -46,20 +46,20 @@ class ExportDialog:
         self._clip_chosen = False  # picked here: no longer follows the Motion panel's clip
         self.rig_path = ""
 
-    def show(self, studio: "Studio") -> None:
+    def show(self, exporter: "Exporter") -> None:
         """Open the window with paths beside the document, when none were typed yet."""
         self.open = True
-        doc = studio.state.document
-        if doc is not None:
-            stem = doc.source.with_suffix("")
+        source = exporter.source()
+        if source is not None:
+            stem = source.with_suffix("")
             if not self.video_path:
                 self.video_path = str(stem) + "_" + "anim" + EXTENSIONS[self.format]
             if not self.rig_path:
                 self.rig_path = str(stem)
 
-    def settings(self, studio: "Studio") -> VideoSettings:
+    def settings(self, exporter: "Exporter") -> VideoSettings:
         """The video settings as the fields hold them (DriveValueError for bad ones)."""
-        clip = self.settings_clip(studio)
+        clip = self.settings_clip(exporter)
         if clip is None:
             raise DriveValueError("no motion clip to export: add a BVH to the clip library")
         return VideoSettings(Path(self.video_path.strip()).expanduser(), self.format, clip, SIZES[self.size_index],
@@ -68,22 +68,22 @@ class ExportDialog:
                              None if self.whole_clip else float(self.seconds))
 
     # ------------------------------------------------------------------ drawing
-    def draw(self, studio: "Studio") -> None:
+    def draw(self, exporter: "Exporter") -> None:
         if not self.open:
             return
         visible, self.open = imgui.begin(WINDOW, self.open, imgui.WindowFlags_.always_auto_resize)
         if visible:
-            job = studio.exporter
-            ready = studio.state.rig is not None and studio.state.document is not None
+            job = exporter.job
+            ready = exporter.ready
             if not ready:
                 imgui.text_disabled("Open splats and predict or load a rig to export")
             imgui.begin_disabled(not ready or job.busy)
-            self._video(studio)
+            self._video(exporter)
             imgui.end_disabled()
             self._progress(job)
             imgui.begin_disabled(not ready or job.busy)
             imgui.separator_text("Rig")
-            self._rig(studio)
+            self._rig(exporter)
             imgui.end_disabled()
         imgui.end()
 
@@ -102,12 +102,12 @@ class ExportDialog:
             job.cancel()
         imgui.end_disabled()
 
-    def _video(self, studio) -> None:
+    def _video(self, exporter: "Exporter") -> None:
         imgui.separator_text("Video")
-        clips = studio.clip_library()
+        clips = exporter.clip_library()
         names = [c.stem for c in clips]
         self.clip_index = min(self.clip_index, max(len(clips) - 1, 0))
-        current = studio.playback.clip.path if studio.playback.clip is not None else None
+        current = exporter.current_clip()
         if current in clips and not self._clip_chosen:
             self.clip_index = clips.index(current)
         if imgui.begin_combo("Clip", names[self.clip_index] if names else "(none)"):
@@ -151,7 +151,7 @@ class ExportDialog:
             _, self.seconds = imgui.input_float("Seconds", self.seconds, 0.5, 1.0, "%.1f")
             self.seconds = max(self.seconds, 1.0 / FPS_CHOICES[self.fps_index])
         if imgui.button("Export video"):
-            studio.export_video(self)
+            exporter.export_video(lambda: self.settings(exporter))
 
     def _set_format(self, fmt: str) -> None:
         """Switch format, keeping the typed name with the new extension."""
@@ -162,21 +162,21 @@ class ExportDialog:
             self.video_path = str(base) + EXTENSIONS[fmt]
         self.format = fmt
 
-    def _rig(self, studio) -> None:
+    def _rig(self, exporter: "Exporter") -> None:
         _, self.rig_path = imgui.input_text(RIG_PATH_FIELD, self.rig_path)
         imgui.set_item_tooltip("Path without extension: NAME.rig.json, NAME.glb and NAME.bvh are written from it")
         if imgui.button("Rig (.rig.json)"):
-            studio.export_rig_file(self.rig_path.strip())
+            exporter.export_rig_file(self.rig_path.strip())
         imgui.same_line()
         if imgui.button("GLB"):
-            studio.export_glb_file(self.rig_path.strip(), self.settings_clip(studio))
+            exporter.export_glb_file(self.rig_path.strip(), self.settings_clip(exporter))
         imgui.same_line()
-        imgui.begin_disabled(not studio.clip_library())
+        imgui.begin_disabled(not exporter.clip_library())
         if imgui.button("BVH"):
-            studio.export_bvh_file(self.rig_path.strip(), self.settings_clip(studio))
+            exporter.export_bvh_file(self.rig_path.strip(), self.settings_clip(exporter))
         imgui.end_disabled()
         imgui.text_disabled("GLB and BVH carry the clip chosen above")
 
-    def settings_clip(self, studio) -> Path | None:
-        clips = studio.clip_library()
+    def settings_clip(self, exporter: "Exporter") -> Path | None:
+        clips = exporter.clip_library()
         return clips[min(self.clip_index, len(clips) - 1)] if clips else None

@@ -5,7 +5,7 @@ ImGuizmo takes OpenGL-style matrices as 16 floats column by column; the camera h
 drive_core.render.camera's (`view`, `projection()`), in the studio's frame. The gizmo must be
 processed before the viewport's own mouse button is submitted in the frame, or imgui reports an
 item hovered and ImGuizmo refuses to start a drag; `JointGizmo.manipulate` therefore runs first
-and draws into a draw-list channel above the image (see Studio.show_viewport).
+and draws into a draw-list channel above the image (see app/viewport_window.py).
 
 `JointGizmo` tracks the drag's life: `started` on the frame a drag begins, `moved` while it
 changes the matrix, `finished` on the frame it ends, so a drag maps to one undo step.

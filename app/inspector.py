@@ -20,7 +20,8 @@ from imgui_bundle import imgui
 from drive_core.skeleton import GROUPS
 
 if TYPE_CHECKING:
-    from app.studio import Studio
+    from app.document_state import DocumentState
+    from app.view_settings import ViewSettings
 
 POSITION_FIELD = "Position"
 MOVE_ERROR = "Cannot move the joint"
@@ -43,27 +44,27 @@ class Inspector:
         self._spring_edit: tuple[int, object] | None = None  # (chain root, params) while a slider is held
         self.position_rect: tuple[tuple[float, float], tuple[float, float]] | None = None  # screen min, max
 
-    def draw(self, studio: "Studio") -> None:
-        editor, skeleton = studio.state.editor, studio.skeleton()
-        joint = studio.selected_joint
+    def draw(self, document: "DocumentState", settings: "ViewSettings") -> None:
+        editor, skeleton = document.state.editor, document.skeleton()
+        joint = document.selected_joint
         if skeleton is None or joint is None or not 0 <= joint < len(skeleton):
             imgui.text_disabled("Select a joint (click it in the viewport or the Outliner)")
             return
         imgui.begin_disabled(editor is None)
-        self._name(studio, skeleton, joint)
-        self._group(studio, skeleton, joint)
-        self._position(studio, skeleton, joint)
-        _, studio.mirror_edits = imgui.checkbox("Mirror edits", studio.mirror_edits)
-        mirror = studio.mirror_of(joint)
+        self._name(document, skeleton, joint)
+        self._group(document, skeleton, joint)
+        self._position(document, settings, skeleton, joint)
+        _, settings.mirror_edits = imgui.checkbox("Mirror edits", settings.mirror_edits)
+        mirror = document.mirror_of(joint)
         imgui.set_item_tooltip("Moves (here and with the gizmo) also move the left/right counterpart, mirrored"
                                + (f": {skeleton.names[mirror]}" if mirror is not None else " (this joint has none)"))
-        self._parent(studio, skeleton, joint)
+        self._parent(document, skeleton, joint)
         imgui.separator_text("Spring chain")
-        self._springs(studio, editor, joint)
+        self._springs(document, editor, joint)
         imgui.end_disabled()
 
     # ------------------------------------------------------------------ rows
-    def _name(self, studio, skeleton, joint: int) -> None:
+    def _name(self, document, skeleton, joint: int) -> None:
         name = skeleton.names[joint]
         if self._name_for != (joint, name):
             self.name_text, self._name_for = name, (joint, name)
@@ -71,19 +72,19 @@ class Inspector:
         if (entered or imgui.is_item_deactivated_after_edit()) and self.name_text.strip() != name:
             new = self.name_text.strip()
             if new:
-                studio.edit("rename", joint, new, title="Cannot rename the joint")
+                document.edit("rename", joint, new, title="Cannot rename the joint")
             self._name_for = None
 
-    def _group(self, studio, skeleton, joint: int) -> None:
+    def _group(self, document, skeleton, joint: int) -> None:
         current = skeleton.groups[joint]
         if imgui.begin_combo("Group", current):
             for g in GROUPS:
                 if imgui.selectable(g, g == current)[0] and g != current:
-                    studio.edit("set_group", joint, g, title="Cannot change the group")
+                    document.edit("set_group", joint, g, title="Cannot change the group")
             imgui.end_combo()
 
-    def _position(self, studio, skeleton, joint: int) -> None:
-        state = studio.state
+    def _position(self, document, settings, skeleton, joint: int) -> None:
+        state = document.state
         shown = state.to_studio(skeleton.positions[joint].astype(np.float64))
         width = imgui.calc_item_width()
         changed, values = imgui.drag_float3(POSITION_FIELD, [float(v) for v in shown], POSITION_SPEED,
@@ -95,15 +96,15 @@ class Inspector:
         if editor is None:
             return
         if imgui.is_item_activated() and not editor.dragging:
-            self._dragging = studio.edit("begin_drag", joint, mirror=studio.mirror_edits, title=MOVE_ERROR)
+            self._dragging = document.edit("begin_drag", joint, mirror=settings.mirror_edits, title=MOVE_ERROR)
         if changed and self._dragging and editor.dragging:
-            studio.edit("drag_to", state.to_file(np.asarray(values, dtype=np.float64)), title=MOVE_ERROR)
+            document.edit("drag_to", state.to_file(np.asarray(values, dtype=np.float64)), title=MOVE_ERROR)
         if self._dragging and imgui.is_item_deactivated():
             self._dragging = False
             if editor.dragging:
-                studio.edit("end_drag" if imgui.is_item_deactivated_after_edit() else "cancel_drag", title=MOVE_ERROR)
+                document.edit("end_drag" if imgui.is_item_deactivated_after_edit() else "cancel_drag", title=MOVE_ERROR)
 
-    def _parent(self, studio, skeleton, joint: int) -> None:
+    def _parent(self, document, skeleton, joint: int) -> None:
         p = int(skeleton.parents[joint])
         if p < 0:
             imgui.label_text("Parent", "(root)")
@@ -114,15 +115,15 @@ class Inspector:
                 if j == joint or j in below:
                     continue
                 if imgui.selectable(f"{name}##parent", j == p)[0] and j != p:
-                    studio.edit("reparent", joint, j, title="Cannot reparent the joint")
+                    document.edit("reparent", joint, j, title="Cannot reparent the joint")
             imgui.end_combo()
 
-    def _springs(self, studio, editor, joint: int) -> None:
+    def _springs(self, document, editor, joint: int) -> None:
         root = editor.chain_root_of(joint) if editor is not None else None
         if root is None:
             imgui.text_disabled("Not in a spring chain (body joints follow the motion)")
             return
-        skeleton = studio.skeleton()
+        skeleton = document.skeleton()
         imgui.text(f"Chain from {skeleton.names[root]}")
         held = self._spring_edit is not None and self._spring_edit[0] == root
         params = self._spring_edit[1] if held else editor.spring_params(root)
@@ -137,7 +138,7 @@ class Inspector:
         if released and self._spring_edit is not None:
             root_edited, edited = self._spring_edit
             self._spring_edit = None
-            studio.edit("set_spring_params", root_edited, edited, title="Cannot change the spring")
+            document.edit("set_spring_params", root_edited, edited, title="Cannot change the spring")
 
 
 def _descendants(skeleton, joint: int) -> list[int]:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 from imgui_bundle import hello_imgui, imgui
 
-from app import panels
 from app.preferences import layout_path
 from app.studio import Studio
 
@@ -63,8 +62,9 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     rp.callbacks.before_exit = studio.before_exit
     rp.callbacks.pre_new_frame = studio.pre_new_frame
     rp.callbacks.show_gui = studio.show_gui
-    rp.callbacks.show_menus = lambda: panels.main_menus(studio)
-    rp.callbacks.show_status = lambda: panels.status_bar(studio)
+    views = studio.views()
+    rp.callbacks.show_menus = views["menus"]
+    rp.callbacks.show_status = views["status"]
 
     win = rp.imgui_window_params
     win.default_imgui_window_type = hello_imgui.DefaultImGuiWindowType.provide_full_screen_dock_space
@@ -84,14 +84,14 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
         _split("MainDockSpace", "MotionPanel", imgui.Dir.down, TIMELINE_RATIO),
     ]
     rp.docking_params.dockable_windows = [
-        _dockable("Viewport", "MainDockSpace", studio.show_viewport, call_begin_end=False),
-        _dockable("File", "SidePanel", lambda: panels.file_panel(studio)),
-        _dockable("Outliner", "OutlinerPanel", lambda: studio.outliner.draw(studio)),
-        _dockable("View", "ViewPanel", lambda: panels.view_panel(studio)),
-        _dockable("Rig", "RightPanel", lambda: panels.rig_panel(studio)),
-        _dockable("Inspector", "InspectorPanel", lambda: studio.inspector.draw(studio)),
-        _dockable("Stats", "StatsPanel", lambda: panels.stats_panel(studio)),
-        _dockable("Motion", "MotionPanel", lambda: panels.motion_panel(studio)),
+        _dockable("Viewport", "MainDockSpace", views["Viewport"], call_begin_end=False),
+        _dockable("File", "SidePanel", views["File"]),
+        _dockable("Outliner", "OutlinerPanel", views["Outliner"]),
+        _dockable("View", "ViewPanel", views["View"]),
+        _dockable("Rig", "RightPanel", views["Rig"]),
+        _dockable("Inspector", "InspectorPanel", views["Inspector"]),
+        _dockable("Stats", "StatsPanel", views["Stats"]),
+        _dockable("Motion", "MotionPanel", views["Motion"]),
     ]
     return rp
 
@@ -135,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     smoke = args.frames is not None
     studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig,
                     persist=not smoke, auto_rig=args.auto_rig, autoplay=args.play)
-    if studio.initial_path is None and studio.demo_path is not None:
-        studio.initial_path = studio.demo_path
+    if studio.initial_path is None and studio.opener.demo_path is not None:
+        studio.initial_path = studio.opener.demo_path
     hello_imgui.run(build_runner_params(studio, tuple(args.size), ini_disable=smoke, idling=not smoke))
     if smoke:
         print(_report(studio))

@@ -1,13 +1,13 @@
 """The Outliner window: the rig's joints as a tree, grouped by group (body, hair, cloth, accessory).
 
 * A search field filters by name (a flat list of matches per group).
-* Click selects (`studio.selected_joint`); double-click, or Rename in the context menu, renames in place.
+* Click selects (`DocumentState.selected_joint`); double-click, or Rename in the context menu, renames in place.
 * Drag a joint onto another to reparent it (imgui drag and drop, payload JOINT_PAYLOAD: the index).
 * The context menu: add child, insert joint in bone, delete, snap to cross-section, select mirror.
 
 Inside a group a joint's children in the same group are nested under it; a joint whose parent is
 in another group (a hair chain under the head) is a root of its own group. Every edit goes
-through `studio.edit` (app/studio.py), which shows a refused edit as an error and keeps going.
+through `DocumentState.edit` (app/document_state.py), which shows a refused edit as an error and keeps going.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from imgui_bundle import imgui
 from drive_core.skeleton import GROUPS
 
 if TYPE_CHECKING:
-    from app.studio import Studio
+    from app.document_state import DocumentState
 
 JOINT_PAYLOAD = "DRIVE_JOINT"
 FILTER_FIELD = "##joint-filter"
@@ -44,8 +44,8 @@ class Outliner:
         self._scroll_to = joint
 
     # ------------------------------------------------------------------ drawing
-    def draw(self, studio: "Studio") -> None:
-        skeleton = studio.skeleton()
+    def draw(self, document: "DocumentState") -> None:
+        skeleton = document.skeleton()
         if skeleton is None:
             imgui.text_disabled("No rig (predict one in the Rig panel, or load one)")
             return
@@ -64,7 +64,7 @@ class Outliner:
                 imgui.set_next_item_open(True)
                 if imgui.tree_node_ex(f"{group} ({len(shown)} of {len(members)})###group-{group}"):
                     for j in shown:
-                        self._joint(studio, skeleton, j, [], path)
+                        self._joint(document, skeleton, j, [], path)
                     imgui.tree_pop()
                 continue
             if path & set(members):
@@ -76,19 +76,19 @@ class Outliner:
                     p = int(skeleton.parents[j])
                     (children[p] if p in children else roots).append(j)
                 for j in roots:
-                    self._subtree(studio, skeleton, j, children, path)
+                    self._subtree(document, skeleton, j, children, path)
                 imgui.tree_pop()
         imgui.pop_style_var()
         imgui.end_child()
         self._scroll_to = None
 
-    def _subtree(self, studio, skeleton, joint: int, children: dict[int, list[int]], path: set[int]) -> None:
-        if self._joint(studio, skeleton, joint, children[joint], path):
+    def _subtree(self, document, skeleton, joint: int, children: dict[int, list[int]], path: set[int]) -> None:
+        if self._joint(document, skeleton, joint, children[joint], path):
             for c in children[joint]:
-                self._subtree(studio, skeleton, c, children, path)
+                self._subtree(document, skeleton, c, children, path)
             imgui.tree_pop()
 
-    def _joint(self, studio, skeleton, joint: int, kids: list[int], path: set[int]) -> bool:
+    def _joint(self, document, skeleton, joint: int, kids: list[int], path: set[int]) -> bool:
         """One row (the node's id is the joint's name); returns whether it is an open node with
         children (the caller pops it)."""
         name = skeleton.names[joint]
@@ -96,7 +96,7 @@ class Outliner:
             | imgui.TreeNodeFlags_.default_open
         if not kids:
             flags |= imgui.TreeNodeFlags_.leaf | imgui.TreeNodeFlags_.no_tree_push_on_open
-        if studio.selected_joint == joint:
+        if document.selected_joint == joint:
             flags |= imgui.TreeNodeFlags_.selected
         if joint in path and kids:
             imgui.set_next_item_open(True)
@@ -106,17 +106,17 @@ class Outliner:
             imgui.set_scroll_here_y()
         if renaming:
             imgui.same_line()
-            self._rename_field(studio, joint)
+            self._rename_field(document, joint)
         else:
             if imgui.is_item_clicked() and not imgui.is_item_toggled_open():
-                studio.select(joint)
+                document.select(joint)
             if imgui.is_item_hovered() and imgui.is_mouse_double_clicked(imgui.MouseButton_.left):
                 self.start_rename(joint, name)
-            self._drag_and_drop(studio, skeleton, joint)
-            self._context_menu(studio, skeleton, joint)
+            self._drag_and_drop(document, skeleton, joint)
+            self._context_menu(document, skeleton, joint)
         return opened and bool(kids)
 
-    def _rename_field(self, studio, joint: int) -> None:
+    def _rename_field(self, document, joint: int) -> None:
         """In place of the name: Enter renames, Escape or clicking elsewhere keeps the old name."""
         if self._focus_rename:
             imgui.set_keyboard_focus_here()
@@ -129,11 +129,11 @@ class Outliner:
             new = self.rename_text.strip()
             self.renaming = None
             if new:
-                studio.edit("rename", joint, new, title="Cannot rename the joint")
+                document.edit("rename", joint, new, title="Cannot rename the joint")
         elif imgui.is_item_deactivated() or imgui.is_key_pressed(imgui.Key.escape):
             self.renaming = None
 
-    def _drag_and_drop(self, studio, skeleton, joint: int) -> None:
+    def _drag_and_drop(self, document, skeleton, joint: int) -> None:
         if imgui.begin_drag_drop_source():
             imgui.set_drag_drop_payload_py_id(JOINT_PAYLOAD, joint)
             imgui.text(f"Reparent {skeleton.names[joint]}")
@@ -142,29 +142,29 @@ class Outliner:
             payload = imgui.accept_drag_drop_payload_py_id(JOINT_PAYLOAD)
             if payload is not None and int(payload.data_id) != joint:
                 child = int(payload.data_id)
-                studio.edit("reparent", child, joint, title="Cannot reparent the joint")
+                document.edit("reparent", child, joint, title="Cannot reparent the joint")
             imgui.end_drag_drop_target()
 
-    def _context_menu(self, studio, skeleton, joint: int) -> None:
+    def _context_menu(self, document, skeleton, joint: int) -> None:
         if not imgui.begin_popup_context_item():
             return
-        studio.select(joint)
+        document.select(joint)
         imgui.text_disabled(skeleton.names[joint])
         imgui.separator()
         if imgui.menu_item_simple("Rename"):
             self.start_rename(joint, skeleton.names[joint])
         if imgui.menu_item_simple("Add child"):
-            studio.add_child(joint)
+            document.add_child(joint)
         if imgui.menu_item_simple("Insert joint in bone", enabled=bool(skeleton.parents[joint] >= 0)):
-            studio.insert_in_bone(joint)
+            document.insert_in_bone(joint)
         if imgui.menu_item_simple("Snap to cross-section"):
-            studio.snap_to_section(joint)
-        mirror = studio.mirror_of(joint)
+            document.snap_to_section(joint)
+        mirror = document.mirror_of(joint)
         if imgui.menu_item_simple("Select mirror", enabled=mirror is not None):
-            studio.select(mirror)
+            document.select(mirror)
         imgui.separator()
         if imgui.menu_item_simple("Delete", "Del", enabled=bool(skeleton.parents[joint] >= 0)):
-            studio.delete_joint(joint)
+            document.delete_joint(joint)
         imgui.end_popup()
 
     @staticmethod

@@ -1,7 +1,9 @@
 """The side panels (File, View, Stats, Motion, Rig), the menu bar (File, Edit), the status bar and the error popup.
 
-Each function draws inside the current imgui window and acts on a `Studio`
-(app/studio.py); none touches GL directly.
+Each function draws inside the current imgui window and takes only the interfaces it acts on:
+the open work (DocumentState), the rig prediction (RigPrediction), the clip and its playback
+(MotionControl), file opening (FileOpener), the display toggles (ViewSettings), the work files;
+none touches GL directly.
 """
 
 from __future__ import annotations
@@ -12,11 +14,22 @@ from typing import TYPE_CHECKING
 from imgui_bundle import hello_imgui, imgui
 
 from app.playback import SPEED_RANGE
+from app.rig_prediction import STEPS_RANGE
 from app.rigging import LOADING_STAGE
 from app.state import AXES
 
 if TYPE_CHECKING:
-    from app.studio import Studio
+    from app.document_state import DocumentState
+    from app.export_control import Exporter
+    from app.file_opener import FileOpener
+    from app.motion_control import MotionControl
+    from app.native_dialogs import NativeDialogs
+    from app.reskin import ReskinJob
+    from app.rig_prediction import RigPrediction
+    from app.state import AppState
+    from app.view_settings import ViewSettings
+    from app.viewport import Viewport
+    from app.work_files import WorkFiles
 
 ERROR_POPUP = "###drive-error"  # the popup's id; its title is `AppState.error_title`
 WARNING_COLOR = (1.0, 0.78, 0.3, 1.0)
@@ -25,94 +38,105 @@ SORT_MODES = (("GPU", "gpu"), ("CPU", "cpu"))
 TWO_COLUMNS_MIN_WIDTH = 480.0  # the Motion panel puts clips beside the transport when this wide
 
 
-def main_menus(studio: "Studio") -> None:
-    """The main menu bar: "File", "Edit", then HelloImGui's "View" (window visibility, themes)."""
-    busy = studio.loader.busy
-    files = studio.files
+def main_menus(opener: "FileOpener", files: "WorkFiles", document: "DocumentState", settings: "ViewSettings",
+               show_export) -> None:
+    """The main menu bar: "File", "Edit", then HelloImGui's "View" (window visibility, themes).
+    show_export: opens the Export window."""
+    busy = opener.busy
     if imgui.begin_menu("File"):
         if imgui.menu_item_simple("Open...", "Ctrl+O", enabled=not busy):
-            studio.browse()
+            opener.browse()
         recent = files.prefs.recent_files + files.prefs.recent_projects
         if imgui.begin_menu("Open recent", enabled=bool(recent) and not busy):
             for path in recent:
                 if imgui.menu_item_simple(f"{Path(path).name}##{path}"):
-                    studio.open(path)
+                    opener.open(path)
                 imgui.set_item_tooltip(path)
             imgui.end_menu()
-        if studio.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not busy):
-            studio.open(studio.demo_path)
+        if opener.demo_path is not None and imgui.menu_item_simple("Open demo", enabled=not busy):
+            opener.open(opener.demo_path)
         imgui.separator()
         if imgui.menu_item_simple("Open project...", enabled=not busy):
-            studio.browse_project("open")
-        has_doc = studio.state.document is not None
+            _browse_project(opener.dialogs, files, "open")
+        has_doc = document.state.document is not None
         if imgui.menu_item_simple("Save project", "Ctrl+S", enabled=has_doc):
             files.save_project()
         if imgui.menu_item_simple("Save project as...", enabled=has_doc):
-            studio.browse_project("save")
+            _browse_project(opener.dialogs, files, "save")
         imgui.separator()
         if imgui.menu_item_simple("Export...", enabled=has_doc):
-            studio.export_dialog.show(studio)
+            show_export()
         imgui.separator()
         if imgui.menu_item_simple("Quit"):
             hello_imgui.get_runner_params().app_shall_exit = True
         imgui.end_menu()
-    edit_menu(studio)
+    edit_menu(document, settings)
     hello_imgui.show_view_menu(hello_imgui.get_runner_params())
 
 
-def edit_menu(studio: "Studio") -> None:
+def _browse_project(dialogs: "NativeDialogs", files: "WorkFiles", action: str) -> None:
+    """Open or save a project: the native dialog, else the typed-path modal."""
+    if not dialogs.available:
+        files.ask_project_path(action)
+    elif action == "open":
+        dialogs.open_project()
+    else:
+        dialogs.save_project()
+
+
+def edit_menu(document: "DocumentState", settings: "ViewSettings") -> None:
     """Undo / Redo with the step they undo or redo, and the selected joint's edits."""
     if not imgui.begin_menu("Edit"):
         return
-    editor = studio.state.editor
-    undo = editor.undo_label() if editor is not None and editor.can_undo() else None
-    redo = editor.redo_label() if editor is not None and editor.can_redo() else None
+    editor = document.state.editor
+    undo, redo = document.undo_label(), document.redo_label()
     if imgui.menu_item_simple(f"Undo {undo}" if undo else "Undo", "Ctrl+Z", enabled=undo is not None):
-        studio.undo()
+        document.undo()
     if imgui.menu_item_simple(f"Redo {redo}" if redo else "Redo", "Ctrl+Shift+Z", enabled=redo is not None):
-        studio.redo()
+        document.redo()
     imgui.separator()
-    joint, sk = studio.selected_joint, studio.skeleton()
+    joint, sk = document.selected_joint, document.skeleton()
     has = joint is not None and editor is not None and sk is not None
     has_parent = bool(has and sk.parents[joint] >= 0)
     if imgui.menu_item_simple("Add child joint", enabled=has):
-        studio.add_child(joint)
+        document.add_child(joint)
     if imgui.menu_item_simple("Insert joint in bone", enabled=has_parent):
-        studio.insert_in_bone(joint)
+        document.insert_in_bone(joint)
     if imgui.menu_item_simple("Snap to cross-section", enabled=has):
-        studio.snap_to_section(joint)
-    mirror = studio.mirror_of(joint) if has else None
+        document.snap_to_section(joint)
+    mirror = document.mirror_of(joint) if has else None
     if imgui.menu_item_simple("Select mirror", enabled=mirror is not None):
-        studio.select(mirror)
+        document.select(mirror)
     if imgui.menu_item_simple("Delete joint", "Del", enabled=has_parent):
-        studio.delete_joint(joint)
+        document.delete_joint(joint)
     imgui.separator()
-    _, studio.mirror_edits = imgui.menu_item("Mirror edits", "", studio.mirror_edits)
+    _, settings.mirror_edits = imgui.menu_item("Mirror edits", "", settings.mirror_edits)
     imgui.end_menu()
 
 
-def file_panel(studio: "Studio") -> None:
-    """Typed-path open (works everywhere, headless too), native browse where available, load progress."""
-    if studio.focus_path_input:
+def file_panel(opener: "FileOpener", document: "DocumentState", rig_busy: bool) -> None:
+    """Typed-path open (works everywhere, headless too), native browse where available, load
+    progress; the open file's rig. rig_busy: a rig is being predicted or a clip baked."""
+    if opener.focus_path_input:
         imgui.set_keyboard_focus_here()
-        studio.focus_path_input = False
+        opener.focus_path_input = False
     imgui.set_next_item_width(-imgui.calc_text_size("Path").x - imgui.get_style().item_inner_spacing.x)
-    entered, studio.typed_path = imgui.input_text("Path", studio.typed_path, imgui.InputTextFlags_.enter_returns_true)
-    typed = studio.typed_path.strip()
-    can_open = bool(typed) and not studio.loader.busy
+    entered, opener.typed_path = imgui.input_text("Path", opener.typed_path, imgui.InputTextFlags_.enter_returns_true)
+    typed = opener.typed_path.strip()
+    can_open = bool(typed) and not opener.busy
     imgui.begin_disabled(not can_open)
     if (imgui.button("Open") or entered) and can_open:
-        studio.open(typed)
+        opener.open(typed)
     imgui.end_disabled()
-    if studio.native_dialog:
+    if opener.dialogs.available:
         imgui.same_line()
-        imgui.begin_disabled(studio.loader.busy)
+        imgui.begin_disabled(opener.busy)
         if imgui.button("Browse..."):
-            studio.browse()
+            opener.browse()
         imgui.end_disabled()
-    if studio.loader.busy:
-        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"Loading {studio.loader.path.name}...")
-    doc = studio.state.document
+    if opener.busy:
+        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"Loading {opener.loading.name}...")
+    doc = document.state.document
     imgui.separator()
     if doc is None:
         imgui.text_disabled("No file open (type a path, drop a file, or File > Open)")
@@ -120,7 +144,7 @@ def file_panel(studio: "Studio") -> None:
     imgui.text(doc.source.name)
     imgui.set_item_tooltip(str(doc.source))
     imgui.text(f"{len(doc.gaussians):,} splats, SH degree {doc.gaussians.sh_degree}")
-    rig_row(studio)
+    rig_row(document, rig_busy)
 
 
 def _path_row(label: str, value: str, button: str, enabled: bool) -> tuple[str, bool]:
@@ -134,58 +158,56 @@ def _path_row(label: str, value: str, button: str, enabled: bool) -> tuple[str, 
     return value, fired
 
 
-def rig_row(studio: "Studio") -> None:
-    """Typed rig path + "Load rig", and what the loaded rig holds."""
+def rig_row(document: "DocumentState", busy: bool) -> None:
+    """Typed rig path + "Load rig" (not while `busy`), and what the loaded rig holds."""
     imgui.separator_text("Rig")
-    studio.typed_rig, fired = _path_row("Rig", studio.typed_rig, "Load rig",
-                                        not studio.baker.busy and not studio.rigging.busy)
+    document.typed_rig, fired = _path_row("Rig", document.typed_rig, "Load rig", not busy)
     if fired:
-        studio.load_rig(studio.typed_rig.strip())
-    rig = studio.state.rig
+        document.load_rig(document.typed_rig.strip())
+    state = document.state
+    rig = state.rig
     if rig is None:
         imgui.text_disabled("No rig (NAME.rig.json skinning these splats, or Rig > Predict)")
-    elif studio.state.rig_path is None:
+    elif state.rig_path is None:
         imgui.text(f"Predicted rig (not saved): {len(rig.skeleton)} joints")
     else:
-        imgui.text(f"{studio.state.rig_path.name}: {len(rig.skeleton)} joints")
-        imgui.set_item_tooltip(str(studio.state.rig_path))
+        imgui.text(f"{state.rig_path.name}: {len(rig.skeleton)} joints")
+        imgui.set_item_tooltip(str(state.rig_path))
 
 
 def _label_width(label: str) -> float:
     return -imgui.calc_text_size(label).x - imgui.get_style().item_inner_spacing.x
 
 
-def rig_panel(studio: "Studio") -> None:
+def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSettings",
+              dialogs: "NativeDialogs") -> None:
     """Predict a rig for the shown splats (sampling steps, seed, Predict / Re-sample / Cancel,
     progress, per-stage times, warnings), show or hide the skeleton overlay, save the rig."""
-    from app.studio import STEPS_RANGE
-
-    state, job = studio.state, studio.rigging
+    state = document.state
     busy = job.busy
     imgui.begin_disabled(state.document is None)
     imgui.separator_text("Predict")
     imgui.begin_disabled(busy)
     imgui.set_next_item_width(_label_width("Sampling steps"))
-    _, studio.rig_steps = imgui.slider_int("Sampling steps", studio.rig_steps, *STEPS_RANGE,
-                                           "auto" if studio.rig_steps == 0 else "%d",
-                                           flags=imgui.SliderFlags_.always_clamp)
+    _, job.steps = imgui.slider_int("Sampling steps", job.steps, *STEPS_RANGE, "auto" if job.steps == 0 else "%d",
+                                    flags=imgui.SliderFlags_.always_clamp)
     imgui.set_item_tooltip("Denoising steps of the diffusion models (auto: 4 for the body and for hair and cloth, "
                            "chosen on the validation split)")
     imgui.set_next_item_width(_label_width("Sampling steps"))
-    _, seed = imgui.input_int("Seed", studio.rig_seed)
-    studio.rig_seed = max(0, seed)
+    _, seed = imgui.input_int("Seed", job.seed)
+    job.seed = max(0, seed)
     if imgui.button("Predict"):
-        studio.predict_rig()
+        job.predict()
     imgui.set_item_tooltip("Rig the splats as shown (orientation included)")
     imgui.same_line()
     if imgui.button("Re-sample"):
-        studio.resample_rig()
+        job.resample()
     imgui.set_item_tooltip("Next seed, then predict: the diffusion models propose another skeleton")
     imgui.end_disabled()
     imgui.same_line()
     imgui.begin_disabled(not busy or job.cancelling)
     if imgui.button("Cancel"):
-        studio.cancel_rig()
+        job.cancel()
     imgui.end_disabled()
     if busy:
         stage, fraction = job.progress
@@ -200,35 +222,35 @@ def rig_panel(studio: "Studio") -> None:
     if info is not None and state.rig is not None:
         _rig_report(info)
     imgui.separator_text("Display")
-    _, studio.show_skeleton = imgui.checkbox("Show skeleton", studio.show_skeleton)
+    _, settings.show_skeleton = imgui.checkbox("Show skeleton", settings.show_skeleton)
     imgui.same_line()
-    imgui.begin_disabled(not studio.show_skeleton)
-    _, studio.xray = imgui.checkbox("X-ray", studio.xray)
+    imgui.begin_disabled(not settings.show_skeleton)
+    _, settings.xray = imgui.checkbox("X-ray", settings.xray)
     imgui.set_item_tooltip("On: the whole skeleton. Off: hide joints and bones behind the splats")
     imgui.end_disabled()
-    _, studio.show_weights = imgui.checkbox("Weights", studio.show_weights)
+    _, settings.show_weights = imgui.checkbox("Weights", settings.show_weights)
     imgui.set_item_tooltip("Colour the splats by the selected joint's skinning weight (blue 0 ... red 1)")
     imgui.same_line()
-    _, studio.show_points = imgui.checkbox("Splat centres", studio.show_points)
+    _, settings.show_points = imgui.checkbox("Splat centres", settings.show_points)
     imgui.set_item_tooltip("Show each splat as a dot at its centre")
     imgui.separator_text("Save")
     style = imgui.get_style()
-    buttons = [b for b in ("Save rig", "Save as..." if studio.native_dialog else None) if b]
+    buttons = [b for b in ("Save rig", "Save as..." if dialogs.available else None) if b]
     width = sum(imgui.calc_text_size(b).x + 2 * style.frame_padding.x + style.item_spacing.x for b in buttons)
     imgui.set_next_item_width(-width)
-    _, studio.typed_save = imgui.input_text_with_hint(SAVE_FIELD, "NAME.rig.json", studio.typed_save)
+    _, document.typed_save = imgui.input_text_with_hint(SAVE_FIELD, "NAME.rig.json", document.typed_save)
     imgui.set_item_tooltip("Writes NAME.rig.json and NAME.rig.npz (the skin) beside it")
-    can_save = state.rig is not None and bool(studio.typed_save.strip())
+    can_save = state.rig is not None and bool(document.typed_save.strip())
     imgui.same_line()
     imgui.begin_disabled(not can_save)
     if imgui.button("Save rig"):
-        studio.save_rig(studio.typed_save.strip())
+        document.save_rig(document.typed_save.strip())
     imgui.end_disabled()
-    if studio.native_dialog:
+    if dialogs.available:
         imgui.same_line()
         imgui.begin_disabled(state.rig is None)
         if imgui.button("Save as..."):
-            studio.browse_save()
+            dialogs.save_rig(document.typed_save.strip())
         imgui.end_disabled()
     imgui.end_disabled()
 
@@ -261,12 +283,12 @@ def _rig_report(info) -> None:
         imgui.pop_style_color()
 
 
-def motion_panel(studio: "Studio") -> None:
+def motion_panel(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeDialogs") -> None:
     """The timeline: the clip library (bundled clips and the user's BVH files, kept in the
     preferences) beside the transport (play/pause, frame scrub, loop, speed, reset to rest); one
     column under the other when the window is narrow. (In the wide layout the widgets sit in the
     table's id scope: tests find them as "//Motion/**/walk".)"""
-    if studio.state.rig is None:
+    if motion.document.state.rig is None:
         imgui.text_disabled("Load a rig (File panel) to play motions")
         return
     wide = imgui.get_content_region_avail().x > TWO_COLUMNS_MIN_WIDTH
@@ -276,46 +298,45 @@ def motion_panel(studio: "Studio") -> None:
         imgui.table_setup_column("transport", imgui.TableColumnFlags_.width_stretch, 0.58)
         imgui.table_next_row()
         imgui.table_next_column()
-        _clip_library(studio)
+        _clip_library(motion, files, dialogs)
         imgui.table_next_column()
-        _transport(studio)
+        _transport(motion)
         imgui.end_table()
         return
-    _clip_library(studio)
-    _transport(studio)
+    _clip_library(motion, files, dialogs)
+    _transport(motion)
 
 
-def _clip_library(studio: "Studio") -> None:
-    pb = studio.playback
-    busy = studio.baker.busy
+def _clip_library(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeDialogs") -> None:
+    busy = motion.baking
     imgui.separator_text("Clips")
     imgui.begin_disabled(busy)
-    current = pb.clip.path if pb.clip is not None else None
-    user = studio.files.user_clips()
-    for path in studio.clip_library():
+    current = motion.current_clip()
+    user = files.user_clips()
+    for path in files.clip_library():
         if imgui.selectable(path.stem, current == path)[0]:
-            studio.bake(path)
+            motion.bake(path)
         imgui.set_item_tooltip(str(path))
         if path in user and imgui.begin_popup_context_item(f"##clip-menu-{path}"):
             if imgui.menu_item_simple("Remove from the library"):
-                studio.files.remove_clip(path)
+                files.remove_clip(path)
             imgui.end_popup()
     imgui.end_disabled()
-    studio.typed_bvh, fired = _path_row("BVH", studio.typed_bvh, "Bake", not busy)
+    motion.typed_bvh, fired = _path_row("BVH", motion.typed_bvh, "Bake", not busy)
     if fired:
-        studio.files.add_clip(studio.typed_bvh.strip())
-        studio.bake(studio.typed_bvh.strip())
+        files.add_clip(motion.typed_bvh.strip())
+        motion.bake(motion.typed_bvh.strip())
     imgui.set_item_tooltip("Add the typed BVH to the clip library and bake it (or drop .bvh files on the window)")
-    if studio.native_dialog:
+    if dialogs.available:
         imgui.same_line()
         if imgui.button("Add..."):
-            studio.browse_clip()
+            dialogs.add_clips()
     if busy:
-        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(studio.baker.label).name}...")
+        imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(motion.baking_label).name}...")
 
 
-def _transport(studio: "Studio") -> None:
-    pb = studio.playback
+def _transport(motion: "MotionControl") -> None:
+    pb = motion.playback
     imgui.separator_text(pb.clip.path.stem if pb.clip is not None else "No clip")
     imgui.begin_disabled(pb.clip is None)
     imgui.begin_disabled(pb.playing)
@@ -329,7 +350,7 @@ def _transport(studio: "Studio") -> None:
     imgui.end_disabled()
     imgui.same_line()
     if imgui.button("Reset to rest"):
-        studio.reset_pose()
+        motion.reset_pose()
     imgui.set_item_tooltip("Stop, show the rest pose, and drop the pose preview")
     imgui.same_line()
     _, pb.loop = imgui.checkbox("Loop", pb.loop)
@@ -345,15 +366,15 @@ def _transport(studio: "Studio") -> None:
     if pb.at_rest:
         imgui.text_disabled("rest pose")
     else:
-        imgui.text_disabled(f"frame {pb.frame} / {last}" + ("" if studio.preview.empty else ", pose preview"))
+        imgui.text_disabled(f"frame {pb.frame} / {last}" + ("" if motion.preview.empty else ", pose preview"))
     imgui.end_disabled()
 
 
-def view_panel(studio: "Studio") -> None:
+def view_panel(state: "AppState", viewport: "Viewport") -> None:
     """Camera framing and the document's orientation (quarter turns about the world axes)."""
-    imgui.begin_disabled(studio.state.document is None)
+    imgui.begin_disabled(state.document is None)
     if imgui.button("Frame (F)"):
-        studio.viewport.frame()
+        viewport.frame()
     imgui.separator_text("Orientation")
     for axis in AXES:
         imgui.align_text_to_frame_padding()
@@ -361,22 +382,21 @@ def view_panel(studio: "Studio") -> None:
         for degrees in (-90, 90):
             imgui.same_line()
             if imgui.button(f"{degrees:+d}##{axis}"):
-                studio.state.rotate(axis, degrees)
+                state.rotate(axis, degrees)
     if imgui.button("Reset orientation"):
-        studio.state.reset_orientation()
-    doc = studio.state.document
+        state.reset_orientation()
+    doc = state.document
     if doc is not None:
         for row in doc.orientation[:3, :3]:
             imgui.text_disabled("  ".join(f"{v:+.2f}" for v in row))
     imgui.end_disabled()
 
 
-def stats_panel(studio: "Studio") -> None:
+def stats_panel(state: "AppState", vp: "Viewport") -> None:
     """Splat counts, frame rate and rolling-median stage timings; the sort-mode switch."""
-    studio.stats_drawn_frame = imgui.get_frame_count()
-    vp = studio.viewport
+    vp.stats_shown_frame = imgui.get_frame_count()
     io = imgui.get_io()
-    doc = studio.state.document
+    doc = state.document
     imgui.text(f"Splats    {len(doc.gaussians) if doc else 0:,}")
     visible = vp.timings.last_visible
     imgui.text(f"Visible   {visible:,}" if visible >= 0 else "Visible   -")
@@ -393,35 +413,38 @@ def stats_panel(studio: "Studio") -> None:
     imgui.new_line()
 
 
-def status_bar(studio: "Studio") -> None:
-    """One line: the load or rig prediction in progress, or the last message."""
+def status_bar(state: "AppState", opener: "FileOpener", prediction: "RigPrediction", exporter: "Exporter",
+               reskin: "ReskinJob") -> None:
+    """One line: the load, rig prediction or export in progress, or the last message; and
+    whether the skin is being recomputed."""
     spinner = "|/-\\"[int(imgui.get_time() * 8) % 4]
-    if studio.loader.busy:
-        imgui.text(f"{spinner} Loading {studio.loader.path}...")
-    elif studio.rigging.busy:
-        stage, fraction = studio.rigging.progress
+    job = exporter.job
+    if opener.busy:
+        imgui.text(f"{spinner} Loading {opener.loading}...")
+    elif prediction.busy:
+        stage, fraction = prediction.progress
         imgui.text(f"{spinner} Rigging: {stage} ({fraction:.0%})")
-    elif studio.exporter.busy:
-        imgui.text(f"{spinner} Exporting {Path(studio.exporter.label).name}: {studio.exporter.progress:.0%}")
+    elif job.busy:
+        imgui.text(f"{spinner} Exporting {Path(job.label).name}: {job.progress:.0%}")
     else:
-        imgui.text(studio.state.status)
-    if studio.reskin.busy:
+        imgui.text(state.status)
+    if reskin.busy:
         imgui.same_line()
         imgui.text_colored(WARNING_COLOR, f"  {spinner} re-skinning\u2026")
 
 
-def error_popup(studio: "Studio") -> None:
+def error_popup(state: "AppState") -> None:
     """A modal with the last error (titled by its kind); the current document and rig stay behind it."""
-    if studio.state.error is not None and not imgui.is_popup_open(ERROR_POPUP):
+    if state.error is not None and not imgui.is_popup_open(ERROR_POPUP):
         imgui.open_popup(ERROR_POPUP)
-    title = studio.state.error_title + ERROR_POPUP
+    title = state.error_title + ERROR_POPUP
     opened, _ = imgui.begin_popup_modal(title, None, imgui.WindowFlags_.always_auto_resize)
     if not opened:
         return
     imgui.push_text_wrap_pos(imgui.get_font_size() * 40)
-    imgui.text_wrapped(studio.state.error or "")
+    imgui.text_wrapped(state.error or "")
     imgui.pop_text_wrap_pos()
     if imgui.button("OK") or imgui.is_key_pressed(imgui.Key.escape):
-        studio.state.clear_error()
+        state.clear_error()
         imgui.close_current_popup()
     imgui.end_popup()

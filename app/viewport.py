@@ -76,6 +76,8 @@ class Viewport:
     """Owns the renderer, the framebuffer it draws into and the camera.
 
     size: (width, height) of the framebuffer in pixels (follows the window's content area).
+    stats_shown_frame: the last imgui frame the Stats panel showed the timings (they are measured
+    only while it does).
     """
 
     def __init__(self, ctx: moderngl.Context, sort: str = "gpu"):
@@ -94,6 +96,7 @@ class Viewport:
         self.motion_scale = MOTION_SCALE
         self.always_render = False  # re-render every frame even when nothing changed (frame-rate runs)
         self.frames_rendered = 0
+        self.stats_shown_frame = -1
         self._skin: tuple[np.ndarray, np.ndarray] | None = None  # (joint_index, joint_weight) to bind
         self._skin_bound = False
         self.pose_key: tuple | None = None  # which pose the renderer holds; None: rest (unskinned)
@@ -147,6 +150,12 @@ class Viewport:
         self._skin_bound, self.pose_key = False, ("re-upload",)
         self._rendered_key = None
 
+    def recolor(self, sh: np.ndarray) -> None:
+        """New colours (SH coefficients of the uploaded count and degree) for the splats shown,
+        keeping their geometry, the camera, the skin and the pose."""
+        self.renderer.set_colors(sh)
+        self._rendered_key = None
+
     def set_skin(self, joint_index: np.ndarray | None, joint_weight: np.ndarray | None = None) -> None:
         """The top-4 skin of the uploaded splats (None: no rig); shows the rest pose until `set_pose`."""
         self._skin = None if joint_index is None else (joint_index, joint_weight)
@@ -176,6 +185,21 @@ class Viewport:
         """Point the camera at the splats' bounding box, from the front (+Z), whole in view."""
         if self._bounds is not None:
             self.controller = OrbitController.framing(*self._bounds, fov_y=self.controller.fov_y)
+
+    def camera_dict(self) -> dict:
+        """The view as a project keeps it."""
+        c = self.controller
+        return {"target": [float(v) for v in c.target], "distance": float(c.distance), "yaw": float(c.yaw),
+                "pitch": float(c.pitch)}
+
+    def restore_camera(self, camera: dict) -> None:
+        """A view from `camera_dict`; a malformed one frames the splats instead."""
+        c = self.controller
+        try:
+            c.target = np.asarray(camera["target"], dtype=np.float64).reshape(3)
+            c.distance, c.yaw, c.pitch = float(camera["distance"]), float(camera["yaw"]), float(camera["pitch"])
+        except (KeyError, TypeError, ValueError):
+            self.frame()
 
     # ------------------------------------------------------------------ frame
     def draw(self, measure: bool, interactive: bool = True) -> None:

@@ -3,7 +3,7 @@
 AUTOSAVE_S while there is unsaved rig work, and at exit; offered at the next start).
 
 `WorkFiles` holds what the project modals show (app/project_dialogs.py) and does the work on the
-studio's state; it never touches GL or imgui.
+open document (app/document_state.py); it never touches GL or imgui.
 """
 
 from __future__ import annotations
@@ -11,15 +11,18 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
+from app.document_state import DocumentState
+from app.loader import BackgroundLoader
+from app.motion_control import MotionControl
 from app.playback import bundled_clips
 from app.preferences import Preferences
+from app.view_settings import ViewSettings
 from drive_core.errors import DriveError
 
 if TYPE_CHECKING:
     from app.project import Project
-    from app.studio import Studio
 
 AUTOSAVE_S = 60.0
 PROJECT_ERROR = "Cannot open project"
@@ -27,17 +30,24 @@ SAVE_ERROR = "Cannot save project"
 
 
 class WorkFiles:
-    """persist: read and write preferences and recovery copies (off for smoke runs).
+    """prefs: the preferences (with `settings`, the toggles saved in them). persist: read and
+    write preferences and recovery copies (off for smoke runs). camera_dict: the view to save with
+    a project ({}: none).
 
     recovery_offer: a recovery copy to offer (the recovery modal shows while set).
     pending_project: a project whose source file is missing (the locate modal shows while set).
     project_path_action: "open" or "save" while the typed project-path modal shows.
+    pending_camera: an opened project's saved view, for the viewport once its splats are shown.
     """
 
-    def __init__(self, studio: "Studio", persist: bool = True):
-        self.studio = studio
+    def __init__(self, prefs: Preferences, settings: ViewSettings, document: DocumentState,
+                 loader: BackgroundLoader, motion: MotionControl, camera_dict: Callable[[], dict],
+                 persist: bool = True):
+        self.prefs, self.settings = prefs, settings
+        self.document, self.state, self.loader, self.motion = document, document.state, loader, motion
+        self.camera_dict = camera_dict
         self.persist = persist
-        self.prefs = Preferences.load() if persist else Preferences()
+        self.pending_camera: dict | None = None
         self.recovery_offer: Path | None = None
         self.pending_project: "Project | None" = None
         self.locate_error: str | None = None
@@ -52,13 +62,11 @@ class WorkFiles:
     def save_prefs(self) -> None:
         if not self.persist:
             return
-        s = self.studio
-        self.prefs.show_skeleton, self.prefs.xray = s.show_skeleton, s.xray
-        self.prefs.show_points, self.prefs.mirror_edits = s.show_points, s.mirror_edits
+        self.settings.store(self.prefs)
         try:
             self.prefs.save()
         except DriveError as exc:
-            s.state.status = f"Preferences not saved: {exc}"
+            self.state.status = f"Preferences not saved: {exc}"
 
     def remember_file(self, path: Path) -> None:
         self.prefs.add_recent_file(path)
@@ -77,28 +85,20 @@ class WorkFiles:
         """List a BVH in the clip library (remembered in the preferences)."""
         path = Path(path).expanduser()
         if not path.is_file():
-            self.studio.state.report_error(f"{path}: no such file", "Cannot add clip")
+            self.state.report_error(f"{path}: no such file", "Cannot add clip")
             return
         if self.prefs.add_clip(path):
             self.save_prefs()
-            self.studio.state.status = f"Added {path.name} to the clip library"
+            self.state.status = f"Added {path.name} to the clip library"
 
     def remove_clip(self, path: Path) -> None:
         self.prefs.remove_clip(path)
         self.save_prefs()
 
     # ------------------------------------------------------------------ projects
-    def camera_dict(self) -> dict:
-        vp = self.studio.viewport
-        if vp is None:
-            return {}
-        c = vp.controller
-        return {"target": [float(v) for v in c.target], "distance": float(c.distance), "yaw": float(c.yaw),
-                "pitch": float(c.pitch)}
-
     def motion_path(self) -> Path | None:
-        clip = self.studio.playback.clip
-        return clip.path if clip is not None else self.studio.last_clip
+        clip = self.motion.current_clip()
+        return clip if clip is not None else self.motion.last_clip
 
     def open_project(self, path: str | os.PathLike) -> None:
         """Read a .drive file; its splats load in the background, or its moved source is asked for."""
@@ -107,7 +107,7 @@ class WorkFiles:
         try:
             project = load_project(Path(path).expanduser())
         except DriveError as exc:
-            self.studio.state.report_error(str(exc), PROJECT_ERROR)
+            self.state.report_error(str(exc), PROJECT_ERROR)
             return
         if project.path is not None and not project.recovered:
             self.prefs.add_recent_project(project.path)
@@ -119,9 +119,9 @@ class WorkFiles:
             self.pending_project, self.locate_error = project, None
             self.typed_source = str(project.source.path)
             return
-        if self.studio.loader.start(project.source.path):
+        if self.loader.start(project.source.path):
             self._loading_project = project
-            self.studio.state.status = f"Loading {project.source.path}..."
+            self.state.status = f"Loading {project.source.path}..."
 
     def locate_source(self, path: str) -> bool:
         """Point the pending project at its source's new place; False (the modal shows why) when unreadable."""
@@ -135,7 +135,7 @@ class WorkFiles:
         self.pending_project = None
         self._start_project(project)
         if project.source_changed:
-            self.studio.state.status = f"{project.source.path.name} differs from the file the project was saved with"
+            self.state.status = f"{project.source.path.name} differs from the file the project was saved with"
         return True
 
     def take_loaded(self, path: Path, gaussians) -> bool:
@@ -144,30 +144,28 @@ class WorkFiles:
         if project is None or Path(path) != Path(project.source.path):
             return False
         self._loading_project = None
-        s = self.studio
         try:
-            s.state.open_project(project, gaussians)
+            self.state.open_project(project, gaussians)
         except DriveError as exc:
-            s.state.report_error(str(exc), PROJECT_ERROR)
+            self.state.report_error(str(exc), PROJECT_ERROR)
             return True
-        s.on_new_rig()
-        if project.camera and s.viewport is not None:
-            s.pending_camera = dict(project.camera)
+        self.document.rig_replaced()
+        if project.camera:
+            self.pending_camera = dict(project.camera)
         if project.motion is not None and Path(project.motion).is_file():
-            s.last_clip = Path(project.motion)
+            self.motion.last_clip = Path(project.motion)
         return True
 
     def save_project(self, path: str | os.PathLike | None = None) -> None:
         """Save to `path`, or to the project's own file (asks for a path when it has none)."""
-        s = self.studio
-        target = path if path is not None else s.state.project_path
+        target = path if path is not None else self.state.project_path
         if target is None:
             self.ask_project_path("save")
             return
         try:
-            saved = s.state.save_project(Path(target).expanduser(), self.camera_dict(), self.motion_path())
+            saved = self.state.save_project(Path(target).expanduser(), self.camera_dict(), self.motion_path())
         except DriveError as exc:
-            s.state.report_error(str(exc), SAVE_ERROR)
+            self.state.report_error(str(exc), SAVE_ERROR)
             return
         self.prefs.add_recent_project(saved)
         self.save_prefs()
@@ -175,8 +173,8 @@ class WorkFiles:
     def ask_project_path(self, action: str) -> None:
         """The typed-path modal for "open" or "save" (the native dialog is the studio's)."""
         self.project_path_action = action
-        if action == "save" and not self.typed_project and self.studio.state.document is not None:
-            self.typed_project = str(self.studio.state.document.source.with_suffix(".drive"))
+        if action == "save" and not self.typed_project and self.state.document is not None:
+            self.typed_project = str(self.state.document.source.with_suffix(".drive"))
 
     # ------------------------------------------------------------------ recovery
     def check_recovery(self) -> None:
@@ -201,7 +199,7 @@ class WorkFiles:
     def worth_recovering(self) -> bool:
         """Unsaved rig work: edits, or a predicted rig not saved anywhere (a rig file loaded and
         left as it is needs no recovery)."""
-        state = self.studio.state
+        state = self.state
         if state.document is None or state.editor is None or not state.modified:
             return False
         return state.editor.can_undo() or state.rig_path is None
@@ -217,9 +215,9 @@ class WorkFiles:
         from app.project import write_recovery
 
         try:
-            return write_recovery(self.studio.state.project_snapshot(self.camera_dict(), self.motion_path()))
+            return write_recovery(self.state.project_snapshot(self.camera_dict(), self.motion_path()))
         except DriveError as exc:
-            self.studio.state.status = f"Recovery copy not written: {exc}"
+            self.state.status = f"Recovery copy not written: {exc}"
             return None
 
     def at_exit(self) -> None:

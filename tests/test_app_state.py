@@ -252,3 +252,42 @@ def test_save_rig_writes_the_predicted_rig(tmp_path):
     back = read_rig(saved)
     np.testing.assert_allclose(back.skeleton.positions, state.rig.skeleton.positions, atol=1e-5)
     np.testing.assert_array_equal(back.skin.points, g.means)
+
+
+def test_document_state_selects_edits_and_tells_the_studio(tmp_path):
+    """DocumentState: the selection follows edits, undo and a new rig; refused edits show the
+    error; the studio hears of reveals, replaced rigs and history moves."""
+    from rigged_fixtures import write_rigged_character
+
+    from app.document_state import DocumentState
+    from drive_core.io import load_gaussians
+
+    files = write_rigged_character(tmp_path)
+    heard: list = []
+    state = AppState()
+    doc = DocumentState(state, reveal=lambda j: heard.append(("reveal", j)),
+                        rig_replaced=lambda: heard.append("rig"), history_moved=lambda: heard.append("history"))
+    state.open_document(files.splats, load_gaussians(files.splats))
+    doc.load_rig(tmp_path / "missing.rig.json")
+    assert state.error is not None and state.rig is None and heard == []  # refused: nothing replaced
+    state.clear_error()
+    doc.load_rig(files.splat_rig)
+    assert heard == ["rig"] and doc.overlay_skeleton() is doc.overlay_skeleton()  # cached
+    sk = doc.skeleton()
+    head = sk.index("J_Bip_C_Head")
+    doc.select(head)
+    doc.select(len(sk) + 5)  # out of range: no selection
+    assert doc.selected_joint is None and heard[-2:] == [("reveal", head), ("reveal", None)]
+    doc.select(head)
+    doc.add_child(head)
+    child = doc.selected_joint
+    assert len(doc.skeleton()) == len(sk) + 1 and doc.skeleton().parents[child] == head
+    assert doc.undo_label() is not None and doc.redo_label() is None
+    doc.undo()
+    assert heard[-1] == "history" and doc.selected_joint is None  # the added joint is gone
+    assert len(doc.skeleton()) == len(sk) and doc.redo_label() is not None
+    assert not doc.edit("rename", head, "J_Bip_C_Neck")  # a name taken: refused, shown
+    assert state.error is not None and state.error_title == "Cannot edit the rig"
+    doc.select(head)
+    doc.rig_replaced()
+    assert doc.selected_joint is None and heard[-1] == "rig"

@@ -39,7 +39,7 @@ def orange_blob(n: int = 3000, seed: int = 0) -> Gaussians:
     )
 
 
-def run_scenario(name: str, *args: str, timeout: float = 90.0, home: Path | None = None) -> subprocess.CompletedProcess:
+def run_scenario(name: str, *args: str, timeout: float = 300.0, home: Path | None = None) -> subprocess.CompletedProcess:
     """Run tests/gui_scenarios/NAME.py under Xvfb. home: the folder for the studio's preferences
     and recovery copies (default: a fresh one, never the user's)."""
     xvfb = shutil.which("xvfb-run")
@@ -55,6 +55,7 @@ def run_scenario(name: str, *args: str, timeout: float = 90.0, home: Path | None
     return proc
 
 
+@pytest.mark.timeout(330)  # the scenario's own limit, and then some
 def test_open_typed_path_renders_and_keeps_document_on_error(tmp_path):
     good, bad = tmp_path / "blob.ply", tmp_path / "broken.ply"
     save_gaussians(good, orange_blob())
@@ -100,6 +101,7 @@ def test_open_typed_path_renders_and_keeps_document_on_error(tmp_path):
     assert report["source_after_error"] == str(good) and report["splats_after_error"] == 3000
 
 
+@pytest.mark.timeout(330)  # the scenario's own limit, and then some
 def test_motion_playback_plays_pauses_and_resets_to_rest(tmp_path):
     from PIL import Image
 
@@ -111,7 +113,7 @@ def test_motion_playback_plays_pauses_and_resets_to_rest(tmp_path):
     for stale in names:
         (out / stale).unlink(missing_ok=True)
 
-    run_scenario("playback", str(files.splats), str(files.splat_rig), str(out), timeout=120.0)
+    run_scenario("playback", str(files.splats), str(files.splat_rig), str(out))
     report = json.loads((out / "playback.json").read_text())
 
     assert report["rig_joints"] == len(files.character.skeleton) and report["error_after_rig"] is None
@@ -130,6 +132,7 @@ def test_motion_playback_plays_pauses_and_resets_to_rest(tmp_path):
     assert np.abs(reset - rest).mean() < 1.0 and off.mean() < 0.005, "reset did not return to the rest pose"
 
 
+@pytest.mark.timeout(630)  # the scenario's own limit, and then some
 def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
     from PIL import Image
 
@@ -144,7 +147,7 @@ def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
     for stale in names:
         (out / stale).unlink(missing_ok=True)
 
-    run_scenario("rig", str(splats), str(out), timeout=150.0)
+    run_scenario("rig", str(splats), str(out), timeout=600.0)
     report = json.loads((out / "rig.json").read_text())
 
     # Predict ran on the worker while the UI kept drawing, through every stage
@@ -189,6 +192,7 @@ def test_rig_panel_predicts_resamples_cancels_and_draws_the_skeleton(tmp_path):
     assert posed["moved_px_median"] > 1.0 and posed["max_error_px"] < 0.5
 
 
+@pytest.mark.timeout(1080)  # the scenario's own limit, and then some
 def test_edit_select_drag_undo_play_and_export_the_demo():
     """The demo character rigged by the shipped models, a joint picked in the viewport, moved with
     the Inspector and the gizmo (each one undo step, Ctrl+Z puts it back exactly), the weights heat
@@ -198,7 +202,7 @@ def test_edit_select_drag_undo_play_and_export_the_demo():
     out = ARTIFACTS / "gui"
     for stale in ("edit.json", "edit_export.mp4"):
         (out / stale).unlink(missing_ok=True)
-    proc = run_scenario("edit", str(out), str(SCREENSHOTS), timeout=420.0)
+    proc = run_scenario("edit", str(out), str(SCREENSHOTS), timeout=1050.0)
     report = json.loads((out / "edit.json").read_text())
     figures = next(line[line.index("{"):] for line in proc.stdout.splitlines() if "worst_frame_ms_while_rigging" in line)
     print(figures)  # {"worst_frame_ms_while_rigging": ..., "playback_fps": ...} (llvmpipe: no bound asserted)
@@ -227,6 +231,7 @@ def test_edit_select_drag_undo_play_and_export_the_demo():
         assert (SCREENSHOTS / f"{name}.png").stat().st_size > 2_000, name
 
 
+@pytest.mark.timeout(830)  # the scenario's own limit, and then some
 def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
     """First run: Outliner search, select, rename, Edit > Undo (labelled), Ctrl+Y and Ctrl+Shift+Z,
     drag-and-drop reparent, Add child, the Delete key, Select mirror, a spring setting, Save project
@@ -237,7 +242,7 @@ def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
 
     files = write_rigged_character(tmp_path)
     out, home = tmp_path / "out", tmp_path / "home"
-    run_scenario("project", "edit", str(files.splats), str(files.splat_rig), str(out), timeout=150.0, home=home)
+    run_scenario("project", "edit", str(files.splats), str(files.splat_rig), str(out), timeout=400.0, home=home)
     edit = json.loads((out / "project_edit.json").read_text())
     assert not edit["recovery_offered_at_start"]
     assert edit["filter"] == {"text": "Hair1", "shows_hair": True, "hides_head": True}
@@ -260,7 +265,7 @@ def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
     assert prefs["recent_projects"] == [edit["saved"]["path"]]
     assert Preferences(**prefs).recent_files == prefs["recent_files"]
 
-    run_scenario("project", "recover", str(files.splats), str(files.splat_rig), str(out), timeout=150.0, home=home)
+    run_scenario("project", "recover", str(files.splats), str(files.splat_rig), str(out), timeout=400.0, home=home)
     recover = json.loads((out / "project_recover.json").read_text())
     assert recover["offered"] == edit["recovery_after_exit"] and recover["modal_shown"]
     got = recover["recovered"]

@@ -28,3 +28,39 @@ def test_heat_variant_shows_exact_colours_and_points_shrink():
     assert dots.scales.max() < 1e-3 and dots.opacities.min() > 0.98
     np.testing.assert_array_equal(dots.sh, g.sh)
     assert display_variant(g) is g
+
+
+class RecordingViewport:
+    """What SplatVariant asks of the viewport: whole uploads and colour-only ones."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, object]] = []
+
+    def show_variant(self, g):
+        self.calls.append(("upload", g))
+
+    def recolor(self, sh):
+        self.calls.append(("colours", sh))
+
+
+def test_variant_uploads_colours_only_when_the_shape_stays():
+    from app.splat_variant import SplatVariant
+
+    g, vp, variant = orange_blob(50), RecordingViewport(), SplatVariant()
+    heat = heat_colors(np.linspace(0, 1, 50))
+    variant.uploaded(revision=1)
+    variant.update(vp, g, 1, False, None, lambda: heat)
+    assert vp.calls == []  # the splats themselves are shown already
+    variant.update(vp, g, 1, False, (0, 3), lambda: heat)  # the heat map on
+    variant.update(vp, g, 1, False, (0, 4), lambda: heat[::-1])  # another joint
+    variant.update(vp, g, 1, False, None, lambda: heat)  # the heat map off
+    assert [kind for kind, _ in vp.calls] == ["colours"] * 3
+    np.testing.assert_array_equal(vp.calls[0][1], display_variant(g, heat).sh)
+    np.testing.assert_array_equal(vp.calls[2][1], g.sh)
+    variant.update(vp, g, 1, True, (0, 4), lambda: heat)  # splat centres: the shape changes
+    variant.update(vp, g, 1, True, (0, 5), lambda: heat)  # ... then only the colours again
+    variant.update(vp, g, 1, False, (0, 5), lambda: heat)
+    assert [kind for kind, _ in vp.calls[3:]] == ["upload", "colours", "upload"]
+    assert vp.calls[3][1].scales.max() < 1e-3
+    variant.update(vp, g, 1, False, (0, 5), lambda: heat)
+    assert len(vp.calls) == 6  # nothing changed: nothing uploaded

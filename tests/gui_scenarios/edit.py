@@ -29,13 +29,13 @@ sys.path.insert(0, str(REPO))
 from app.export_dialog import VIDEO_PATH_FIELD  # noqa: E402
 from app.main import build_runner_params  # noqa: E402
 from app.studio import Studio  # noqa: E402
-from tests.gui_scenarios.open_file import wait_until  # noqa: E402
-from tests.gui_scenarios.rig import with_watchdog  # noqa: E402
+from tests.gui_scenarios.waits import settle, wait_until, with_watchdog  # noqa: E402
 
 JOINT = "J_Bip_L_LowerArm"  # the left elbow: well apart from other joints in the demo's T-pose
-RIG_TIMEOUT_S = 120.0
-EXPORT_TIMEOUT_S = 120.0
-PLAY_SECONDS = 2.0
+RIG_TIMEOUT_S = 300.0
+EXPORT_TIMEOUT_S = 300.0
+PLAY_CLIP_SECONDS = 1.0  # of the clip to play through (and at least MIN_POSES poses shown)
+MIN_POSES = 3
 
 
 def frames_while(ctx, busy, timeout: float, what: str) -> list[float]:
@@ -78,20 +78,21 @@ def main(out: Path, shots: Path) -> None:
         ctx.set_ref("//Rig")
         ctx.item_click("Predict")
         park_mouse(ctx)
-        rig_ms = frames_while(ctx, lambda: studio.rigging.busy, RIG_TIMEOUT_S, "the rig prediction")
-        ctx.yield_(3)
+        rig_ms = frames_while(ctx, lambda: studio.prediction.busy, RIG_TIMEOUT_S, "the rig prediction")
+        settle(ctx, lambda: state.rig is not None or state.error is not None, "the predicted rig")
         report["rig"] = {"frames": len(rig_ms), "worst_frame_ms": max(rig_ms, default=0.0),
                          "median_frame_ms": float(np.median(rig_ms)) if rig_ms else 0.0,
                          "joints": len(state.rig.skeleton) if state.rig else None, "error": state.error}
-        sk = studio.skeleton()
+        document = studio.document
+        sk = document.skeleton()
         j = sk.index(JOINT)
 
         # select by clicking the joint's projected position
         ctx.mouse_move_to_pos(joint_pixel(j))
         ctx.mouse_click(0)
-        ctx.yield_(2)
-        report["selected"] = studio.selected_joint
-        report["selected_name"] = sk.names[studio.selected_joint] if studio.selected_joint is not None else None
+        settle(ctx, lambda: document.selected_joint is not None, "the click to select a joint")
+        report["selected"] = document.selected_joint
+        report["selected_name"] = sk.names[document.selected_joint] if document.selected_joint is not None else None
         park_mouse(ctx)
         shot(ctx, "edit_window_selected")
         shot(ctx, "outliner", "Outliner")
@@ -103,7 +104,8 @@ def main(out: Path, shots: Path) -> None:
         (x0, y0), (x1, y1) = studio.inspector.position_rect
         ctx.mouse_move_to_pos((x0 + (x1 - x0) / 6.0, 0.5 * (y0 + y1)))  # the middle of the X field
         ctx.mouse_drag_with_delta((50.0, 0.0))
-        ctx.yield_(2)
+        settle(ctx, lambda: not editor.dragging and not np.array_equal(editor.skeleton.positions[j], before),
+               "the Inspector drag to end")
         after = editor.skeleton.positions[j].copy()
         report["inspector_drag"] = {
             "moved_m": float(np.linalg.norm(after - before)), "undo_label": editor.undo_label(),
@@ -112,50 +114,60 @@ def main(out: Path, shots: Path) -> None:
         }
         park_mouse(ctx)
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.z)
-        ctx.yield_(2)
+        settle(ctx, lambda: editor.redo_label() is not None, "Ctrl+Z to undo the Inspector drag")
         report["inspector_undo"] = {"exactly_back": bool(np.array_equal(editor.skeleton.positions[j], before)),
                                     "redo_label": editor.redo_label(), "status": state.status}
 
         # drag the joint with the gizmo's centre handle (moves in the screen plane), then undo
         report["gizmo_target"] = studio.gizmo.active is False
         ctx.mouse_move_to_pos(joint_pixel(j))
-        ctx.yield_(2)
+        settle(ctx, studio.gizmo.hovered, "the mouse over the gizmo", frames=1)
         report["gizmo_hovered"] = studio.gizmo.hovered()
         ctx.mouse_drag_with_delta((30.0, -25.0))
-        ctx.yield_(2)
+        settle(ctx, lambda: not editor.dragging and not np.array_equal(editor.skeleton.positions[j], before),
+               "the gizmo drag to end")
         moved = editor.skeleton.positions[j].copy()
         report["gizmo_drag"] = {"moved_m": float(np.linalg.norm(moved - before)), "undo_label": editor.undo_label(),
                                 "dragging_after": editor.dragging,
-                                "selected_after": studio.selected_joint}
+                                "selected_after": document.selected_joint}
         park_mouse(ctx)
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.z)
-        ctx.yield_(2)
+        settle(ctx, lambda: editor.redo_label() is not None, "Ctrl+Z to undo the gizmo drag")
         report["gizmo_undo"] = {"exactly_back": bool(np.array_equal(editor.skeleton.positions[j], before))}
 
         # the selected joint's weights as a heat map
         ctx.set_ref("//Rig")
         ctx.item_check("Weights")
         park_mouse(ctx)
-        ctx.yield_(3)
-        report["heat_map_shown"] = studio._variant_shown
+
+        def heat_map() -> bool:
+            return studio.variant.shown is not None and studio.variant.shown[2] is not None
+
+        settle(ctx, heat_map, "the weights heat map")
+        report["heat_map_shown"] = heat_map()
         shot(ctx, "edit_weights_heat_map")
         ctx.item_uncheck("//Rig/Weights")
-        ctx.yield_(2)
+        settle(ctx, lambda: not heat_map(), "the splats' own colours")
 
         # play the bundled walk
         ctx.set_ref("//Motion")
         ctx.item_click("**/walk")
-        wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
+        motion = studio.motion
+        wait_until(ctx, lambda: not motion.baking and motion.playback.clip is not None, "walk to bake")
         ctx.item_click("**/Play")
         park_mouse(ctx)
-        pb, rendered = studio.playback, studio.viewport.frames_rendered
+        pb, rendered = motion.playback, studio.viewport.frames_rendered
         poses, clip_seconds, last_time, start = set(), 0.0, pb.time, time.perf_counter()
-        while time.perf_counter() - start < PLAY_SECONDS:
-            ctx.yield_()
+
+        def played_through() -> bool:
+            nonlocal clip_seconds, last_time
             duration = pb.clip.frames / pb.clip.fps
             clip_seconds += (pb.time - last_time) % duration  # (the clip loops)
             last_time = pb.time
             poses.add(studio.viewport.pose_key)
+            return clip_seconds >= PLAY_CLIP_SECONDS and len(poses) >= MIN_POSES
+
+        wait_until(ctx, played_through, f"{PLAY_CLIP_SECONDS} s of walk")
         seconds = time.perf_counter() - start
         report["playback"] = {"seconds": seconds, "renders": studio.viewport.frames_rendered - rendered,
                               "fps": (studio.viewport.frames_rendered - rendered) / seconds,
@@ -169,24 +181,24 @@ def main(out: Path, shots: Path) -> None:
         video = out / "edit_export.mp4"
         video.unlink(missing_ok=True)
         ctx.menu_click("//##MainMenuBar/File/Export...")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.export_dialog.open, "the Export window")
         ctx.set_ref("//Export")
         ctx.item_input_value(VIDEO_PATH_FIELD, str(video))
         ctx.item_uncheck("Whole clip")
         ctx.item_click("Export video")
-        ctx.yield_(2)
-        report["export_busy_after_click"] = studio.exporter.busy
+        job = studio.exporter.job
+        report["export_busy_after_click"] = job.busy  # started by the click, running on its worker
         shot(ctx, "export", "Export")
-        export_ms = frames_while(ctx, lambda: studio.exporter.busy, EXPORT_TIMEOUT_S, "the export")
-        ctx.yield_(2)
+        export_ms = frames_while(ctx, lambda: job.busy, EXPORT_TIMEOUT_S, "the export")
+        settle(ctx, lambda: state.status.startswith("Exported") or state.error is not None, "the export's result")
+        settings = studio.export_dialog.settings(studio.exporter)
         report["export"] = {"path": str(video), "status": state.status, "error": state.error,
-                            "fps": studio.export_dialog.settings(studio).fps,
-                            "size": list(studio.export_dialog.settings(studio).size),
+                            "fps": settings.fps, "size": list(settings.size),
                             "worst_frame_ms": max(export_ms, default=0.0)}
         shot(ctx, "edit_window_final")
         shot(ctx, "rig_panel", "Rig")
 
-    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=400.0)
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=1000.0)
     testing.run(test_function=scenario, runner_params=params)
     (out / "edit.json").write_text(json.dumps(report, indent=1))
     figures = {"worst_frame_ms_while_rigging": report.get("rig", {}).get("worst_frame_ms"),

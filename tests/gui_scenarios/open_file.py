@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -30,23 +29,7 @@ from app.main import build_runner_params  # noqa: E402
 import app.viewport as viewport_module  # noqa: E402
 from app.panels import ERROR_POPUP  # noqa: E402
 from app.studio import Studio  # noqa: E402
-
-LOAD_TIMEOUT_S = 20.0
-
-
-def wait_until(ctx, condition, what: str) -> None:
-    """Let frames run until `condition()` holds (loads finish on a worker thread, in real time)."""
-    deadline = time.monotonic() + LOAD_TIMEOUT_S
-    while not condition():
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"timed out waiting for {what}")
-        ctx.yield_()
-
-
-def grab_viewport(ctx, studio: Studio) -> np.ndarray:
-    studio.viewport.request_capture()
-    ctx.yield_(2)
-    return studio.viewport.captured
+from tests.gui_scenarios.waits import grab_viewport, settle, wait_until, with_watchdog  # noqa: E402
 
 
 def main(good: Path, bad: Path, out: Path) -> None:
@@ -55,18 +38,19 @@ def main(good: Path, bad: Path, out: Path) -> None:
     report: dict = {}
 
     def loaded() -> bool:
-        return studio.state.document is not None and not studio.loader.busy and studio.viewport.has_splats
+        return studio.state.document is not None and not studio.opener.busy and studio.viewport.has_splats
 
     def scenario(ctx) -> None:
         # no native dialog under Xvfb: File > Open... focuses the typed-path field instead
         ctx.menu_click("//##MainMenuBar/File/Open...")
-        ctx.yield_(2)
+        settle(ctx, lambda: not studio.opener.focus_path_input and imgui.get_io().want_text_input,
+               "the path field to take the keyboard", frames=1)
         ctx.key_chars(str(good))  # typed, no Enter: the Open button does the opening
-        report["typed_after_menu"] = studio.typed_path
+        wait_until(ctx, lambda: studio.opener.typed_path == str(good), "the typed path")
+        report["typed_after_menu"] = studio.opener.typed_path
         ctx.set_ref("//File")
         ctx.item_click("Open")
-        wait_until(ctx, loaded, f"{good} to load")
-        ctx.yield_(3)
+        settle(ctx, loaded, f"{good} to load")
         doc = studio.state.document
         report.update(source=str(doc.source), splats=len(doc.gaussians), status=studio.state.status)
         pixels = grab_viewport(ctx, studio)
@@ -75,33 +59,33 @@ def main(good: Path, bad: Path, out: Path) -> None:
         testing.capture(ctx, str(out / "open_file_window.png"))
 
         ctx.set_ref("//View")
+        revision = studio.state.revision
         ctx.item_click("+90##X")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.revision != revision, "the turned splats")
         report["orientation_after_x90"] = studio.state.document.orientation.round(6).tolist()
 
         full_size = studio.viewport.size
         rendered = studio.viewport.frames_rendered
-        ctx.yield_(10)
+        ctx.yield_(10)  # ten frames with nothing changing
         report["renders_while_idle"] = studio.viewport.frames_rendered - rendered
 
         cam = studio.viewport.controller
         start = dict(yaw=cam.yaw, distance=cam.distance, target=cam.target.copy())
         ctx.mouse_move("//Viewport/##view")
-        settle = viewport_module.SETTLE_SECONDS
+        settle_s = viewport_module.SETTLE_SECONDS
         viewport_module.SETTLE_SECONDS = 30.0  # a slow frame on a loaded machine must not count as settled
         ctx.mouse_drag_with_delta((60.0, 0.0))
         report["yaw_change"] = studio.viewport.controller.yaw - start["yaw"]
         report["size_while_moving_vs_full"] = [list(studio.viewport.size), list(full_size)]
-        viewport_module.SETTLE_SECONDS = settle
+        viewport_module.SETTLE_SECONDS = settle_s
         ctx.mouse_wheel_y(2.0)
-        ctx.yield_()
+        wait_until(ctx, lambda: studio.viewport.controller.distance != start["distance"], "the wheel to zoom")
         report["zoom_ratio"] = studio.viewport.controller.distance / start["distance"]
         ctx.mouse_drag_with_delta((40.0, 0.0), imgui.MouseButton_.right)
         report["pan_shift"] = float(np.linalg.norm(studio.viewport.controller.target - start["target"]))
         ctx.key_press(imgui.Key.f)
-        ctx.yield_()
-        time.sleep(0.3)  # past SETTLE_SECONDS: the next frame is full resolution again
-        ctx.yield_(2)
+        # once SETTLE_SECONDS pass with the camera still, the view renders at full resolution again
+        wait_until(ctx, lambda: studio.viewport.size == full_size, "the view to settle at full resolution")
         report["size_after_settling"] = list(studio.viewport.size)
         framed = studio.viewport.controller
         report["after_frame_key"] = dict(yaw=framed.yaw, distance_ratio=framed.distance / start["distance"],
@@ -109,17 +93,17 @@ def main(good: Path, bad: Path, out: Path) -> None:
 
         ctx.set_ref("//File")
         ctx.item_input_value("Path", str(bad))  # types and presses Enter, which opens too
-        wait_until(ctx, lambda: studio.state.error is not None, f"{bad} to fail")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.error is not None, f"{bad} to fail")
         report["error"] = studio.state.error
         report["popup_shown"] = ctx.item_exists(f"//{ERROR_POPUP}/OK")
         ctx.item_click(f"//{ERROR_POPUP}/OK")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.error is None, "the error popup to close")
         report["error_after_ok"] = studio.state.error
         report["source_after_error"] = str(studio.state.document.source)
         report["splats_after_error"] = len(studio.state.document.gaussians)
 
-    testing.run(test_function=scenario, runner_params=build_runner_params(studio, ini_disable=True, idling=False))
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=240.0)
+    testing.run(test_function=scenario, runner_params=params)
     (out / "open_file.json").write_text(json.dumps(report, indent=1))
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 
 from imgui_bundle.immapp import testing
@@ -26,7 +25,9 @@ sys.path.insert(0, str(REPO))
 
 from app.main import build_runner_params  # noqa: E402
 from app.studio import Studio  # noqa: E402
-from tests.gui_scenarios.open_file import grab_viewport, wait_until  # noqa: E402
+from tests.gui_scenarios.waits import grab_viewport, play_through, settle, with_watchdog  # noqa: E402
+
+PLAY_FRAMES = 6  # clip frames to see the play head advance through
 
 
 def main(splats: Path, rig: Path, out: Path) -> None:
@@ -35,53 +36,44 @@ def main(splats: Path, rig: Path, out: Path) -> None:
     report: dict = {}
 
     def scenario(ctx) -> None:
-        wait_until(ctx, lambda: studio.state.document is not None and studio.viewport.has_splats, f"{splats} to load")
-        ctx.yield_(3)
+        settle(ctx, lambda: studio.state.document is not None and studio.viewport.has_splats, f"{splats} to load")
         Image.fromarray(grab_viewport(ctx, studio)).save(out / "playback_rest.png")
 
         ctx.set_ref("//File")
         ctx.item_input_value("Rig", str(rig))  # Enter loads it too; the button must also work
         ctx.item_click("Load rig")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.rig is not None or studio.state.error is not None, "the rig to load")
         report["rig_joints"] = len(studio.state.rig.skeleton) if studio.state.rig is not None else None
         report["error_after_rig"] = studio.state.error
 
         ctx.set_ref("//Motion")
         ctx.item_click("**/walk")
-        ctx.yield_()
-        report["baking_seen"] = studio.baker.busy
-        wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
-        ctx.yield_(2)
-        report["clip_frames"] = studio.playback.clip.frames
-        report["clip_name"] = studio.playback.clip.path.stem
+        motion, pb = studio.motion, studio.motion.playback
+        report["baking_seen"] = motion.baking  # the click started the bake, which is still running
+        settle(ctx, lambda: not motion.baking and pb.clip is not None, "walk to bake")
+        report["clip_frames"] = pb.clip.frames
+        report["clip_name"] = pb.clip.path.stem
         report["error_after_bake"] = studio.state.error
 
         ctx.item_click("**/Play")
-        pb = studio.playback
-        advanced, last = 0, pb.frame
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:  # real time drives the play head
-            ctx.yield_()
-            advanced += (pb.frame - last) % pb.clip.frames  # (the clip loops: about 1.1 s of walk)
-            last = pb.frame
-        report["frames_advanced"] = advanced
-        report["playing"] = studio.playback.playing
+        report["frames_advanced"] = play_through(ctx, pb, PLAY_FRAMES)  # real time drives the play head
+        report["playing"] = pb.playing
         Image.fromarray(grab_viewport(ctx, studio)).save(out / "playback_playing.png")
         testing.capture(ctx, str(out / "playback_window.png"))
 
         ctx.item_click("**/Pause")
-        paused_at = studio.playback.frame
-        time.sleep(0.2)
-        ctx.yield_(10)
-        report["frame_change_while_paused"] = studio.playback.frame - paused_at
+        paused_at = pb.frame
+        ctx.yield_(10)  # playing, ten frames would have moved the play head
+        report["frame_change_while_paused"] = pb.frame - paused_at
 
         ctx.item_click("**/Reset to rest")
-        ctx.yield_(2)
-        report["at_rest"] = studio.playback.at_rest
+        settle(ctx, lambda: pb.at_rest and studio.viewport.pose_key is None, "the rest pose")
+        report["at_rest"] = pb.at_rest
         report["pose_key_after_reset"] = studio.viewport.pose_key
         Image.fromarray(grab_viewport(ctx, studio)).save(out / "playback_reset.png")
 
-    testing.run(test_function=scenario, runner_params=build_runner_params(studio, ini_disable=True, idling=False))
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=240.0)
+    testing.run(test_function=scenario, runner_params=params)
     (out / "playback.json").write_text(json.dumps(report, indent=1))
 
 

@@ -32,13 +32,13 @@ from app.main import build_runner_params  # noqa: E402
 from app.outliner import FILTER_FIELD  # noqa: E402
 from app.project_dialogs import LOCATE_FIELD, LOCATE_POPUP, PROJECT_PATH_FIELD, RECOVERY_POPUP  # noqa: E402
 from app.studio import Studio  # noqa: E402
-from tests.gui_scenarios.open_file import wait_until  # noqa: E402
+from tests.gui_scenarios.waits import settle, slow_double_clicks, wait_until, with_watchdog  # noqa: E402
 
 HAIR = "J_Sec_Hair1_02"
 RENAMED = "Hair_Front_02"
 MOVED = "J_Bip_L_LowerArm"
 MOVE_BY = np.array([0.0, 0.05, 0.0])
-RESKIN_TIMEOUT_S = 90.0  # the first re-skin imports torch and loads the models
+RESKIN_TIMEOUT_S = 240.0  # the first re-skin imports torch and loads the models (shared, loaded cores)
 
 
 def popup_ref(name: str) -> str:
@@ -47,51 +47,57 @@ def popup_ref(name: str) -> str:
 
 def edit_phase(splats: Path, rig: Path, out: Path) -> dict:
     studio = Studio(splats, initial_rig=rig)
+    document = studio.document
     report: dict = {}
 
     def names():
-        return list(studio.skeleton().names)
+        return list(document.skeleton().names)
+
+    def selected_name():
+        return names()[document.selected_joint] if document.selected_joint is not None else None
 
     def scenario(ctx) -> None:
-        wait_until(ctx, lambda: studio.state.rig is not None and studio.viewport.has_splats, "the rig to load")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.rig is not None and studio.viewport.has_splats, "the rig to load")
         report["recovery_offered_at_start"] = studio.files.recovery_offer is not None
         n = len(names())
         ctx.set_ref("//Outliner")
         ctx.item_input_value(FILTER_FIELD, "Hair1")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.outliner.filter == "Hair1", "the Outliner filter")
         report["filter"] = {"text": studio.outliner.filter, "shows_hair": ctx.item_exists(f"**/{HAIR}"),
                             "hides_head": not ctx.item_exists("**/J_Bip_C_Head")}
         ctx.item_input_value(FILTER_FIELD, "")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.outliner.filter == "", "the Outliner filter cleared")
 
         ctx.item_click(f"**/{HAIR}")
-        report["selected_by_click"] = studio.selected_joint is not None and names()[studio.selected_joint] == HAIR
-        ctx.item_double_click(f"**/{HAIR}")
-        ctx.yield_(2)
+        report["selected_by_click"] = selected_name() == HAIR
+        with slow_double_clicks():
+            ctx.item_double_click(f"**/{HAIR}")
+        settle(ctx, lambda: studio.outliner.renaming is not None, "the rename field", frames=1)
         report["renaming"] = studio.outliner.renaming is not None
         ctx.key_chars_replace_enter(RENAMED)
-        ctx.yield_(2)
+        # the menu item below is labelled with the step it undoes: wait for the rename to be that step
+        settle(ctx, lambda: studio.outliner.renaming is None and document.undo_label() is not None, "the rename")
         after_rename = names()
         editor = studio.state.editor
         label = editor.undo_label()
         report["rename"] = {"renamed": RENAMED in after_rename and HAIR not in after_rename, "undo_label": label}
         ctx.menu_click(f"//##MainMenuBar/Edit/Undo {label}")
-        ctx.yield_(2)
+        settle(ctx, lambda: HAIR in names(), "Edit > Undo")
         report["undo_from_menu"] = HAIR in names()
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.y)
-        ctx.yield_(2)
+        settle(ctx, lambda: RENAMED in names(), "Ctrl+Y")
         report["redo_ctrl_y"] = RENAMED in names()
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.z)
+        settle(ctx, lambda: HAIR in names(), "Ctrl+Z")
         ctx.key_press(imgui.Key.mod_ctrl | imgui.Key.mod_shift | imgui.Key.z)
-        ctx.yield_(2)
+        settle(ctx, lambda: RENAMED in names(), "Ctrl+Shift+Z")
         report["redo_ctrl_shift_z"] = RENAMED in names()
 
-        sk = studio.skeleton()
+        sk = document.skeleton()
         before_parent = sk.names[sk.parents[sk.index("J_Sec_Hair2_01")]]
         ctx.item_drag_and_drop("**/J_Sec_Hair2_01", "**/J_Bip_C_Neck")
-        ctx.yield_(2)
-        sk = studio.skeleton()
+        settle(ctx, lambda: document.skeleton() is not sk, "the reparent")
+        sk = document.skeleton()
         report["reparent"] = {"before": before_parent, "after": sk.names[sk.parents[sk.index("J_Sec_Hair2_01")]],
                               "undo_label": editor.undo_label(), "skin_stale": editor.skin_stale}
         # the skin is recomputed in the background (shipped models) and installed
@@ -105,46 +111,45 @@ def edit_phase(splats: Path, rig: Path, out: Path) -> dict:
 
         ctx.item_click("**/J_Bip_C_Head", imgui.MouseButton_.right)
         ctx.item_click("//$FOCUSED/Add child")
-        ctx.yield_(2)
-        report["add_child"] = {"joints": len(names()), "was": n,
-                               "selected": names()[studio.selected_joint] if studio.selected_joint is not None else None}
+        settle(ctx, lambda: len(names()) != n, "Add child")
+        report["add_child"] = {"joints": len(names()), "was": n, "selected": selected_name()}
         ctx.mouse_move("//Outliner")  # keys go to the studio, not a text field
         ctx.key_press(imgui.Key.delete)
-        ctx.yield_(2)
-        report["delete_key"] = {"joints": len(names()),
-                                "selected": names()[studio.selected_joint] if studio.selected_joint is not None else None}
+        settle(ctx, lambda: len(names()) == n, "the Delete key")
+        report["delete_key"] = {"joints": len(names()), "selected": selected_name()}
 
         ctx.item_click("**/J_Bip_L_UpperArm", imgui.MouseButton_.right)
         ctx.item_click("//$FOCUSED/Select mirror")
-        ctx.yield_(2)
-        report["mirror_selected"] = names()[studio.selected_joint] if studio.selected_joint is not None else None
+        settle(ctx, lambda: selected_name() not in (None, "J_Bip_L_UpperArm"), "Select mirror")
+        report["mirror_selected"] = selected_name()
 
         ctx.item_click("**/J_Sec_Hair1_01")
-        ctx.yield_(2)
-        root = editor.chain_root_of(studio.selected_joint)
+        settle(ctx, lambda: selected_name() == "J_Sec_Hair1_01", "the click on J_Sec_Hair1_01")
+        root = editor.chain_root_of(document.selected_joint)
         ctx.set_ref("//Inspector")
+        spring_label = editor.undo_label()
         ctx.item_input_value("Stiffness", 2.5)
-        ctx.yield_(2)
+        settle(ctx, lambda: editor.undo_label() != spring_label, "the spring setting")
         report["spring"] = {"stiffness": editor.spring_params(root).stiffness, "undo_label": editor.undo_label()}
         testing.capture(ctx, str(out / "project_inspector.png"), window="Inspector")
 
         project = out / "scene.drive"
         ctx.menu_click("//##MainMenuBar/File/Save project as...")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.files.project_path_action == "save", "the project path modal")
         ctx.item_input_value(f"//$FOCUSED/{PROJECT_PATH_FIELD}", str(project))
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.project_path is not None or studio.state.error is not None, "the save")
         report["saved"] = {"path": str(project), "exists": project.is_file(),
                            "project_path": str(studio.state.project_path), "modified": studio.state.modified}
 
         # an unsaved move, then quit: the exit keeps a recovery copy
-        j = studio.skeleton().index(MOVED)
-        target = studio.skeleton().positions[j] + MOVE_BY
-        studio.edit("move", j, target)
-        ctx.yield_(2)
-        report["unsaved_move"] = {"joint": MOVED, "position": [float(v) for v in studio.skeleton().positions[j]],
+        j = document.skeleton().index(MOVED)
+        target = document.skeleton().positions[j] + MOVE_BY
+        document.edit("move", j, target)
+        report["unsaved_move"] = {"joint": MOVED, "position": [float(v) for v in document.skeleton().positions[j]],
                                   "modified": studio.state.modified}
 
-    testing.run(test_function=scenario, runner_params=build_runner_params(studio, ini_disable=True, idling=False))
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=360.0)
+    testing.run(test_function=scenario, runner_params=params)
     from app.project import find_recovery
 
     report["recovery_after_exit"] = str(find_recovery())
@@ -158,13 +163,13 @@ def recover_phase(splats: Path, rig: Path, out: Path) -> dict:
     moved_source = out / "moved" / "char_moved.ply"
 
     def scenario(ctx) -> None:
-        ctx.yield_(3)
+        recover = f"{popup_ref(RECOVERY_POPUP)}/Recover"
+        wait_until(ctx, lambda: ctx.item_exists(recover), "the recovery modal")
         report["offered"] = str(studio.files.recovery_offer)
-        report["modal_shown"] = ctx.item_exists(f"{popup_ref(RECOVERY_POPUP)}/Recover")
-        ctx.item_click(f"{popup_ref(RECOVERY_POPUP)}/Recover")
-        wait_until(ctx, lambda: studio.state.rig is not None and studio.viewport.has_splats, "the recovered work")
-        ctx.yield_(2)
-        sk = studio.skeleton()
+        report["modal_shown"] = ctx.item_exists(recover)
+        ctx.item_click(recover)
+        settle(ctx, lambda: studio.state.rig is not None and studio.viewport.has_splats, "the recovered work")
+        sk = studio.document.skeleton()
         report["recovered"] = {"position": [float(v) for v in sk.positions[sk.index(MOVED)]],
                                "project_path": str(studio.state.project_path), "modified": studio.state.modified,
                                "renamed_kept": RENAMED in sk.names}
@@ -174,20 +179,22 @@ def recover_phase(splats: Path, rig: Path, out: Path) -> dict:
         moved_source.parent.mkdir(parents=True, exist_ok=True)
         shutil.move(str(splats), moved_source)
         ctx.menu_click("//##MainMenuBar/File/Open project...")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.files.project_path_action == "open", "the project path modal")
         ctx.item_input_value(f"//$FOCUSED/{PROJECT_PATH_FIELD}", str(out / "scene.drive"))
-        ctx.yield_(3)
+        settle(ctx, lambda: studio.files.pending_project is not None or studio.state.error is not None,
+               "the missing source to be asked for", frames=3)
         report["locate_asked"] = studio.files.pending_project is not None
         testing.capture(ctx, str(out / "project_locate.png"))
         ctx.item_input_value(f"{popup_ref(LOCATE_POPUP)}/{LOCATE_FIELD}", str(moved_source))
         wait_until(ctx, lambda: studio.state.document is not None and studio.state.document.source == moved_source
                    and studio.state.rig is not None, "the located project")
-        sk = studio.skeleton()
+        sk = studio.document.skeleton()
         report["located"] = {"source": str(studio.state.document.source), "locate_closed": studio.files.pending_project is None,
                              "saved_position": [float(v) for v in sk.positions[sk.index(MOVED)]],
                              "error": studio.state.error}
 
-    testing.run(test_function=scenario, runner_params=build_runner_params(studio, ini_disable=True, idling=False))
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=360.0)
+    testing.run(test_function=scenario, runner_params=params)
     shutil.move(str(moved_source), splats)
     return report
 

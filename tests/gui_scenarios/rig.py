@@ -28,24 +28,10 @@ sys.path.insert(0, str(REPO))
 from app.main import build_runner_params  # noqa: E402
 from app.panels import SAVE_FIELD  # noqa: E402
 from app.studio import Studio  # noqa: E402
-from tests.gui_scenarios.open_file import wait_until  # noqa: E402
+from tests.gui_scenarios.waits import play_through, settle, wait_until, with_watchdog  # noqa: E402
 
-RIG_TIMEOUT_S = 60.0  # the first prediction imports torch and loads the models
-WATCHDOG_S = 150.0  # the test engine aborts a test after 60 s by default: frames are slow on llvmpipe
-
-
-def with_watchdog(runner_params, seconds: float = WATCHDOG_S):
-    """runner_params whose test engine lets one test run `seconds` (testing.run chains our hook)."""
-    from imgui_bundle import hello_imgui, imgui
-
-    def register_tests() -> None:
-        io = imgui.test_engine.get_io(hello_imgui.get_imgui_test_engine())
-        io.config_watchdog_warning = seconds / 2
-        io.config_watchdog_kill_test = seconds
-        io.config_watchdog_kill_app = seconds + 30.0
-
-    runner_params.callbacks.register_tests = register_tests
-    return runner_params
+RIG_TIMEOUT_S = 240.0  # the first prediction imports torch and loads the models (shared, loaded cores)
+PLAY_FRAMES = 12  # clip frames to play before pausing
 
 
 def main(splats: Path, out: Path) -> None:
@@ -69,22 +55,22 @@ def main(splats: Path, out: Path) -> None:
         frame_ms, stages, worst_by_stage = [], [], {}
         deadline = time.monotonic() + RIG_TIMEOUT_S
         last = time.perf_counter()
-        while studio.rigging.busy:
+        while studio.prediction.busy:
             if time.monotonic() > deadline:
                 raise TimeoutError(f"timed out waiting for {what}")
             ctx.yield_()
             now = time.perf_counter()
             frame_ms.append((now - last) * 1000.0)
             last = now
-            stage = studio.rigging.progress[0]
+            stage = studio.prediction.progress[0]
             worst_by_stage[stage] = round(max(worst_by_stage.get(stage, 0.0), frame_ms[-1]), 1)
-            if studio.rigging.busy and (not stages or stages[-1] != stage):
+            if studio.prediction.busy and (not stages or stages[-1] != stage):
                 stages.append(stage)
-            if stage in capture_at and studio.rigging.busy:
+            if stage in capture_at and studio.prediction.busy:
                 capture_at = ()
                 testing.capture(ctx, str(out / "rig_window_progress.png"))
                 last = time.perf_counter()  # the capture's own frames are not the app's
-        ctx.yield_(2)
+        ctx.yield_(2)  # the result, taken at the start of a frame, drawn
         return {"frames": len(frame_ms), "worst_frame_ms": max(frame_ms, default=0.0),
                 "median_frame_ms": float(np.median(frame_ms)) if frame_ms else 0.0, "stages_seen": stages,
                 "worst_ms_by_stage": worst_by_stage}
@@ -111,35 +97,35 @@ def main(splats: Path, out: Path) -> None:
         }
 
     def scenario(ctx) -> None:
-        wait_until(ctx, lambda: studio.state.document is not None and studio.viewport.has_splats, f"{splats} to load")
-        ctx.yield_(3)
+        settle(ctx, lambda: studio.state.document is not None and studio.viewport.has_splats, f"{splats} to load")
         report["idle"] = idle_frames(ctx, 20)
         ctx.set_ref("//Rig")
         ctx.item_click("Predict")
-        report["busy_after_click"] = studio.rigging.busy
+        report["busy_after_click"] = studio.prediction.busy
         report["predict"] = run_until_rigged(ctx, "the first prediction")
         report["first"] = rig_facts()
         report["overlay"] = dict(studio.viewport.overlay_stats)
         ctx.mouse_move("//Viewport/##view")  # no tooltip in the picture
-        ctx.yield_(2)
+        ctx.yield_(2)  # the mouse moved: its tooltip gone
         testing.capture(ctx, str(out / "rig_window.png"))
 
+        settings = studio.settings
         ctx.item_click("X-ray")  # off: what lies behind the splats is hidden
         ctx.mouse_move("//Viewport/##view")
-        ctx.yield_(2)
-        report["xray_off"] = {"xray": studio.xray, **studio.viewport.overlay_stats}
+        settle(ctx, lambda: not settings.xray, "X-ray off")
+        report["xray_off"] = {"xray": settings.xray, **studio.viewport.overlay_stats}
         testing.capture(ctx, str(out / "rig_window_xray_off.png"))
         ctx.item_click("X-ray")
         ctx.item_click("Show skeleton")
-        ctx.yield_(2)
-        report["show_skeleton_after_toggle"] = studio.show_skeleton
+        settle(ctx, lambda: settings.xray and not settings.show_skeleton, "the skeleton hidden")
+        report["show_skeleton_after_toggle"] = settings.show_skeleton
         ctx.item_click("Show skeleton")
-        ctx.yield_()
+        settle(ctx, lambda: settings.show_skeleton, "the skeleton shown", frames=1)
 
         saved = out / "rig_saved.rig.json"
         ctx.item_input_value(SAVE_FIELD, str(saved))
         ctx.item_click("Save rig")
-        ctx.yield_(2)
+        settle(ctx, lambda: studio.state.rig_path is not None or studio.state.error is not None, "the rig to save")
         report["saved"] = {"path": str(saved), "rig_path": str(studio.state.rig_path), "error": studio.state.error}
 
         before = studio.state.rig
@@ -150,36 +136,35 @@ def main(splats: Path, out: Path) -> None:
                                                           "body joints", "other joints", "bones", "skinning"))
         report["second"] = rig_facts()
         report["second_is_new_rig"] = studio.state.rig is not before
-        report["seed_after_resample"] = studio.rig_seed
+        report["seed_after_resample"] = studio.prediction.seed
 
         ctx.item_input_value("Sampling steps", 50)
         kept, kept_revision, kept_info = studio.state.rig, studio.state.rig_revision, studio.state.rig_info
         ctx.item_click("Predict")
-        report["busy_before_cancel"] = studio.rigging.busy
+        report["busy_before_cancel"] = studio.prediction.busy
         ctx.item_click("Cancel")
-        report["cancelled_during"] = studio.rigging.progress[0] if studio.rigging.busy else None
+        report["cancelled_during"] = studio.prediction.progress[0] if studio.prediction.busy else None
         report["cancel"] = run_until_rigged(ctx, "the cancelled prediction")
         report["after_cancel"] = {
             "same_rig": studio.state.rig is kept, "same_revision": studio.state.rig_revision == kept_revision,
             "same_info": studio.state.rig_info is kept_info, "status": studio.state.status,
-            "error": studio.state.error, "steps": studio.rig_steps, "busy": studio.rigging.busy,
+            "error": studio.state.error, "steps": studio.prediction.steps, "busy": studio.prediction.busy,
         }
 
         # the overlay follows the pose: bake "walk" onto the predicted rig, play, pause
         rest_pixels = studio.viewport.overlay_pixels.copy()
         ctx.set_ref("//Motion")
         ctx.item_click("**/walk")
-        wait_until(ctx, lambda: not studio.baker.busy and studio.playback.clip is not None, "walk to bake")
+        motion = studio.motion
+        wait_until(ctx, lambda: not motion.baking and motion.playback.clip is not None, "walk to bake")
         ctx.item_click("**/Play")
-        deadline = time.monotonic() + 0.6
-        while time.monotonic() < deadline:
-            ctx.yield_()
+        play_through(ctx, motion.playback, PLAY_FRAMES)
         ctx.item_click("**/Pause")
         ctx.mouse_move("//Viewport/##view")
-        ctx.yield_(2)
+        settle(ctx, lambda: not motion.playback.playing, "the pause")
         vp = studio.viewport
         posed = vp.overlay_pixels.copy()
-        sk = studio.overlay_skeleton()
+        sk = studio.document.overlay_skeleton()
         m = vp.pose_matrices.astype(np.float64)
         heads = np.einsum("jab,jb->ja", m[:, :3, :3], sk.positions.astype(np.float64)) + m[:, :3, 3]
         (ox, oy), (w, h) = vp.image_rect
@@ -191,7 +176,7 @@ def main(splats: Path, out: Path) -> None:
         }
         testing.capture(ctx, str(out / "rig_window_playing.png"))
 
-    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False))
+    params = with_watchdog(build_runner_params(studio, ini_disable=True, idling=False), seconds=540.0)
     testing.run(test_function=scenario, runner_params=params)
     runs = [report[k] for k in ("predict", "resample") if k in report]
     report["worst_frame_ms_while_rigging"] = max((r["worst_frame_ms"] for r in runs), default=None)
