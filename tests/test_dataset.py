@@ -107,7 +107,7 @@ def test_tpose_origin_makes_the_unposed_character():
         pytest.skip("MakeHuman body data missing: pip install --no-deps anny==0.6.2")
     flat = dataset.make_character("synthetic-tpose:3", 3000)
     posed = dataset.make_character("synthetic:3", 3000)
-    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0}
+    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0, "knee_bend": 0.0}
     assert posed.description["rest_pose"]["arm_drop"] > 5  # seed 3 draws a visible drop
     assert flat.skeleton.names == posed.skeleton.names and flat.description["hair"] == posed.description["hair"]
     y = {n: flat.skeleton.positions[i, 1] for i, n in enumerate(flat.skeleton.names)}

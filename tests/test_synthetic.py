@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import importlib.util
 import re
 from functools import lru_cache
@@ -205,10 +207,13 @@ def test_augmentation_adds_floaters_and_none_turns_it_off():
 def test_rest_pose_turns_arms_and_legs_by_the_drawn_angles(seed):
     """The same seed in the T-pose is the same character unposed: the limbs turn by the drawn
     angles about the joints they hang from, everything else only follows the ground."""
-    posed, flat = character(seed), character(seed, T_POSE)
+    unposed = dataclasses.replace(SyntheticConfig(), arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0),
+                                  knee_bend=(0.0, 0.0))
+    posed, flat = character(seed), character(seed, unposed)
     pose = posed.description["rest_pose"]
-    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0}
-    assert 0 <= pose["arm_drop"] <= 50 and 0 <= pose["elbow_bend"] <= 20 and -3 <= pose["leg_spread"] <= 6
+    assert flat.description["rest_pose"] == {"arm_drop": 0.0, "elbow_bend": 0.0, "leg_spread": 0.0, "knee_bend": 0.0}
+    assert 0 <= pose["arm_drop"] <= 80 and 0 <= pose["elbow_bend"] <= 25 and -3 <= pose["leg_spread"] <= 6
+    assert 0 <= pose["knee_bend"] <= 10
     p = {n: posed.skeleton.positions[i].astype(np.float64) for i, n in enumerate(posed.skeleton.names)}
     t = {n: flat.skeleton.positions[i].astype(np.float64) for i, n in enumerate(flat.skeleton.names)}
 
@@ -223,6 +228,8 @@ def test_rest_pose_turns_arms_and_legs_by_the_drawn_angles(seed):
             angle(bone(t, "LowerArm", "Hand"), bone(t, "UpperArm", "LowerArm")) + pose["elbow_bend"], abs=1.0)
         assert angle(bone(p, "UpperLeg", "LowerLeg"), bone(t, "UpperLeg", "LowerLeg")) == pytest.approx(
             abs(pose["leg_spread"]), abs=0.05)
+        assert angle(bone(p, "LowerLeg", "Foot"), bone(p, "UpperLeg", "LowerLeg")) == pytest.approx(
+            angle(bone(t, "LowerLeg", "Foot"), bone(t, "UpperLeg", "LowerLeg")) + pose["knee_bend"], abs=1.0)
         assert p[f"J_Bip_{side}_Hand"][1] <= t[f"J_Bip_{side}_Hand"][1] + 1e-4  # the arms come down
     lift = p["J_Bip_C_Hips"] - t["J_Bip_C_Hips"]
     assert lift[0] == lift[2] == 0

@@ -117,7 +117,7 @@ def test_publish_writes_a_small_checkpoint_and_its_card(tiny_dataset, tmp_path, 
     assert card.startswith("# Test body")
     assert f"drive train --data {tiny_dataset} --stage body --out {run} --epochs 1 --batch-size 4" in card
     assert "--width 32 --layers 1" in card and "| 1 |" in card
-    assert "synthetic (generator 2, rest poses random) dataset, seed 3" in card  # what the data was
+    assert "synthetic (generator 3, rest poses random) dataset, seed 3" in card  # what the data was
 
 
 def test_a_fine_tuned_models_card_lists_the_runs_it_continues(tiny_dataset, tmp_path):

@@ -25,21 +25,24 @@ from drive_core.skeleton import Skeleton
 @dataclass(frozen=True)
 class RestPose:
     """arm_drop: how far both upper arms come down from horizontal (0 the T-pose, 45 an
-    A-pose). elbow_bend: forearms bent forwards. leg_spread: each leg turned outwards from the
-    T-pose's stance (negative: inwards, feet closer)."""
+    A-pose, 80 hanging at the sides). elbow_bend: forearms bent forwards. leg_spread: each leg
+    turned outwards from the T-pose's stance (negative: inwards, feet closer). knee_bend: the
+    shins bent backwards at the knees."""
 
     arm_drop: float = 0.0
     elbow_bend: float = 0.0
     leg_spread: float = 0.0
+    knee_bend: float = 0.0
 
     def local_rotations(self, skeleton: Skeleton) -> np.ndarray:
         """(J, 3, 3) rotations of each joint relative to the T-pose (identity for most)."""
         rot = np.tile(np.eye(3), (len(skeleton), 1, 1))
-        z, y = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+        x, y, z = np.eye(3)
         for side, sign in (("L", 1.0), ("R", -1.0)):
             turns = ((f"J_Bip_{side}_UpperArm", z, -sign * self.arm_drop),   # +X arm swings to -Y
                      (f"J_Bip_{side}_LowerArm", y, -sign * self.elbow_bend),  # forearm swings to +Z
-                     (f"J_Bip_{side}_UpperLeg", z, sign * self.leg_spread))   # left foot moves to +X
+                     (f"J_Bip_{side}_UpperLeg", z, sign * self.leg_spread),   # left foot moves to +X
+                     (f"J_Bip_{side}_LowerLeg", x, self.knee_bend))           # foot swings to -Z
             for name, axis, degrees in turns:
                 if name in skeleton.names and degrees:
                     rot[skeleton.names.index(name)] = axis_angle_matrix(axis, np.radians(degrees))

@@ -38,9 +38,10 @@ from drive_core.render.offscreen import render_images, to_uint8
 from drive_core.render.overlay import draw_skeleton
 from drive_core.render.views import canonical_cameras
 
-#: Bumped whenever the same seed stops giving the same character (2: random rest poses), so a
+#: Bumped whenever the same seed stops giving the same character (2: random rest poses; 3: arms
+#: down to the sides, bent knees, realistic to chibi heads), so a
 #: dataset build does not resume with a different generator (drive_core.data.dataset).
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 LOWER_KINDS = ("pants", "shorts") + SKIRT_KINDS
 EXTRA_KINDS = ("cape", "sleeves", "ribbon")
 #: joints kept free for each later part while the hair is built (hair would take them all)
@@ -57,8 +58,8 @@ class SyntheticConfig:
     height: metres, feet to the top of the head. gender .. waist: BodyShape fields (gender 0
     female .. 1 male; head, legs, eyes: weights of the anime proportion targets).
     max_secondary_joints: chains are shortened or dropped to stay within it.
-    arm_drop, elbow_bend, leg_spread: degrees of the rest pose (drive_core.data.rest_pose.RestPose);
-    give (0, 0) for all three to keep the T-pose.
+    arm_drop, elbow_bend, leg_spread, knee_bend: degrees of the rest pose
+    (drive_core.data.rest_pose.RestPose); give (0, 0) for all four to keep the T-pose.
     """
 
     height: Span = (1.45, 1.85)
@@ -67,14 +68,15 @@ class SyntheticConfig:
     muscle: Span = (0.3, 0.7)
     weight: Span = (0.25, 0.7)
     proportions: Span = (0.5, 1.0)
-    head: Span = (1.0, 2.2)
-    legs: Span = (0.3, 1.3)
-    eyes: Span = (0.8, 2.0)
+    head: Span = (0.0, 2.6)
+    legs: Span = (0.0, 1.4)
+    eyes: Span = (0.3, 2.0)
     neck: Span = (0.3, 1.0)
     waist: Span = (0.0, 0.8)
-    arm_drop: Span = (0.0, 50.0)
-    elbow_bend: Span = (0.0, 20.0)
+    arm_drop: Span = (0.0, 80.0)
+    elbow_bend: Span = (0.0, 25.0)
     leg_spread: Span = (-3.0, 6.0)
+    knee_bend: Span = (0.0, 10.0)
     hair_kinds: tuple[str, ...] = HAIR_KINDS
     lower_kinds: tuple[str, ...] = LOWER_KINDS
     ear_kinds: tuple[str, ...] = EAR_KINDS
@@ -98,7 +100,7 @@ class SyntheticConfig:
                 raise DriveValueError(f"SyntheticConfig.{name} is a probability, got {getattr(self, name)}")
         if self.max_secondary_joints < 0:
             raise DriveValueError("SyntheticConfig.max_secondary_joints must be >= 0")
-        for name, limit in (("arm_drop", 80.0), ("elbow_bend", 90.0), ("leg_spread", 30.0)):
+        for name, limit in (("arm_drop", 80.0), ("elbow_bend", 90.0), ("leg_spread", 30.0), ("knee_bend", 45.0)):
             lo, hi = getattr(self, name)
             if not -limit <= lo <= hi <= limit:
                 raise DriveValueError(f"SyntheticConfig.{name} must be a span (lo <= hi) within ±{limit:g} degrees, "
@@ -107,7 +109,8 @@ class SyntheticConfig:
 
 #: Every character kept in its T-pose: generator version 1's characters (equal to float rounding:
 #: one splat of 60,000 moved in three characters checked), which the shipped models were trained on.
-T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
+T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0), knee_bend=(0.0, 0.0),
+                         head=(1.0, 2.2), legs=(0.3, 1.3), eyes=(0.8, 2.0))
 
 
 @dataclass(frozen=True)
@@ -143,7 +146,7 @@ def _draw_shape(rng: np.random.Generator, c: SyntheticConfig) -> BodyShape:
 
 def _draw_rest_pose(rng: np.random.Generator, c: SyntheticConfig) -> RestPose:
     return RestPose(arm_drop=aug.draw(rng, c.arm_drop), elbow_bend=aug.draw(rng, c.elbow_bend),
-                    leg_spread=aug.draw(rng, c.leg_spread))
+                    leg_spread=aug.draw(rng, c.leg_spread), knee_bend=aug.draw(rng, c.knee_bend))
 
 
 def _scaled(body: Body, height: float) -> Body:
