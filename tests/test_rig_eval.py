@@ -1,6 +1,6 @@
-"""The rigger benchmark (drive_core.evaluation.benchmark, `drive eval --models --data --rigged`) on the
+"""The rigger benchmark (drive_core.evaluation.benchmark, `drive eval --models --data`) on the
 tiny dataset with untrained models: the report's structure, the skinning baselines against a
-direct numpy computation, missing baselines, failing files and strict JSON."""
+direct numpy computation, missing baselines and strict JSON (real files: tests/test_real_eval.py)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import shared_file
 from drive_core.cli import main
 from drive_core.data.sample import read_sample
 from drive_core.metrics import skin_scores
@@ -20,7 +19,6 @@ from drive_core.evaluation import benchmark as ev
 from drive_core.rigging.skinning import OVERSHOOT_WEIGHT, SIMILARITY_TEMPERATURE
 from drive_core.training.trainset import load_trainset
 from drive_core.skeleton import BODY_JOINTS, Skeleton
-from skinned_gltf_builder import build, write_glb
 
 
 def _strict_json(text: str):
@@ -182,48 +180,6 @@ def test_regression_without_its_secondary_model_is_scored_on_body_joints(untrain
     regression = syn["methods"]["regression"]
     assert regression["all"] is None and regression["body"]["count"] == 1 and "secondary_file" not in regression
     assert any("other_regression.pt: missing" in n and "body joints only" in n for n in syn["notes"])
-
-
-def test_rigged_files_give_rows_errors_and_strict_json(untrained_models, tmp_path):
-    folder = tmp_path / "rigged"
-    folder.mkdir()
-    write_glb(folder / "ladder.glb", build())          # a 3-joint chain: no body joints
-    (folder / "broken.glb").write_bytes(b"not a glb")
-    (folder / "notes.txt").write_text("ignored")
-    report = ev.run_benchmark(untrained_models, rigged=folder, steps=1, threads=1, n_splats=2000, progress=False)
-    rig = report["rigged"]
-    assert [r["file"] for r in rig["files"]] == ["broken.glb", "ladder.glb"] and rig["failed"] == ["broken.glb"]
-    broken, ladder = rig["files"]
-    assert broken["error"] and "broken.glb" in broken["error"]
-    assert ladder["error"] is None and not ladder["humanoid"] and ladder["body_names"] == []
-    assert math.isnan(ladder["body"]["iou"]) and ladder["all"]["ref_joints"] == 3
-    assert ladder["gaussians"] == 2000 and isinstance(ladder["orientation_ok"], bool)
-    # the regression baseline rigs the same files, scored the same way
-    assert ladder["regression"]["all"]["ref_joints"] == 3 and rig["notes"] == []
-    assert rig["mean"]["all_files"]["regression"]["all"]["count"] == 1
-    assert {ladder["up_detected"], ladder["facing_detected"]} <= {"+X", "-X", "+Y", "-Y", "+Z", "-Z"}
-    assert set(ladder["skin"]) == {"learned", "s_init", "nearest"}
-    assert ladder["skin"]["nearest"]["points"] == 2000
-    assert rig["mean"]["humanoid_files"]["body"]["count"] == 0
-    text = "\n".join(ev.format_report(report))
-    assert "broken.glb: FAILED" in text and "ladder.glb: detected up" in text
-    assert "regression baseline, mean (all scored)" in text
-    out = tmp_path / "r.json"
-    ev.write_report(out, report)
-    doc = _strict_json(out.read_text())
-    assert doc["rigged"]["files"][1]["body"]["iou"] is None  # NaN -> null
-
-
-def test_real_file_body_subset_uses_the_importer_names(untrained_models, tmp_path):
-    path = shared_file("rigged", "khronos_RiggedFigure.glb")
-    from drive_core.rigging.rigger import Rigger
-
-    rigger = Rigger.from_pretrained(untrained_models, threads=1)
-    row = ev.evaluate_rigged_file(rigger, path, n_splats=3000, steps=1)
-    assert row["body_names"] and set(row["body_names"]) <= set(BODY_JOINTS)
-    assert "J_Bip_C_HeadTop_End" not in row["body_names"]  # the file has no end joints
-    assert row["body"]["ref_joints"] == row["body"]["pred_joints"] == len(row["body_names"])
-    assert row["height"] > 0 and row["skin"]["learned"]["points"] == 3000
 
 
 def test_json_ready_makes_strict_json():

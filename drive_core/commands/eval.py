@@ -8,11 +8,16 @@ columns; --json also writes every figure (the "secondary" subset included) and t
 "mean": mean_scores(...), "missing_in_pred": [file names], "missing_in_ref": [file names]},
 with null where a figure is undefined (NaN).
 
-`drive eval --models DIR --data DATASET [--split test] [--limit N] [--steps K] [--rigged DIR]`:
-the rigger's benchmark instead (drive_core.evaluation.benchmark): GSDiff, the regression and
-no-kNN baselines and three skinning methods on a dataset split, and the full rig of real
-rigged files; --json writes the whole report. PRED/REF and the benchmark options exclude
-each other.
+`drive eval --models DIR --data DATASET [--split test] [--limit N] [--steps K]`: the rigger's
+benchmark instead (drive_core.evaluation.benchmark): GSDiff, the regression and no-kNN baselines
+and three skinning methods on a dataset split.
+
+`drive eval --real ROOT [--split val] [--categories realistic,stylised,nonhuman] [--limit N]` and
+`drive eval --rigged DIR`: the rigger on real rigged characters (drive_core.evaluation.real): the
+files of one split of ROOT/index.json, or every .glb/.gltf/.vrm file of DIR, one table per set
+grouped by category, GSDiff beside the regression baseline and the template and nearest-bone
+floors. --json writes the whole report ({"synthetic": ..., "real_characters": {"rigged": ...,
+"real": ...}}, every per-file row included). PRED/REF and the benchmark options exclude each other.
 """
 
 from __future__ import annotations
@@ -114,23 +119,47 @@ def _json_ready(value):
     return value
 
 
-BENCHMARK_OPTIONS = ("models", "data", "rigged")
+BENCHMARK_OPTIONS = ("models", "data", "rigged", "real")
+
+
+def _categories(text: str) -> tuple[str, ...]:
+    from drive_core.evaluation.real import CATEGORIES
+
+    chosen = tuple(c.strip() for c in text.split(",") if c.strip())
+    unknown = sorted(set(chosen) - set(CATEGORIES))
+    if unknown or not chosen:
+        raise DriveError(f"--categories takes a comma-separated list of {', '.join(CATEGORIES)}, got {text!r}")
+    return chosen
+
+
+def _check_benchmark_options(args) -> None:
+    if args.height is not None:
+        raise DriveError("--height is for scoring PRED against REF; the benchmark takes heights from the references")
+    if args.limit < 0 or (args.steps is not None and args.steps < 1) or args.splats < 16 or args.skin_points < 0:
+        raise DriveError("--limit and --skin-points must be at least 0, --steps at least 1 and --splats at least 16")
+    if args.data is None and args.rigged is None and args.real is None:
+        raise DriveError("the benchmark needs --data DATASET, --real ROOT and/or --rigged DIR")
 
 
 def cmd_benchmark(args) -> int:
     from drive_core.evaluation.benchmark import format_report, run_benchmark, write_report
+    from drive_core.evaluation.real import format_real, run_real
 
-    if args.height is not None:
-        raise DriveError("--height is for scoring PRED against REF; the benchmark takes heights from the references")
-    if args.limit < 0 or (args.steps is not None and args.steps < 1) or args.splats < 16:
-        raise DriveError("--limit must be at least 0, --steps at least 1 and --splats at least 16")
-    if args.data is None and args.rigged is None:
-        raise DriveError("the benchmark needs --data DATASET and/or --rigged DIR")
-    report = run_benchmark(models=args.models, data=args.data, split=args.split, limit=args.limit, steps=args.steps,
-                           rigged=args.rigged, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-                           n_splats=args.splats)
-    for line in format_report(report):
-        print(line)
+    _check_benchmark_options(args)
+    categories = _categories(args.categories)
+    report = {"format": "drive-rig-benchmark", "version": 2, "synthetic": None, "real_characters": None}
+    if args.data is not None:
+        report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
+                                    steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads))
+        for line in format_report(report):
+            print(line)
+    if args.rigged is not None or args.real is not None:
+        report["real_characters"] = run_real(
+            models=args.models, rigged=args.rigged, real=args.real, split=args.split or "val", categories=categories,
+            limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
+            n_splats=args.splats, skin_points=args.skin_points)
+        for line in format_real(report["real_characters"]):
+            print(line)
     if args.json:
         write_report(args.json, report)
         print(f"wrote {args.json}")
@@ -140,7 +169,7 @@ def cmd_benchmark(args) -> int:
 def cmd_eval(args) -> int:
     benchmark = any(getattr(args, k) is not None for k in BENCHMARK_OPTIONS)
     if benchmark and (args.pred or args.ref):
-        raise DriveError("give PRED and REF, or the benchmark options (--models, --data, --rigged), not both")
+        raise DriveError("give PRED and REF, or the benchmark options (--models, --data, --real, --rigged), not both")
     if benchmark:
         return cmd_benchmark(args)
     if not (args.pred and args.ref):
@@ -173,7 +202,7 @@ def cmd_eval(args) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="score predicted rigs against reference rigs (skeleton and skinning metrics), "
-                                    "or benchmark the rigger (--data, --rigged)")
+                                    "or benchmark the rigger (--data, --real, --rigged)")
     p.add_argument("pred", nargs="?", help="predicted rig file (NAME.rig.json) or a folder of them")
     p.add_argument("ref", nargs="?", help="reference rig file or folder; folders pair files by name")
     p.add_argument("--tolerance", type=float, default=JOINT_TOLERANCE,
@@ -186,11 +215,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--models", metavar="DIR", help="models folder (body.pt, ..., baselines/); default: the shipped "
                                                    "models")
     b.add_argument("--data", metavar="DATASET", help="dataset directory: score the rigger on one of its splits")
-    b.add_argument("--split", default="test", choices=("train", "val", "test"), help="dataset split (default test)")
-    b.add_argument("--limit", type=int, default=0, metavar="N", help="first N characters of the split only (0: all)")
+    b.add_argument("--split", default=None, choices=("train", "val", "test"),
+                   help="split of --data (default test) or of --real (default val)")
+    b.add_argument("--limit", type=int, default=0, metavar="N",
+                   help="first N characters of the --data split, or N files per category of --real (0: all)")
     b.add_argument("--steps", type=int, help="diffusion sampling steps of every model (default: the rigger's, "
                                              "4 for the body and for hair and cloth)")
     b.add_argument("--rigged", metavar="DIR", help="folder of rigged .glb/.gltf/.vrm files: rig and score each")
+    b.add_argument("--real", metavar="ROOT", help="real-character set with an index.json (drive dataset fetch-real): "
+                                                  "rig and score the files of one split")
+    b.add_argument("--categories", default="realistic,stylised,nonhuman",
+                   help="categories of --real, comma-separated (default realistic,stylised,nonhuman)")
+    b.add_argument("--skin-points", type=int, default=20_000, metavar="N",
+                   help="Gaussians of each real file scored for skinning, a fixed random subset (default 20000, "
+                        "0: all)")
     b.add_argument("--splats", type=int, default=100_000, help="Gaussians sampled on each rigged file (default 100000)")
     b.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     b.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")

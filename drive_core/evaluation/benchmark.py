@@ -1,5 +1,6 @@
-"""The rigger's benchmark (`drive eval --models DIR --data DATASET [--rigged DIR]`): every figure
-of docs/method.md#metrics for the shipped models, the baselines and the skinning ablations, in one report.
+"""The rigger's benchmark on the synthetic split (`drive eval --models DIR --data DATASET`): every
+figure of docs/method.md#metrics for the shipped models, the baselines and the skinning ablations,
+in one report.
 
 **Synthetic split** (`evaluate_synthetic`): rows of one split of the packed dataset
 (drive_core.training.trainset; row i is manifest sample i), in the canonical frame, so the
@@ -25,30 +26,8 @@ character height is 1 and distances are already fractions of it.
   pooled over one character's points (computed in chunks, `skin_figures`), then averaged over
   characters.
 
-**Real characters** (`evaluate_rigged`): every .glb/.gltf/.vrm file of a folder, sampled by
-`rigged_sample` (n_splats Gaussians, +Y up, facing +Z, the file's units) and rigged by the full
-`Rigger.rig` with the orientation detected; the height is the reference's +Y extent of its skin
-points (`drive_core.metrics.character_height`).
-
-* Body names: the importer (drive_core.io.gltf.load_rigged through drive_core.io.humanoid)
-  already renames a file's body joints to VRoid names, from the VRM humanoid map, J_Bip names,
-  Mixamo names or a fuzzy reading of other names (the file's `naming`). So the body subset is
-  the reference joints whose names are in BODY_JOINTS, and the predicted joints of the same
-  names (the three *_End joints the rigger adds are in none of these files, so they drop out).
-  "all" compares every predicted joint with every reference joint (fingers, twist bones and
-  face joints included, which the rigger never predicts: expect low recall).
-* Regression baseline: when baselines/regression.pt and baselines/other_regression.pt exist,
-  the same `Rigger.rig` with those joint models (`Rigger.from_pretrained(joints="regression")`)
-  is scored the same way ("regression" in each row and in the means).
-* Orientation: the detected up and facing (`RigResult.rotation`, file -> canonical; its rows
-  are the file axes that land on +X, +Y, +Z) and whether they are (+Y, +Z).
-* Skinning: the file's skeleton given as input, the orientation given as (+Y, +Z) so the
-  figures do not depend on orientation detection: learned (`Rigger.skin`), S_init and nearest
-  bone (in the canonical frame Rigger.skin uses), against the file's weights.
-* A file that fails (unreadable, no triangles, too few Gaussians, ...) becomes a row with its
-  error. Files the importer does not call humanoid (`RiggedMesh.humanoid`: some core body joint
-  missing) are scored and flagged; the report gives the mean over all scored files and over the
-  humanoid ones.
+**Real characters** are scored by drive_core.evaluation.real (`drive eval --real`, `--rigged`),
+which builds on the small pieces below (subsets, skeleton and skinning figures, means).
 
 The report (`run_benchmark`) is plain JSON-able data with NaN where a figure is undefined;
 `json_ready` turns NaN into null for a strict JSON file; `format_report` prints the tables.
@@ -66,17 +45,14 @@ import numpy as np
 import torch
 
 from drive_core.errors import DriveError
-from drive_core.metrics import JOINT_TOLERANCE, SkinScores, character_height, filter_weights, skeleton_scores
+from drive_core.metrics import JOINT_TOLERANCE, SkinScores, filter_weights, skeleton_scores
 from drive_core.progress import Progress
 from drive_core.rigging.inputs import RigInputs
 from drive_core.rigging.rigger import DEFAULT_STEPS, Rigger, default_model_dir
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
 from drive_core.atomic import write_atomic
 from drive_core.axes import AXES
-from drive_core.data.rigged_sample import rigged_sample
 from drive_core.data.sample import read_sample
-from drive_core.io.gltf import load_rigged
-from drive_core.rig import Rig
 from drive_core.rigging.checkpoints import load_checkpoint
 from drive_core.rigging.predictors import predictor_registry
 from drive_core.rigging.skinning import initial_weights, nearest_bones, top4
@@ -92,7 +68,6 @@ SECONDARY_BASELINE = ("regression", "baselines/other_regression.pt", "other_regr
 SKIN_METHODS = (("learned", "learned (SkinNet)"), ("s_init", "S_init (top-4)"), ("nearest", "nearest bone"))
 SKELETON_KEYS = ("cd_j2j", "cd_j2b", "cd_b2b", "iou", "precision", "recall")
 SKIN_KEYS = ("l1", "precision", "recall")
-RIGGED_SUFFIXES = (".glb", ".gltf", ".vrm")
 #: Points per chunk when scoring skin weights densely.
 SKIN_CHUNK = 16384
 _BODY = frozenset(BODY_JOINTS)
@@ -316,115 +291,21 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
             "methods": methods, "skinning": skin, "notes": notes, "rows": per_row}
 
 
-# ----------------------------------------------------------------------------- real characters
-def rigged_files(folder: Path) -> list[Path]:
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise DriveError(f"{folder}: no such folder of rigged files")
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in RIGGED_SUFFIXES)
-
-
-def evaluate_rigged_file(rigger, path: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
-                         tolerance: float = JOINT_TOLERANCE, baseline=None) -> dict:
-    """One real character's row (see the module docstring); raises on a file that fails.
-    `baseline`: a Rigger with the regression joint models, scored the same way ("regression")."""
-
-    mesh = load_rigged(path)
-    rs = rigged_sample(mesh, n_splats=n_splats, seed=seed)
-    ref = rs.skeleton
-    height, _ = character_height(Rig(ref, rs.skin))
-    body_names = [n for n in BODY_JOINTS if n in set(ref.names)]
-    out = {"file": path.name, "humanoid": bool(mesh.humanoid), "naming": mesh.naming,
-           "reference_joints": len(ref), "body_names": body_names, "gaussians": len(rs.gaussians), "height": height}
-    t0 = time.perf_counter()
-    result = rigger.rig(rs.gaussians, steps=steps, seed=seed, source=path.name)
-    out["rig_seconds"] = time.perf_counter() - t0
-    out["timings"] = result.timings
-    up, facing = detected_axes(result.rotation)
-    out.update(up_detected=up, facing_detected=facing, orientation_ok=(up, facing) == ("+Y", "+Z"),
-               orientation_confidence=float(result.orientation_confidence), warnings=list(result.warnings))
-    pred = result.rig.skeleton
-    pb, rb = body_subsets(pred, ref)
-    out["body"] = skeleton_figures(pb, rb, height, tolerance)
-    out["all"] = skeleton_figures(pred, ref, height, tolerance)
-    out["regression"] = None
-    if baseline is not None:
-        other = baseline.rig(rs.gaussians, steps=steps, seed=seed, source=path.name).rig.skeleton
-        ob, orb = body_subsets(other, ref)
-        out["regression"] = {"body": skeleton_figures(ob, orb, height, tolerance),
-                             "all": skeleton_figures(other, ref, height, tolerance)}
-    notes = []
-    if not body_names:
-        notes.append("no body joints named in the file: body figures undefined")
-    if not mesh.humanoid:
-        notes.append(f"the importer does not find a humanoid ({len(mesh.body_found)} of 22 core body joints, "
-                     f"naming {mesh.naming})")
-    # skinning with the file's skeleton, the (known) orientation given
-    g = rs.gaussians
-    learned = rigger.skin(g, ref, up="+Y", facing="+Z")
-    to_canonical = rigger.canonical_transform(g, "+Y", "+Z")[0]
-    points_c = (g.means.astype(np.float64) @ to_canonical[:3, :3].T + to_canonical[:3, 3]).astype(np.float32)
-    weights = {"learned": (learned.joint_index, learned.joint_weight),
-               **baseline_weights(points_c, ref.transformed(to_canonical))}
-    out["skin"] = {m: skin_figures(*weights[m], rs.skin.joint_index, rs.skin.joint_weight, len(ref))
-                   for m, _ in SKIN_METHODS}
-    out["notes"] = notes
-    out["error"] = None
-    return out
-
-
-def evaluate_rigged(rigger, folder: Path, n_splats: int = 100_000, steps: int | None = None, seed: int = 0,
-                    tolerance: float = JOINT_TOLERANCE, progress: bool = True, baseline=None) -> dict:
-    """The real-character part of the report: a row per file (failures hold "error") and means;
-    with `baseline` (a regression-joints Rigger) its figures too."""
-    files = rigged_files(folder)
-    rows = []
-    with Progress(len(files), "real characters", enabled=progress) as bar:
-        for path in files:
-            try:
-                rows.append(evaluate_rigged_file(rigger, path, n_splats, steps, seed, tolerance, baseline))
-            except Exception as exc:  # any failure of one file is that file's row, not the benchmark's end
-                rows.append({"file": path.name, "error": _error(exc)})
-            bar.advance()
-    scored = [r for r in rows if r["error"] is None]
-    mean = {}
-    for name, subset in (("all_files", scored), ("humanoid_files", [r for r in scored if r["humanoid"]])):
-        mean[name] = {"body": mean_figures([r["body"] for r in subset], SKELETON_KEYS),
-                      "all": mean_figures([r["all"] for r in subset], SKELETON_KEYS),
-                      "skin": {m: mean_figures([r["skin"][m] for r in subset], SKIN_KEYS) for m, _ in SKIN_METHODS},
-                      "orientation_ok": sum(bool(r["orientation_ok"]) for r in subset)}
-        if baseline is not None:
-            mean[name]["regression"] = {part: mean_figures([r["regression"][part] for r in subset], SKELETON_KEYS)
-                                        for part in ("body", "all")}
-    return {"folder": str(folder), "splats": n_splats, "files": rows, "failed": [r["file"] for r in rows if r["error"]],
-            "mean": mean}
-
-
 # ----------------------------------------------------------------------------- the whole report
 def run_benchmark(models: str | Path | None = None, data: str | Path | None = None, split: str = "test",
-                  limit: int = 0, steps: int | None = None, rigged: str | Path | None = None, seed: int = 0,
-                  tolerance: float = JOINT_TOLERANCE, threads: int | None = None, n_splats: int = 100_000,
-                  progress: bool = True) -> dict:
+                  limit: int = 0, steps: int | None = None, seed: int = 0, tolerance: float = JOINT_TOLERANCE,
+                  threads: int | None = None, progress: bool = True) -> dict:
     """Load the models in `models` (default: the shipped ones) and score the synthetic split of
-    `data` and/or the rigged files in `rigged`. Returns the report (NaN where undefined)."""
+    `data`. Returns the report (NaN where undefined)."""
 
     models = Path(models) if models else default_model_dir()
     t0 = time.perf_counter()
     rigger = Rigger.from_pretrained(models, threads=threads)
-    report = {"format": "drive-rig-benchmark", "version": 1, "models": str(models), "tolerance": tolerance,
-              "steps": steps, "seed": seed, "model_load_seconds": time.perf_counter() - t0,
-              "synthetic": None, "rigged": None}
+    report = {"format": "drive-rig-benchmark", "version": 2, "models": str(models), "tolerance": tolerance,
+              "steps": steps, "seed": seed, "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
     if data is not None:
         report["synthetic"] = evaluate_synthetic(rigger, models, Path(data), split, limit, steps, seed, tolerance,
                                                  progress)
-    if rigged is not None:
-        baseline, note = None, ""
-        try:
-            baseline = Rigger.from_pretrained(models, joints="regression")
-        except DriveError as exc:
-            note = f"{_error(exc)}: the regression baseline is not run on the real characters"
-        report["rigged"] = evaluate_rigged(rigger, Path(rigged), n_splats, steps, seed, tolerance, progress, baseline)
-        report["rigged"]["notes"] = [note] if note else []
     return report
 
 
@@ -496,39 +377,6 @@ def format_report(report: dict) -> list[str]:
         lines += [f"  note: {n}" for n in syn["notes"]]
         lines += ["", "Skinning with the reference skeleton as input, over all Gaussians (mean over characters)"]
         lines += _table([(s["label"], [s]) for s in syn["skinning"].values()], [("skin", SKIN_COLUMNS)])
-    rig = report.get("rigged")
-    if rig:
-        lines += ["", f"Real characters in {rig['folder']} ({rig['splats']} Gaussians each): full rig, orientation "
-                  "detected; body = joints named in BODY_JOINTS"]
-        ok = [r for r in rig["files"] if r["error"] is None]
-        rows = [(r["file"], [r["body"], r["all"]]) for r in ok]
-        for name, label in (("all_files", "mean (all scored)"), ("humanoid_files", "mean (humanoid)")):
-            rows.append((label, [rig["mean"][name]["body"], rig["mean"][name]["all"]]))
-        for name, label in (("all_files", "regression baseline, mean (all scored)"),
-                            ("humanoid_files", "regression baseline, mean (humanoid)")):
-            if "regression" in rig["mean"][name]:
-                rows.append((label, [rig["mean"][name]["regression"]["body"], rig["mean"][name]["regression"]["all"]]))
-        lines += _table(rows, [("body joints", SKELETON_COLUMNS), ("all joints", SKELETON_COLUMNS)])
-        lines += [f"  note: {n}" for n in rig["notes"]]
-        lines += ["", "Skinning with the file's skeleton as input (orientation given)"]
-        rows = [(r["file"], [r["skin"][m] for m, _ in SKIN_METHODS]) for r in ok]
-        for name, label in (("all_files", "mean (all scored)"), ("humanoid_files", "mean (humanoid)")):
-            rows.append((label, [rig["mean"][name]["skin"][m] for m, _ in SKIN_METHODS]))
-        lines += _table(rows, [(m, SKIN_COLUMNS) for m, _ in SKIN_METHODS])
-        lines += ["", "Orientation and flags"]
-        for r in rig["files"]:
-            if r["error"] is not None:
-                lines.append(f"  {r['file']}: FAILED: {r['error']}")
-                continue
-            flag = "ok" if r["orientation_ok"] else "WRONG"
-            extra = "; ".join(r["notes"] + r["warnings"])
-            lines.append(f"  {r['file']}: detected up {r['up_detected']} facing {r['facing_detected']} ({flag}, "
-                         f"confidence {r['orientation_confidence']:.2f}), humanoid {'yes' if r['humanoid'] else 'no'}, "
-                         f"{len(r['body_names'])} body joints named ({r['naming']}), rig {r['rig_seconds']:.1f} s"
-                         + (f"; {extra}" if extra else ""))
-        for name, what in (("all_files", "scored files"), ("humanoid_files", "humanoid files")):
-            m = rig["mean"][name]
-            lines.append(f"  orientation (+Y, +Z) found on {m['orientation_ok']} of {m['body']['count']} {what}")
     return lines
 
 
