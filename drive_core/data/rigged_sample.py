@@ -2,7 +2,8 @@
 skeleton and skin weights, in the normalised frame (+Y up, facing +Z, the file's units).
 
 The surface is sampled by `mesh_to_gaussians` from the imported vertices turned by
-`RiggedMesh.facing_matrix`, coloured as `drive_core.io.gltf_scene` describes. A splat's
+`RiggedMesh.facing_matrix`, coloured from the file's materials as `drive_core.io.gltf_scene`
+describes (`drive_core.io.gltf_materials`: base colour factor, texture, COLOR_0). A splat's
 weights are its triangle's corner weights blended by its barycentric coordinates, cut to the
 top 4 and renormalised.
 """
@@ -16,7 +17,8 @@ import numpy as np
 
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
-from drive_core.io.gltf import RiggedMesh, load_rigged
+from drive_core.io.gltf import RiggedMesh, rigged_from_document
+from drive_core.io.gltf_document import read_gltf
 from drive_core.io.gltf_scene import bind_pose_scene
 from drive_core.io.mesh import mesh_to_gaussians
 from drive_core.rig import SkinWeights
@@ -43,10 +45,11 @@ def rigged_sample(source: str | os.PathLike | RiggedMesh, n_splats: int = 100_00
     """Gaussians, skeleton and weights of a skinned glTF/GLB/VRM file (or an already loaded
     RiggedMesh) in the normalised frame. The same seed gives the same bytes."""
 
-    rigged = source if isinstance(source, RiggedMesh) else load_rigged(source)
+    doc = None if isinstance(source, RiggedMesh) else read_gltf(source)
+    rigged = source if doc is None else rigged_from_document(doc)
     facing = rigged.facing_matrix.astype(np.float64)
     vertices = rigged.vertices.astype(np.float64) @ facing[:3, :3].T + facing[:3, 3]
-    scene, textured = bind_pose_scene(rigged, facing)
+    scene, textured = bind_pose_scene(rigged, facing, doc)
     splats = mesh_to_gaussians(scene, n_splats=n_splats, seed=seed)
     if not np.allclose(splats.vertices[splats.faces], vertices[rigged.faces], atol=1e-5 * float(np.ptp(vertices))):
         raise DriveValueError(f"{rigged.path}: sampled triangles do not line up with the imported faces")

@@ -2,13 +2,15 @@
 
 The surface is sampled area-uniformly; each sample becomes a disc in the plane of its
 triangle (two in-plane scales near the sample spacing, a tiny one along the face normal),
-coloured from the base-colour texture, else vertex or face colours, else the material colour,
-else light grey. The triangle and barycentric coordinates of every sample are returned so
-labels on the mesh (skin weights) can be transferred to the splats.
+coloured from a glTF SurfaceColour the geometry carries (`drive_core.io.gltf_materials`), else
+the base-colour texture, else vertex or face colours, else the material colour, else light grey.
+The triangle and barycentric coordinates of every sample are returned so labels on the mesh
+(skin weights) can be transferred to the splats.
 
 A skinned glTF/GLB/VRM file is sampled at its bind pose as `drive_core.io.gltf` imports it
-(`drive_core.io.gltf_scene`), and its `vertices` are the importer's: the points a rig made by
-`drive import` or `drive rig` for that file skins.
+(`drive_core.io.gltf_scene`), coloured from the file's materials by our own glTF reader, and its
+`vertices` are the importer's: the points a rig made by `drive import` or `drive rig` for that
+file skins.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from drive_core.rotation import matrix_to_quat
 from drive_core.sh import rgb_to_sh_dc
 from drive_core.io.gltf import rigged_from_document
 from drive_core.io.gltf_document import read_gltf
+from drive_core.io.gltf_materials import METADATA_KEY, SurfaceColour
 from drive_core.io.gltf_scene import bind_pose_scene
 
 MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".vrm", ".ply", ".stl", ".off")
@@ -59,12 +62,14 @@ class _Part:
     """One mesh instance in world space with what is needed to colour it.
 
     vertices (V, 3) float64, faces (F, 3) int64; at most one colour source is used, in this
-    order: uv (V, 2) + texture (H, W, 4) uint8 times factor (4,) in [0, 1]; vertex_rgb (V, 3)
-    in [0, 1]; face_rgb (F, 3) in [0, 1]; rgb (3,).
+    order: surface (a glTF primitive's colour over the V vertices); uv (V, 2) + texture
+    (H, W, 4) uint8 times factor (4,) in [0, 1]; vertex_rgb (V, 3) in [0, 1]; face_rgb (F, 3)
+    in [0, 1]; rgb (3,).
     """
 
     vertices: np.ndarray
     faces: np.ndarray
+    surface: SurfaceColour | None = None
     uv: np.ndarray | None = None
     texture: np.ndarray | None = None
     factor: np.ndarray | None = None
@@ -90,10 +95,10 @@ def _load_scene(source, path):
 
 
 def _skinned_file(path: str | None):
-    """The imported RiggedMesh of a skinned glTF/GLB/VRM file at `path`, else None. Its bind pose
-    is the surface: trimesh would place a skinned mesh by its node's transform, which glTF says to
-    ignore. A file the strict glTF reader refuses, or a skinned one the importer refuses (with a
-    warning), is left to trimesh."""
+    """(the imported RiggedMesh, its GltfDocument) of a skinned glTF/GLB/VRM file at `path`, else
+    None. Its bind pose is the surface: trimesh would place a skinned mesh by its node's
+    transform, which glTF says to ignore. A file the strict glTF reader refuses, or a skinned one
+    the importer refuses (with a warning), is left to trimesh."""
 
     if path is None or os.path.splitext(path)[1].lower() not in (".glb", ".gltf", ".vrm"):
         return None
@@ -104,7 +109,7 @@ def _skinned_file(path: str | None):
     if not doc.gltf.skins:
         return None
     try:
-        return rigged_from_document(doc)
+        return rigged_from_document(doc), doc
     except DriveError as exc:
         warnings.warn(f"{exc}; sampling the mesh as trimesh places it", stacklevel=3)
         return None
@@ -112,6 +117,9 @@ def _skinned_file(path: str | None):
 
 def _shading(geom, n_vertices: int, n_faces: int) -> dict:
     """Colour fields of `_Part` for a trimesh geometry (see `_Part`)."""
+    surface = geom.metadata.get(METADATA_KEY)
+    if isinstance(surface, SurfaceColour):
+        return dict(surface=surface)
     visual = geom.visual
     kind = getattr(visual, "kind", None)
     if kind == "texture":
@@ -172,6 +180,8 @@ def _texture_lookup(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
 def _colors(part: _Part, local_face: np.ndarray, bary: np.ndarray) -> np.ndarray:
     """(M, 3) colours in [0, 1] of samples on `part` at faces local_face (M,), bary (M, 3)."""
     corners = part.faces[local_face]
+    if part.surface is not None:
+        return part.surface.at(corners, bary)[:, :3]
     if part.texture is not None:
         uv = np.einsum("mk,mkj->mj", bary, part.uv[corners])
         return (_texture_lookup(part.texture, uv) * part.factor)[:, :3]
@@ -192,10 +202,10 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
     if n_splats < 1:
         raise DriveValueError(f"n_splats must be at least 1, got {n_splats}")
     path = os.fspath(source) if isinstance(source, (str, os.PathLike)) else None
-    rigged = _skinned_file(path)
+    rigged, doc = _skinned_file(path) or (None, None)
 
     try:
-        parts = _parts(_load_scene(source, path) if rigged is None else bind_pose_scene(rigged)[0])
+        parts = _parts(_load_scene(source, path) if rigged is None else bind_pose_scene(rigged, doc=doc)[0])
     except DriveError:
         raise
     except Exception as exc:  # trimesh and PIL raise anything from KeyError to struct.error
