@@ -246,11 +246,20 @@ def body_loss(pred: torch.Tensor, target: torch.Tensor, present: torch.Tensor) -
     return (err * present).sum() / present.sum().clamp_min(1)
 
 
+def secondary_counts(groups: torch.Tensor, counts: torch.Tensor) -> torch.Tensor:
+    """(B,) secondary joints of each packed row: those of [25, counts) outside group body (a
+    real rig's fingers and twist bones come after them, drive_core.training.trainset)."""
+    index = torch.arange(groups.shape[1])
+    used = (index[None] >= BODY_COUNT) & (index[None] < counts[:, None].long())
+    return (used & (groups.long() != 0)).sum(dim=1)
+
+
 def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tensor,
                  generator: torch.Generator | None = None, fallback: torch.Tensor | None = None):
     """Fill SLOTS slots from each row's secondary joints.
 
-    joints (B, J, 3) canonical rows whose secondary joints are [25, counts); groups (B, J) group
+    joints (B, J, 3) canonical rows whose secondary joints follow the 25 body joints
+    (`secondary_counts` of them); groups (B, J) group
     indices into drive_core.skeleton.GROUPS; fallback (B, 3) where empty rows park their slots.
     Returns values (B, SLOTS, 4) normalised (x, y, z, e), group targets (B, SLOTS) in 0..2 and
     exists (B, SLOTS) bool (a slot that holds a joint, copies included). Each real joint holds
@@ -259,8 +268,9 @@ def slot_targets(joints: torch.Tensor, groups: torch.Tensor, counts: torch.Tenso
     values = torch.zeros(b, SLOTS, 4)
     target_groups = torch.zeros(b, SLOTS, dtype=torch.long)
     exists = torch.zeros(b, SLOTS, dtype=torch.bool)
+    secondary = secondary_counts(groups, counts)
     for i in range(b):
-        n = int(min(int(counts[i]) - BODY_COUNT, SLOTS))
+        n = int(min(int(secondary[i]), SLOTS))
         perm = torch.randperm(SLOTS, generator=generator)
         if n > 0:
             src = torch.arange(BODY_COUNT, BODY_COUNT + n)

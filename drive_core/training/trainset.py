@@ -11,8 +11,8 @@ the four views downsampled to VIEW_SIZE, and the skeleton padded to MAX_JOINTS j
 | colors | (S, P, 3) uint8 | base colours |
 | views | (S, 4, VIEW_SIZE, VIEW_SIZE, 3) uint8 | front, back, left, right |
 | uv | (S, 4, P, 2) float16 | the points in each view, [-1, 1] |
-| joints | (S, MAX_JOINTS, 3) float32 | body joints in BODY_JOINTS order, then the secondary joints |
-| joint_count | (S,) int16 | joints used in each row (25 + secondary) |
+| joints | (S, MAX_JOINTS, 3) float32 | body joints in BODY_JOINTS order, the secondary joints, other body joints |
+| joint_count | (S,) int16 | joints used in each row (25 + secondary + other body joints) |
 | body_present | (S, 25) bool | which body joints the source had (VRM files lack UpperChest) |
 | parents | (S, MAX_JOINTS) int16 | parent index in the row's own order, -1 for the root and padding |
 | groups | (S, MAX_JOINTS) uint8 | index into drive_core.skeleton.GROUPS |
@@ -37,19 +37,26 @@ from drive_core.rigging.inputs import POINTS, RigInputs
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, GROUPS, Skeleton
 
 MAX_JOINTS = 160
+#: Bumped when rows are packed differently, so older packed copies are rebuilt (2: other body
+#: joints after the secondary ones).
+PACKING = "v2"
 SPLITS = ("train", "val", "test")
 KEYS = ("points", "colors", "views", "uv", "joints", "joint_count", "body_present", "parents", "groups",
         "skin_index", "skin_weight", "split")
 
 
 def canonical_order(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
-    """Order a skeleton as the rigger does: BODY_JOINTS first (missing ones marked), then the rest.
+    """Order a skeleton as the rigger does: BODY_JOINTS first (missing ones marked), then the
+    secondary (hair, cloth, accessory) joints, then any other joint of group body (the fingers,
+    twist and face bones of real rigs, which only the skinning and bone stages see).
 
     Returns (order (25 + secondary,) int64 into the skeleton with -1 for a missing body joint,
     body_present (25,) bool)."""
     index = {n: i for i, n in enumerate(skeleton.names)}
     body = np.array([index.get(n, -1) for n in BODY_JOINTS], dtype=np.int64)
-    rest = np.array([i for i, n in enumerate(skeleton.names) if n not in set(BODY_JOINTS)], dtype=np.int64)
+    others = [i for i, n in enumerate(skeleton.names) if n not in set(BODY_JOINTS)]
+    rest = np.array([i for i in others if skeleton.groups[i] != "body"]
+                    + [i for i in others if skeleton.groups[i] == "body"], dtype=np.int64)
     return np.concatenate([body, rest]), body >= 0
 
 
@@ -126,7 +133,7 @@ def load_trainset(data_dir: str | Path, progress: bool = True) -> TrainSet:
         raise DriveFormatError(manifest_path, "no dataset manifest here; build one with `drive dataset build`") from None
     except (ValueError, KeyError, TypeError) as exc:
         raise DriveFormatError(manifest_path, f"not a dataset manifest: {exc}") from None
-    cache = data_dir / f"trainset-{_manifest_digest(manifest_path)}-p{POINTS}.npz"
+    cache = data_dir / f"trainset-{_manifest_digest(manifest_path)}-p{POINTS}-{PACKING}.npz"
     if cache.exists():
         with np.load(cache, allow_pickle=False) as data:
             return TrainSet({k: data[k] for k in KEYS})

@@ -15,7 +15,8 @@ from torch import nn
 from drive_core.metrics import JOINT_TOLERANCE, chamfer_distance, match_joints
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoded, FrozenEncoderModel
-from drive_core.rigging.gsdiff import BODY_COUNT, Denoiser, body_loss, other_loss, pair_slots, set_loss, slot_targets
+from drive_core.rigging.gsdiff import (BODY_COUNT, Denoiser, body_loss, other_loss, pair_slots, secondary_counts,
+                                       set_loss, slot_targets)
 from drive_core.rigging.predictors import (BodyPredictor, OtherPredictor, OtherRegressionPredictor, RegressionPredictor,
                                            encode_batch, repeat_encoded, x0_estimate)
 
@@ -132,8 +133,9 @@ class OtherStage(OtherPredictor):
         enc = encode_batch(model.encoders, batch)
         preds = self.predict(model, enc, self.steps, torch.Generator().manual_seed(0))
         out = {"cd_j2j": [], "iou": [], "count_error": [], "group_accuracy": []}
+        secondary = secondary_counts(batch["groups"], batch["joint_count"])
         for i, (pos, grp) in enumerate(preds):
-            n = int(batch["joint_count"][i])
+            n = BODY_COUNT + int(secondary[i])
             ref = batch["joints"][i, BODY_COUNT:n].numpy()
             cd, iou = _joint_scores(pos.numpy(), ref)
             out["cd_j2j"].append(cd)
