@@ -23,6 +23,7 @@ from drive_core.rig import Rig, SkinWeights
 from drive_core.rigging.checkpoints import load_checkpoint
 from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.predictors import predictor_registry
+from drive_core.rigging.refine import pull_inside
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -154,8 +155,10 @@ class Encodings:
 class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
-    def __init__(self, stages: dict, models: dict, cards: dict):
+    def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True):
+        """pull_inside: move body joints that land outside the character into it (`rig`)."""
         self.stages, self.models, self.cards = stages, models, cards
+        self.pull_inside = pull_inside
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
@@ -213,8 +216,10 @@ class Rigger:
 
     @torch.no_grad()
     def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
-                          clock: _Clock | None = None) -> tuple[Skeleton, Encodings]:
-        """Joints, bones and names in the canonical frame, and the encodings (for skinning)."""
+                          clock: _Clock | None = None, cloud: np.ndarray | None = None) -> tuple[Skeleton, Encodings]:
+        """Joints, bones and names in the canonical frame, and the encodings (for skinning).
+        cloud: (N, 3) canonical Gaussian means; with it and `self.pull_inside`, body joints
+        outside the character are pulled into it (drive_core.rigging.refine)."""
         clock = clock or _Clock()
         enc = self.encodings(inputs)
         gen = torch.Generator().manual_seed(seed)
@@ -223,6 +228,8 @@ class Rigger:
         clock.lap("encoders")
         body = self.stages["body"].predict(self.models["body"], enc["body"], steps or DEFAULT_STEPS["body"],
                                            gen)[0].numpy()
+        if cloud is not None and self.pull_inside:
+            body = pull_inside(body, cloud).astype(np.float32)
         clock.lap("body joints")
         pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps or DEFAULT_STEPS["other"],
                                                 gen)[0]
@@ -279,7 +286,7 @@ class Rigger:
         clock.lap("orientation")
         gc = g.transformed(to_canonical)
         inputs = self._canonical_inputs(gc, clock, seed)
-        skeleton_c, enc = self.predict_canonical(inputs, steps, seed, clock)
+        skeleton_c, enc = self.predict_canonical(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY])
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         pts_c = _apply(to_canonical, pts)
         index, weight = self.skin_canonical(enc, skeleton_c, pts_c)

@@ -1,0 +1,108 @@
+"""Geometry after learning: body joints that GSDiff places outside the character are pulled into
+its local cross-section.
+
+A joint is INSIDE the cloud when, of 14 rays from it (the 6 axis directions and the 8 cube
+diagonals), at least INSIDE_MIN_HITS pass within INSIDE_RADIUS of a Gaussian mean before
+INSIDE_REACH (both fractions of the character's height H): a joint in a limb misses only along
+the limb's two directions, one outside the surface sees the body in few directions.
+
+`pull_inside` takes each core body joint (not the *_End tips, which sit on the surface) that is
+not inside and moves it, within the plane across its bone (parent to child), to the mean of the
+Gaussians in that cross-section: those within SLAB of the plane and RING of the joint. Its place
+along the limb stays. A joint with fewer than MIN_SECTION Gaussians there stays where it is, and
+joints inside are not moved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS, CORE_BODY_JOINTS
+
+INSIDE_RADIUS = 0.01
+INSIDE_REACH = 0.25
+INSIDE_MIN_HITS = 12
+#: The cross-section of a joint outside: half-thickness and radius (fractions of H), fewest Gaussians.
+SLAB = 0.01
+RING = 0.15
+MIN_SECTION = 8
+
+
+def ray_directions() -> np.ndarray:
+    """(14, 3) float64 unit vectors: the 6 axis directions, then the 8 cube-corner diagonals."""
+    axes = np.concatenate([np.eye(3), -np.eye(3)])
+    corners = np.array([[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)], dtype=np.float64)
+    return np.concatenate([axes, corners / np.sqrt(3.0)])
+
+
+def ray_hits(joint: np.ndarray, points: np.ndarray, radius: float, reach: float) -> np.ndarray:
+    """(14,) bool: which rays from `joint` (3,) pass within `radius` of one of `points` (M, 3)
+    at a distance along the ray in (0, reach]."""
+    v = points - joint
+    t = v @ ray_directions().T                                  # (M, 14) along each ray
+    perp2 = np.einsum("md,md->m", v, v)[:, None] - t * t        # (M, 14) squared distance to it
+    return ((t > 0) & (t <= reach) & (perp2 <= radius * radius)).any(axis=0)
+
+
+def inside_mask(joints: np.ndarray, points: np.ndarray, height: float, radius: float = INSIDE_RADIUS,
+                reach: float = INSIDE_REACH, min_hits: int = INSIDE_MIN_HITS,
+                tree: cKDTree | None = None) -> np.ndarray:
+    """joints (J, 3), Gaussian means (N, 3), character height H -> (J,) bool: at least `min_hits`
+    of the 14 rays of `ray_directions` hit a mean within `radius` H before `reach` H. `tree`: a
+    cKDTree of `points` when the caller has one."""
+    joints = np.asarray(joints, np.float64).reshape(-1, 3)
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        return np.zeros(len(joints), dtype=bool)
+    r, far = radius * height, reach * height
+    tree = tree if tree is not None else cKDTree(points)
+    out = np.zeros(len(joints), dtype=bool)
+    for j, near in enumerate(tree.query_ball_point(joints, far + r)):
+        out[j] = len(near) > 0 and int(ray_hits(joints[j], points[near], r, far).sum()) >= min_hits
+    return out
+
+
+#: Indices into BODY_JOINTS of the joints `pull_inside` may move (the core joints, not the tips).
+PULLED = np.array([i for i, n in enumerate(BODY_JOINTS) if n in set(CORE_BODY_JOINTS)])
+
+
+def bone_direction(body: np.ndarray, j: int) -> np.ndarray:
+    """(3,) unit direction of joint j's limb in body (25, 3): from its parent to its first child
+    (the child alone for the root, the parent alone for a leaf); +Y when they coincide."""
+    children = [c for c, p in enumerate(BODY_PARENTS) if p == j]
+    parent = BODY_PARENTS[j]
+    head = body[parent] if parent >= 0 else body[j]
+    tail = body[children[0]] if children else body[j]
+    d = tail - head
+    norm = np.linalg.norm(d)
+    return d / norm if norm > 1e-9 else np.array([0.0, 1.0, 0.0])
+
+
+def section_centre(joint: np.ndarray, direction: np.ndarray, points: np.ndarray, height: float) -> np.ndarray | None:
+    """The mean of `points` (M, 3) in the cross-section of `joint` (3,) across unit `direction`
+    (within SLAB·H of the plane, RING·H of the joint), moved back into that plane; None when fewer
+    than MIN_SECTION points are there."""
+    v = points - joint
+    along = v @ direction
+    across = v - along[:, None] * direction
+    near = (np.abs(along) <= SLAB * height) & (np.einsum("md,md->m", across, across) <= (RING * height) ** 2)
+    if near.sum() < MIN_SECTION:
+        return None
+    return joint + across[near].mean(axis=0)
+
+
+def pull_inside(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np.ndarray:
+    """body (25, 3) joints in BODY_JOINTS order, Gaussian means (N, 3), height H -> (25, 3) with
+    the core joints outside the cloud moved to the centre of their cross-section."""
+    out = np.asarray(body, np.float64).copy()
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        return out
+    tree = cKDTree(points)
+    for j in PULLED[~inside_mask(out[PULLED], points, height, tree=tree)]:
+        near = points[tree.query_ball_point(out[j], RING * height)]
+        centre = section_centre(out[j], bone_direction(out, j), near, height) if len(near) else None
+        if centre is not None:
+            out[j] = centre
+    return out
