@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from drive_core.cli import main
-from drive_core.data.synthetic import SyntheticConfig, generate_character
+from drive_core.data.synthetic import T_POSE, SyntheticConfig, generate_character
 from drive_core.gaussians import Gaussians
 from drive_core.io import save_gaussians
 from drive_core.metrics import skeleton_scores
@@ -19,8 +19,6 @@ from drive_core.skeleton import BODY_JOINTS
 
 # An unseen character: the dataset's seeds come from seed 0's generator, this one is fixed here.
 CHARACTER_SEED = 424242
-# The shipped models were trained on T-posed characters (generator version 1, data/anime2400).
-T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0))
 
 
 @pytest.fixture(scope="module")
@@ -167,3 +165,27 @@ def test_bad_inputs_are_named(tmp_path, capsys):
     assert "broken.ply" in capsys.readouterr().err
     assert main(["rig", str(bad), "--steps", "0"]) == 2
     assert main(["rig", str(bad), "--facing", "+Z"]) == 2
+
+
+def test_body_joints_outside_the_character_are_pulled_in(rigger):
+    """Arms hanging at the sides: with the pull (the default) at least as many core body joints
+    are inside the character as without it, and the joints that were inside have not moved."""
+    from drive_core.rigging.refine import inside_mask
+    from drive_core.skeleton import CORE_BODY_JOINTS
+
+    g = generate_character(CHARACTER_SEED + 1, n_splats=20_000, config=SyntheticConfig(arm_drop=(80.0, 80.0))).gaussians
+    pulled = rigger.rig(g, up="+Y", facing="+Z").rig.skeleton
+    rigger.pull_inside = False
+    try:
+        raw = rigger.rig(g, up="+Y", facing="+Z").rig.skeleton
+    finally:
+        rigger.pull_inside = True
+    core = [raw.index(n) for n in CORE_BODY_JOINTS]
+    means = g.means[g.opacities >= 0.1]
+    height = float(g.means[:, 1].max() - g.means[:, 1].min())
+    before = inside_mask(raw.positions[core], means, height)
+    after = inside_mask(np.stack([pulled.positions[pulled.index(n)] for n in CORE_BODY_JOINTS]), means, height)
+    assert after.sum() >= before.sum()
+    kept = [pulled.index(n) for n, inside in zip(CORE_BODY_JOINTS, before) if inside]
+    np.testing.assert_allclose(pulled.positions[kept], raw.positions[[raw.index(pulled.names[i]) for i in kept]],
+                               atol=1e-4)

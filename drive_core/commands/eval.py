@@ -157,7 +157,7 @@ def cmd_benchmark(args) -> int:
         report["real_characters"] = run_real(
             models=args.models, rigged=args.rigged, real=args.real, split=args.split or "val", categories=categories,
             limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-            n_splats=args.splats, skin_points=args.skin_points)
+            n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside)
         for line in format_real(report["real_characters"]):
             print(line)
     if args.json:
@@ -232,4 +232,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--splats", type=int, default=100_000, help="Gaussians sampled on each rigged file (default 100000)")
     b.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     b.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    b.add_argument("--no-pull-inside", action="store_true",
+                   help="real files: score body joints as the model puts them (no pull into the character)")
     p.set_defaults(func=cmd_eval)

@@ -35,7 +35,8 @@ def _rigger(args):
     from drive_core.rigging.rigger import Rigger
 
     t0 = time.perf_counter()
-    rigger = Rigger.from_pretrained(args.models, threads=args.threads, joints=getattr(args, "joints", "gsdiff"))
+    rigger = Rigger.from_pretrained(args.models, threads=args.threads, joints=getattr(args, "joints", "gsdiff"),
+                                    pull_inside=not getattr(args, "no_pull_inside", False))
     return rigger, time.perf_counter() - t0
 
 
@@ -102,6 +103,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
                    help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "
                         "baseline (docs/results.md compares them)")
+    p.add_argument("--no-pull-inside", action="store_true",
+                   help="keep body joints where the model puts them, even outside the character")
     _common(p)
     p.set_defaults(func=cmd_rig)
 

@@ -16,7 +16,7 @@ consensus is found in three steps:
    none, which is expected with the share of samples that have no joint; that wins when it is
    larger.
 
-A fixed support threshold (the earlier design: keep clusters of at least 12 of 32 samples' slots)
+A fixed support threshold (keep clusters of at least 12 of 32 samples' slots)
 treats a character whose samples agree on every joint like one whose samples scatter; the
 expected-IoU rule keeps fewer joints where the model is unsure. On all 200 validation characters
 of the shipped model it scores 0.528 secondary IoU against 0.515 for the fixed threshold (18 of

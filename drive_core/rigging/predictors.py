@@ -32,7 +32,7 @@ SURFACE_GAP = 0.02
 CONSENSUS_SAMPLES, CONSENSUS_MERGE = 48, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
-#: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps (the earlier default), 0.9760
+#: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps, 0.9760
 #: with one at 4; the median of 8 is no better than their mean (0.9834).
 BODY_SAMPLES = 8
 

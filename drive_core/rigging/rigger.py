@@ -162,9 +162,9 @@ class Rigger:
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
-                        joints: str = "gsdiff") -> "Rigger":
+                        joints: str = "gsdiff", pull_inside: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
-        predictors (JOINT_MODELS: "gsdiff" or "regression")."""
+        predictors (JOINT_MODELS: "gsdiff" or "regression"); pull_inside: see Rigger."""
         if joints not in JOINT_MODELS:
             raise DriveValueError(f"unknown joint predictor {joints!r}: use one of {', '.join(JOINT_MODELS)}")
         if threads:
@@ -179,7 +179,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards)
+        return cls(stages, models, cards, pull_inside)
 
     # -- frames ---------------------------------------------------------------------------------
 
