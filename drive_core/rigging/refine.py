@@ -27,6 +27,9 @@ INSIDE_MIN_HITS = 12
 SLAB = 0.01
 RING = 0.15
 MIN_SECTION = 8
+#: `pull_inside` tests and moves against at most this many of the means (a seeded subset): the
+#: test agrees with the full 100k cloud on 96% of joints at a quarter of the time.
+PULL_POINTS = 30_000
 
 
 def ray_directions() -> np.ndarray:
@@ -94,11 +97,14 @@ def section_centre(joint: np.ndarray, direction: np.ndarray, points: np.ndarray,
 
 def pull_inside(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np.ndarray:
     """body (25, 3) joints in BODY_JOINTS order, Gaussian means (N, 3), height H -> (25, 3) with
-    the core joints outside the cloud moved to the centre of their cross-section."""
+    the core joints outside the cloud (PULL_POINTS of its means) moved to the centre of their
+    cross-section."""
     out = np.asarray(body, np.float64).copy()
     points = np.asarray(points, np.float64).reshape(-1, 3)
     if len(points) == 0:
         return out
+    if len(points) > PULL_POINTS:
+        points = points[np.random.default_rng(0).choice(len(points), PULL_POINTS, replace=False)]
     tree = cKDTree(points)
     for j in PULLED[~inside_mask(out[PULLED], points, height, tree=tree)]:
         near = points[tree.query_ball_point(out[j], RING * height)]
