@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import shlex
 from pathlib import Path
 
 import torch
@@ -28,14 +29,15 @@ _MODEL_FLAGS = {"width": "--width", "layers": "--layers", "local_k": "--local-k"
 
 
 def train_command(config: dict) -> str:
-    """The `drive train` command line that reproduces a run's config."""
+    """The `drive train` command line that reproduces a run's config (shell-quoted)."""
 
     default = TrainConfig(stage="", data="", out="")
-    parts = ["drive train", "--data", config["data"], "--stage", config["stage"], "--out", config["out"]]
+    parts = ["drive train", "--data", shlex.quote(config["data"]), "--stage", config["stage"], "--out",
+             shlex.quote(config["out"])]
     for field, flag in _FLAGS.items():
         value = config.get(field, getattr(default, field))  # a run older than the field has its default
         if value != getattr(default, field):
-            parts += [flag, str(value)]
+            parts += [flag, shlex.quote(str(value))]
     if not config.get("mirror", True):
         parts.append("--no-mirror")
     model = config.get("model", {})
@@ -68,8 +70,9 @@ def _one_dataset(data_dir: str, repeats: int) -> str:
         source = f"synthetic (generator {manifest.get('generator')}, rest poses {poses})"
     else:
         source = f"rigged files from `{source}`"
-        if categories:
-            source += " (train: " + ", ".join(f"{n} {k}" for k, n in sorted(categories.items())) + ")"
+        if categories:  # a `drive dataset fetch-real` folder: its data card lists sources and licenses
+            source += (" (train: " + ", ".join(f"{n} {k}" for k, n in sorted(categories.items()))
+                       + "; sources and licenses: docs/data/real_characters.md)")
     shown = f", training rows shown {repeats}x an epoch" if repeats > 1 else ""
     return (f"`{data_dir}`: {source} dataset, seed {manifest.get('seed')}, "
             f"{manifest.get('splats')} Gaussians per character, views {manifest.get('view_size')} px; "
