@@ -105,11 +105,13 @@ models: setup
 	$(DRIVE) publish runs/orientation_aug --to assets/models/orientation.pt --title "Up and facing classifier"
 	$(DRIVE) publish runs/body_noknn_fe --to assets/models/baselines/body_noknn.pt --title "Baseline: GSDiff without eq. 2"
 	# Real characters: the licensed set (docs/data/real_characters.md; from the web unless --mirrors
-	# names local git mirrors), its humanoids as samples with the manifest's splits, and synthetic
-	# characters in generator 3's rest poses; the shipped models are fine-tuned on the two.
+	# names local git mirrors), its humanoids as samples with the manifest's splits, synthetic
+	# characters in generator 3's rest poses and T-posed ones; body, orientation and skinning are
+	# fine-tuned on them (the secondary model stays synthetic-only: docs/method.md).
 	$(DRIVE) dataset fetch-real --out data/real --formats glb,gltf,vrm
 	$(DRIVE) dataset build --from data/real --categories realistic,stylised --out data/real_humanoid --workers 2
 	$(DRIVE) dataset build --synthetic 500 --out data/posed500 --workers 2 --seed 1
+	$(DRIVE) dataset build --synthetic 300 --out data/tpose300 --workers 2 --seed 2 --rest-poses tpose
 	$(DRIVE) train --data "$(REAL_MIX)" --stage orientation --out runs/orientation_real --init assets/models/orientation.pt \
 	  --epochs 3 --lr 0.0003 --threads 1
 	$(DRIVE) train --data "$(REAL_MIX)" --stage body --out runs/body_real --encoder assets/models/baselines/regression.pt \
@@ -118,10 +120,12 @@ models: setup
 	  --init runs/body_real/model.pt --epochs 8 --lr 0.0003 --threads 1
 	$(DRIVE) train --data "$(REAL_MIX)" --stage body --out runs/body_real3 --encoder assets/models/baselines/regression.pt \
 	  --init runs/body_real2/model.pt --epochs 8 --lr 0.0002 --threads 1
+	$(DRIVE) train --data "$(REAL_MIX),data/tpose300" --stage body --out runs/body_real4 \
+	  --encoder assets/models/baselines/regression.pt --init runs/body_real3/model.pt --epochs 6 --lr 0.0002 --threads 2
 	$(DRIVE) train --data "data/real_humanoid*2,data/posed500" --stage skin --out runs/skin_real --encoder assets/models/skin.pt \
 	  --init assets/models/skin.pt --epochs 2 --lr 0.0003 --threads 1
 	$(DRIVE) publish runs/orientation_real --to assets/models/orientation.pt --title "Up and facing classifier"
-	$(DRIVE) publish runs/body_real3 --to assets/models/body.pt --title "GSDiff body joints"
+	$(DRIVE) publish runs/body_real4 --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/skin_real --to assets/models/skin.pt --title "Skinning refinement"
 
 clean:

@@ -112,7 +112,7 @@ def training_history(config: dict) -> list[str]:
         except (OSError, ValueError):
             parent = None
         if log is None or parent is None or run_dir.resolve() in seen:
-            lines.append(f"starts from `{init}` (no training log beside it)")
+            lines.append(f"starts from `{init}`, a published model (no training log beside it)")
             break
         seen.add(run_dir.resolve())
         lines.append(_history_line(parent, log))
