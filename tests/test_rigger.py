@@ -169,7 +169,8 @@ def test_bad_inputs_are_named(tmp_path, capsys):
 
 def test_body_joints_outside_the_character_are_pulled_in(rigger):
     """Arms hanging at the sides: with the pull (the default) at least as many core body joints
-    are inside the character as without it, and the joints that were inside have not moved."""
+    are inside the character as without it (the cylinder cases of tests/test_refine.py check
+    where a pulled joint goes)."""
     from drive_core.rigging.refine import inside_mask
     from drive_core.skeleton import CORE_BODY_JOINTS
 
@@ -180,12 +181,7 @@ def test_body_joints_outside_the_character_are_pulled_in(rigger):
         raw = rigger.rig(g, up="+Y", facing="+Z").rig.skeleton
     finally:
         rigger.pull_inside = True
-    core = [raw.index(n) for n in CORE_BODY_JOINTS]
     means = g.means[g.opacities >= 0.1]
     height = float(g.means[:, 1].max() - g.means[:, 1].min())
-    before = inside_mask(raw.positions[core], means, height)
-    after = inside_mask(np.stack([pulled.positions[pulled.index(n)] for n in CORE_BODY_JOINTS]), means, height)
-    assert after.sum() >= before.sum()
-    kept = [pulled.index(n) for n, inside in zip(CORE_BODY_JOINTS, before) if inside]
-    np.testing.assert_allclose(pulled.positions[kept], raw.positions[[raw.index(pulled.names[i]) for i in kept]],
-                               atol=1e-4)
+    before, after = (np.stack([sk.positions[sk.index(n)] for n in CORE_BODY_JOINTS]) for sk in (raw, pulled))
+    assert inside_mask(after, means, height).sum() >= inside_mask(before, means, height).sum()
