@@ -16,6 +16,7 @@ from drive_core.axes import axes_rotation
 from drive_core.cli import main
 from drive_core.data.synthetic import T_POSE, generate_character
 from drive_core.evaluation import real
+from drive_core.rigging import refine
 from drive_core.gaussians import Gaussians
 from drive_core.io.gltf_export import write_rigged_glb
 from drive_core.metrics import character_height
@@ -42,7 +43,7 @@ def _cylinder(radius: float, height: float, n: int, seed: int = 0) -> np.ndarray
 
 
 def test_ray_directions_are_the_axes_and_the_cube_corners():
-    d = real.ray_directions()
+    d = refine.ray_directions()
     assert d.shape == (14, 3) and np.allclose(np.linalg.norm(d, axis=1), 1)
     assert np.allclose(np.abs(d[6:]), 1 / np.sqrt(3))
 
@@ -51,13 +52,13 @@ def test_inside_a_sampled_cylinder_and_not_10_cm_outside_it():
     height = 1.7
     points = _cylinder(0.15, height, 60_000)
     centre, outside = np.array([0.0, 0.85, 0.0]), np.array([0.25, 0.85, 0.0])  # 10 cm beyond the 15 cm radius
-    assert real.inside_mask(np.stack([centre, outside]), points, height).tolist() == [True, False]
-    hits = real.ray_hits(centre, points, real.INSIDE_RADIUS * height, real.INSIDE_REACH * height)
+    assert refine.inside_mask(np.stack([centre, outside]), points, height).tolist() == [True, False]
+    hits = refine.ray_hits(centre, points, refine.INSIDE_RADIUS * height, refine.INSIDE_REACH * height)
     assert hits.sum() == 12 and not hits[1] and not hits[4]  # up and down run along the axis, past 0.25 H
     # a joint inside a thin limb (a long horizontal tube) is inside too: only its two axis rays miss
     tube = _cylinder(0.04, 1.0, 30_000)[:, [1, 0, 2]] + [-0.5, 1.0, 0.0]
-    assert real.inside_mask(np.array([[0.0, 1.0, 0.0]]), tube, height).tolist() == [True]
-    assert real.inside_mask(np.zeros((1, 3)), np.zeros((0, 3)), height).tolist() == [False]
+    assert refine.inside_mask(np.array([[0.0, 1.0, 0.0]]), tube, height).tolist() == [True]
+    assert refine.inside_mask(np.zeros((1, 3)), np.zeros((0, 3)), height).tolist() == [False]
 
 
 def _skeleton(names, positions) -> Skeleton:

@@ -26,7 +26,7 @@ Figures of a predictor (`joint_figures`): body and all-joint skeleton scores (Io
 H, drive_core.metrics), the body MEAN JOINT ERROR (`mean_joint_error`: mean distance between
 same-named body joints / H), the predicted joint count (beside the reference's) and the share of
 predicted core body joints (BODY_JOINTS without the *_End joints) INSIDE the character
-(`inside_mask`: of 14 rays from the joint, 6 along the axes and 8 to the cube corners, at least
+(`drive_core.rigging.refine.inside_mask`, the test the rigger pulls joints in with: of 14 rays from the joint, 6 along the axes and 8 to the cube corners, at least
 INSIDE_MIN_HITS = 12 pass within INSIDE_RADIUS = 0.01 H of a Gaussian mean before INSIDE_REACH =
 0.25 H; a joint in a limb misses along the limb's two directions and stays inside, one outside
 the surface sees it in few directions).
@@ -53,7 +53,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from drive_core.data.rigged_sample import rigged_sample
 from drive_core.data.synthetic import T_POSE, generate_character
@@ -66,6 +65,7 @@ from drive_core.metrics import JOINT_TOLERANCE, character_height
 from drive_core.progress import Progress
 from drive_core.rig import Rig
 from drive_core.rigging.orientation import CUBE_ROTATIONS
+from drive_core.rigging.refine import INSIDE_MIN_HITS, INSIDE_RADIUS, INSIDE_REACH, inside_mask
 from drive_core.rigging.rigger import Rigger, default_model_dir
 from drive_core.skeleton import BODY_JOINTS, CORE_BODY_JOINTS, Skeleton
 
@@ -78,9 +78,6 @@ READ_FORMATS = ("glb", "gltf", "vrm0", "vrm1", "vrm")
 PREDICTORS = (("gsdiff", "GSDiff"), ("regression", "regression"), ("template", "template"))
 TEMPLATE_SEEDS = tuple(range(8))
 TEMPLATE_SPLATS = 4000
-INSIDE_RADIUS = 0.01
-INSIDE_REACH = 0.25
-INSIDE_MIN_HITS = 12
 #: Gaussians of a file scored for skinning (a fixed random subset; 0: all).
 SKIN_POINTS = 20_000
 _BODY = frozenset(BODY_JOINTS)
@@ -88,38 +85,6 @@ _CORE = frozenset(CORE_BODY_JOINTS)
 
 
 # ----------------------------------------------------------------------------- inside
-def ray_directions() -> np.ndarray:
-    """(14, 3) float64 unit vectors: the 6 axis directions, then the 8 cube-corner diagonals."""
-    axes = np.concatenate([np.eye(3), -np.eye(3)])
-    corners = np.array([[x, y, z] for x in (1, -1) for y in (1, -1) for z in (1, -1)], dtype=np.float64)
-    return np.concatenate([axes, corners / np.sqrt(3.0)])
-
-
-def ray_hits(joint: np.ndarray, points: np.ndarray, radius: float, reach: float) -> np.ndarray:
-    """(14,) bool: which rays from `joint` (3,) pass within `radius` of one of `points` (M, 3)
-    at a distance along the ray in (0, reach]."""
-    v = points - joint
-    t = v @ ray_directions().T                                  # (M, 14) along each ray
-    perp2 = np.einsum("md,md->m", v, v)[:, None] - t * t        # (M, 14) squared distance to it
-    return ((t > 0) & (t <= reach) & (perp2 <= radius * radius)).any(axis=0)
-
-
-def inside_mask(joints: np.ndarray, points: np.ndarray, height: float, radius: float = INSIDE_RADIUS,
-                reach: float = INSIDE_REACH, min_hits: int = INSIDE_MIN_HITS) -> np.ndarray:
-    """joints (J, 3), splat means (N, 3), character height H -> (J,) bool: at least `min_hits`
-    of the 14 rays of `ray_directions` hit a mean within `radius` H before `reach` H."""
-    joints = np.asarray(joints, np.float64).reshape(-1, 3)
-    points = np.asarray(points, np.float64).reshape(-1, 3)
-    if len(points) == 0:
-        return np.zeros(len(joints), dtype=bool)
-    r, far = radius * height, reach * height
-    tree = cKDTree(points)
-    out = np.zeros(len(joints), dtype=bool)
-    for j, near in enumerate(tree.query_ball_point(joints, far + r)):
-        out[j] = len(near) > 0 and int(ray_hits(joints[j], points[near], r, far).sum()) >= min_hits
-    return out
-
-
 def inside_share(pred: Skeleton, points: np.ndarray, height: float) -> tuple[float, int]:
     """(share of pred's core body joints (CORE_BODY_JOINTS names) inside the cloud (N, 3), their
     count); NaN when pred has none."""
