@@ -26,10 +26,11 @@ Figures of a predictor (`joint_figures`): body and all-joint skeleton scores (Io
 H, drive_core.metrics), the body MEAN JOINT ERROR (`mean_joint_error`: mean distance between
 same-named body joints / H), the predicted joint count (beside the reference's) and the share of
 predicted core body joints (BODY_JOINTS without the *_End joints) INSIDE the character
-(`drive_core.rigging.refine.inside_mask`, the test the rigger pulls joints in with: of 14 rays from the joint, 6 along the axes and 8 to the cube corners, at least
-INSIDE_MIN_HITS = 12 pass within INSIDE_RADIUS = 0.01 H of a Gaussian mean before INSIDE_REACH =
-0.25 H; a joint in a limb misses along the limb's two directions and stays inside, one outside
-the surface sees it in few directions).
+(`drive_core.rigging.refine.inside_mask`, the test the rigger pulls joints in with: of 14
+rays from the joint, 6 along the axes and 8 to the cube corners, at least INSIDE_MIN_HITS = 12
+pass within INSIDE_RADIUS = 0.01 H of a Gaussian mean before INSIDE_REACH = 0.25 H; a joint in a
+limb misses along the limb's two directions and stays inside, one outside the surface sees it in
+few directions).
 
 Per file, whatever the predictor: skinning L1 with the reference skeleton given and the
 orientation given (+Y, +Z) over `skin_points` of the Gaussians (a fixed random subset):
