@@ -367,3 +367,32 @@ def test_mutated_json_fields_raise_only_drive_errors(tmp_path, data):
     glb = (struct.pack("<4sII", b"glTF", 2, 28 + len(text) + len(blob)) + struct.pack("<II", len(text), 0x4E4F534A)
            + text + struct.pack("<II", len(blob), 0x004E4942) + blob)
     check(tmp_path / "fields.glb", glb)
+
+
+@pytest.mark.parametrize("uri", ["../outside.bin", "%2E%2E/outside.bin", "ABSOLUTE", "/dev/zero", "sub"])
+def test_a_buffer_uri_outside_the_folder_or_not_a_file_is_refused(tmp_path, uri):
+    """A buffer may only name a regular file in the glTF file's own folder: a path out of it
+    (relative, %-encoded or absolute), a device or a folder is a one-line error, never read."""
+    built = build()
+    (tmp_path / "outside.bin").write_bytes(built.blob)
+    folder = tmp_path / "model"
+    (folder / "sub").mkdir(parents=True)
+    path = write_gltf(folder / "char.gltf", built, embedded=False)
+    doc = json.loads(path.read_text())
+    doc["buffers"][0]["uri"] = str(tmp_path / "outside.bin") if uri == "ABSOLUTE" else uri
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DriveFormatError, match=r"char.gltf: buffer 0: .*(outside the file's folder|not a regular file)"):
+        load_rigged(path)
+
+
+def test_a_buffer_is_read_up_to_its_byte_length_and_a_data_uri_checked_before_decoding(tmp_path):
+    built = build()
+    path = write_gltf(tmp_path / "char.gltf", built, embedded=False)
+    with open(path.with_suffix(".bin"), "ab") as f:
+        f.write(b"\0" * 1_000_000)  # a file longer than the buffer declares: only byteLength is read
+    assert len(load_rigged(path).skeleton) > 0
+    doc = json.loads(path.read_text())
+    doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + "A" * (8 * doc["buffers"][0]["byteLength"])
+    path.write_text(json.dumps(doc))
+    with pytest.raises(DriveFormatError, match="char.gltf: buffer 0: the data URI holds more than"):
+        load_rigged(path)

@@ -86,6 +86,40 @@ def _uses_meshopt(gltf) -> bool:
     return any(name in MESHOPT_EXTENSIONS for name in gltf.extensionsUsed or [])
 
 
+#: The largest file an image uri may name (bytes); buffers are read up to their byteLength.
+MAX_EXTERNAL_BYTES = 1 << 30
+
+
+def read_reference(path: Path, uri: str, what: str, limit: int) -> bytes:
+    """The bytes an external `uri` of the glTF file `path` names (a base64 data URI or a file),
+    at most `limit` of them. A file must be a regular file inside the glTF file's own folder
+    (no `..`, absolute or %-encoded escape, no device or pipe); a data URI is size-checked
+    before it is decoded. Raises DriveFormatError naming `path` and `what` (e.g. "buffer 0")."""
+    if uri.startswith("data:"):
+        head, sep, payload = uri.partition(",")
+        if not sep or not head.endswith(";base64"):
+            raise DriveFormatError(path, f"{what}: only base64 data URIs are supported")
+        if len(payload) > 4 * (limit // 3 + 1):
+            raise DriveFormatError(path, f"{what}: the data URI holds more than the {limit} bytes declared")
+        try:
+            return base64.b64decode(payload, validate=True)
+        except ValueError:
+            raise DriveFormatError(path, f"{what}: the data URI is not valid base64") from None
+    folder = path.parent.resolve()
+    source = (folder / unquote(uri)).resolve()
+    if not source.is_relative_to(folder):
+        raise DriveFormatError(path, f"{what}: {uri!r} lies outside the file's folder")
+    if not source.exists():
+        raise DriveFormatError(path, f"{what}: cannot read {uri!r}: no such file")
+    if not source.is_file():
+        raise DriveFormatError(path, f"{what}: {uri!r} is not a regular file in the file's folder")
+    try:
+        with open(source, "rb") as f:
+            return f.read(limit)
+    except OSError as exc:
+        raise DriveFormatError(path, f"{what}: cannot read {uri!r}: {exc.strerror or exc}") from None
+
+
 def _buffer_bytes(path: Path, gltf, index: int, buffer) -> bytes | None:
     """The bytes of a buffer, or None for a meshopt fallback or placeholder buffer (never read)."""
     uri = buffer.uri
@@ -96,17 +130,10 @@ def _buffer_bytes(path: Path, gltf, index: int, buffer) -> bytes | None:
         if index != 0 or blob is None:
             raise DriveFormatError(path, f"buffer {index} has no uri and there is no GLB BIN chunk for it")
         data = bytes(blob)
-    elif uri.startswith("data:"):
-        head, sep, payload = uri.partition(",")
-        if not sep or not head.endswith(";base64"):
-            raise DriveFormatError(path, f"buffer {index}: only base64 data URIs are supported")
-        data = base64.b64decode(payload, validate=True)
     else:
-        source = path.parent / unquote(uri)
-        try:
-            data = source.read_bytes()
-        except OSError as exc:
-            raise DriveFormatError(path, f"buffer {index}: cannot read {source}: {exc.strerror or exc}") from None
+        declared = buffer.byteLength
+        limit = declared if isinstance(declared, int) and 0 <= declared <= MAX_EXTERNAL_BYTES else 0
+        data = read_reference(path, str(uri), f"buffer {index}", limit)
     length = buffer.byteLength
     if not isinstance(length, int) or length < 0 or length > len(data):
         raise DriveFormatError(path, f"buffer {index} declares {length} bytes but holds {len(data)}")

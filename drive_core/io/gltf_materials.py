@@ -14,16 +14,14 @@ Colours are optional: a broken image or material is warned about and gives the f
 
 from __future__ import annotations
 
-import base64
 import io
 import warnings
 from dataclasses import dataclass
-from urllib.parse import unquote
 
 import numpy as np
 
 from drive_core.errors import DriveFormatError
-from drive_core.io.gltf_document import MALFORMED, GltfDocument
+from drive_core.io.gltf_document import MALFORMED, MAX_EXTERNAL_BYTES, GltfDocument, read_reference
 
 REPEAT, MIRRORED_REPEAT, CLAMP_TO_EDGE = 10497, 33648, 33071
 MAX_TEXTURE_BYTES = 8192 * 8192 * 4  # width * height * 4 (RGBA) of the largest image decoded
@@ -109,19 +107,7 @@ def _image_bytes(doc: GltfDocument, index: int) -> bytes:
     uri = image.uri
     if not isinstance(uri, str):
         raise doc.fail(f"image {index} has neither a bufferView nor a uri")
-    if uri.startswith("data:"):
-        head, sep, payload = uri.partition(",")
-        if not sep or not head.endswith(";base64"):
-            raise doc.fail(f"image {index}: only base64 data URIs are supported")
-        return base64.b64decode(payload, validate=True)
-    folder = doc.path.parent.resolve()
-    source = (folder / unquote(uri)).resolve()
-    if not source.is_relative_to(folder):
-        raise doc.fail(f"image {index}: {uri!r} lies outside the file's folder")
-    try:
-        return source.read_bytes()
-    except OSError as exc:
-        raise doc.fail(f"image {index}: cannot read {source}: {exc.strerror or exc}") from None
+    return read_reference(doc.path, uri, f"image {index}", MAX_EXTERNAL_BYTES)
 
 
 def _texture_image(doc: GltfDocument, texture, images: dict) -> np.ndarray | None:
