@@ -4,6 +4,7 @@ registers its sub-commands; errors reach the user as one line on stderr with exi
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from drive_core.commands import COMMAND_MODULES
@@ -28,9 +29,15 @@ def main(argv: list[str] | None = None) -> int:
     except DriveError as exc:
         print(f"drive: error: {exc}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print("drive: error: out of memory: the input asks for more memory than this machine has", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("drive: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `drive info FILE | head`: the reader left; stop quietly, as SIGPIPE would
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
 
 
 if __name__ == "__main__":

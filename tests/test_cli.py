@@ -95,3 +95,32 @@ def test_real_files_render(name, tmp_path):
     assert main(["render", str(path), "-o", str(out), "--size", "128", "128"]) == 0
     img = np.asarray(Image.open(out)).astype(int)
     assert (img.sum(axis=2) > 30).mean() > 0.01
+
+
+def test_a_closed_pipe_ends_quietly(demo_file):
+    """`drive info FILE | head`: the reader has gone before the output is written (its end of
+    the pipe is closed first); no BrokenPipeError traceback, the exit status a pipe break gives."""
+    import os
+    import subprocess
+    import sys
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "drive_core.cli", "info", str(demo_file), "--json"],
+                              stdout=write_end, stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == "", proc.stderr
+
+
+def test_running_out_of_memory_is_one_line(monkeypatch, capsys, demo_file):
+    from drive_core.commands import render
+
+    def greedy(args):
+        raise MemoryError
+
+    monkeypatch.setattr(render, "cmd_info", greedy)
+    assert main(["info", str(demo_file)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("drive: error: out of memory") and err.count("\n") == 1
