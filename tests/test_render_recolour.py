@@ -72,7 +72,10 @@ def test_colour_only_update_draws_what_a_full_upload_draws(gl_ctx, skinned):
         updated.release()
         fresh.release()
     assert np.abs(before - expected).max() > 0.2  # the colours did change
-    np.testing.assert_array_equal(after, expected)
+    # equal but for a few pixels where splats at equal depth may blend in another order (seen on
+    # one machine: 0.5% of the values, at most 0.013 apart)
+    np.testing.assert_allclose(after, expected, atol=0.02)
+    assert np.mean(after != expected) < 0.01
 
 
 def test_colours_must_match_the_uploaded_set(gl_ctx):
