@@ -36,6 +36,7 @@ import numpy as np
 from drive_core.errors import DriveError, DriveFormatError
 from drive_core.atomic import write_atomic
 from drive_core.progress import Progress
+from drive_core.data.real_characters import FETCHED, read_index
 from drive_core.data.sample import encode_sample, write_sample
 from drive_core.data.synthetic import GENERATOR_VERSION
 
@@ -113,20 +114,17 @@ def plan(spec: BuildSpec) -> list[dict]:
 def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
     """The sample list of a `drive dataset fetch-real` folder: its fetched glTF/VRM rows (in
     index order) with the manifest's split and category."""
-    index_path = folder / "index.json"
-    try:
-        rows = json.loads(index_path.read_text())["rows"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise DriveFormatError(index_path, f"not a fetch index: {exc}") from None
-    known = {str(r.get("category")) for r in rows if isinstance(r, dict)}
+    rows = read_index(folder)
+    known = {str(r.get("category")) for r in rows}
     unknown = set(categories) - known
     if unknown:
-        raise DriveError(f"{index_path}: no category {', '.join(sorted(unknown))} (it has {', '.join(sorted(known))})")
-    keep = [r for r in rows if isinstance(r, dict) and r.get("status") in ("written", "present")
+        raise DriveError(f"{folder / 'index.json'}: no category {', '.join(sorted(unknown))} "
+                         f"(it has {', '.join(sorted(known))})")
+    keep = [r for r in rows if r.get("status") in FETCHED
             and Path(str(r.get("file", ""))).suffix.lower() in RIGGED_EXTENSIONS
             and (not categories or r.get("category") in categories)]
     if not keep:
-        raise DriveError(f"{index_path}: no fetched .glb, .gltf or .vrm rows to build from")
+        raise DriveError(f"{folder / 'index.json'}: no fetched .glb, .gltf or .vrm rows to build from")
     return [{"index": i, "file": f"samples/{i:06d}.npz", "split": r["split"], "category": r["category"],
              "origin": f"file:{(folder / r['file']).resolve()}"} for i, r in enumerate(keep)]
 

@@ -412,3 +412,22 @@ def fetch(manifest: str | os.PathLike, out_dir: str | os.PathLike, mirrors: str 
 def count_statuses(entries: list[dict]) -> dict[str, int]:
     """{status: number of entries} over written / present / skipped / failed."""
     return {s: sum(e["status"] == s for e in entries) for s in ("written", "present", "skipped", "failed")}
+
+
+#: Statuses of an index row whose file is in the folder.
+FETCHED = ("written", "present")
+
+
+def read_index(folder: str | os.PathLike) -> list[dict]:
+    """The rows of FOLDER/index.json (see the module docstring); DriveFormatError when it is
+    missing or not such an index."""
+    path = Path(folder) / "index.json"
+    try:
+        rows = json.loads(path.read_text())["rows"]
+    except FileNotFoundError:
+        raise DriveFormatError(path, "no index of real characters (build it with `drive dataset fetch-real`)") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise DriveFormatError(path, f"not an index of real characters: {exc}") from None
+    if not isinstance(rows, list) or not all(isinstance(r, dict) for r in rows):
+        raise DriveFormatError(path, "not an index of real characters: `rows` is not a list of objects")
+    return rows

@@ -46,7 +46,6 @@ A file that fails is a row with its error on one line; the report (`run_real`) i
 from __future__ import annotations
 
 import functools
-import json
 import time
 import warnings
 from dataclasses import dataclass
@@ -55,6 +54,7 @@ from typing import Callable
 
 import numpy as np
 
+from drive_core.data.real_characters import FETCHED, read_index
 from drive_core.data.rigged_sample import rigged_sample
 from drive_core.data.synthetic import T_POSE, generate_character
 from drive_core.errors import DriveError
@@ -182,13 +182,7 @@ def folder_entries(folder: Path) -> list[Entry]:
 def index_entries(root: Path, split: str, categories=CATEGORIES, limit: int = 0) -> list[Entry]:
     """The rows of root/index.json in `split` and `categories`, at most `limit` per category
     (0: all), by category then file; unreadable formats and missing files marked skipped."""
-    index = Path(root) / "index.json"
-    if not index.is_file():
-        raise DriveError(f"{index}: no index of real characters (build it with `drive dataset fetch-real`)")
-    try:
-        rows = json.loads(index.read_text())["rows"]
-    except (ValueError, KeyError) as exc:
-        raise DriveError(f"{index}: not an index of real characters ({_error(exc)})") from None
+    rows = read_index(root)
     out = []
     for category in categories:
         chosen = sorted((r for r in rows if r.get("split") == split and r.get("category") == category),
@@ -198,7 +192,7 @@ def index_entries(root: Path, split: str, categories=CATEGORIES, limit: int = 0)
             skip = ""
             if r.get("format") not in READ_FORMATS:
                 skip = f"{r.get('format')}: not read by the glTF importer"
-            elif r.get("status") != "present" or not path.is_file():
+            elif r.get("status") not in FETCHED or not path.is_file():
                 skip = f"not fetched (status {r.get('status')})"
             out.append(Entry(path, r["file"], category, str(r.get("format")), skip))
     return out

@@ -28,7 +28,7 @@ SLAB = 0.01
 RING = 0.15
 MIN_SECTION = 8
 #: `pull_inside` tests and moves against at most this many of the means (a seeded subset): the
-#: test agrees with the full 100k cloud on 96% of joints at a quarter of the time.
+#: test agreed with the full cloud on 96% of the joints of one 100k character, in a quarter of the time.
 PULL_POINTS = 30_000
 
 
