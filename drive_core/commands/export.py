@@ -1,4 +1,4 @@
-"""`drive export glb|bvh|ply-sequence`: a rigged character and its motion for other tools."""
+"""`drive export glb|vrm|bvh|ply-sequence`: a rigged character and its motion for other tools."""
 
 from __future__ import annotations
 
@@ -11,6 +11,25 @@ def cmd_glb(args) -> int:
     info = export_glb(args.file, args.rig, args.output, motion_path=args.motion, up=args.up)
     clip = f", animation of {info['frames']} frames" if info["frames"] else ""
     print(f"wrote {args.output} ({info['count']:,} {info['kind']} skinned to {info['joints']} joints{clip})")
+    return 0
+
+
+def cmd_vrm(args) -> int:
+    from pathlib import Path
+
+    from drive_core.io.vrm_export import VrmMeta
+    from drive_core.workflows.export import export_vrm
+
+    meta = VrmMeta(name=args.name or Path(args.file).stem, authors=tuple(args.author or ("Unknown",)),
+                   version=args.model_version, copyright_information=args.copyright,
+                   contact_information=args.contact, avatar_permission=args.avatar_permission,
+                   commercial_usage=args.commercial_usage, credit_notation=args.credit,
+                   allow_redistribution=args.allow_redistribution, modification=args.modification,
+                   other_license_url=args.other_license_url)
+    info = export_vrm(args.file, args.rig, args.output, meta=meta, up=args.up)
+    print(f"wrote {args.output} (VRM 1.0: {info['vertices']:,} vertices, {info['joints']} joints, "
+          f"{info['bones']} humanoid bones, {info['springs']} spring chains, {info['colliders']} colliders; "
+          f"{info['facing']})")
     return 0
 
 
@@ -38,7 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     def rigged(q, motion_required: bool):
         q.add_argument("--rig", help="NAME.rig.json with skin weights (default: rig the file now with the shipped "
                                      "models; bvh needs one)")
-        q.add_argument("--motion", required=motion_required, help="BVH clip, retargeted onto the rig")
+        q.add_argument("--motion", required=motion_required, help="BVH or VRM Animation (.vrma) clip, retargeted "
+                                                                  "onto the rig")
 
     def clip_options(q):
         q.add_argument("--fps", type=float, help="resample the clip to this rate (default: the clip's own)")
@@ -50,6 +70,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("-o", "--output", required=True)
     q.add_argument("--up", default="+Y", help="the file's up axis (default Y)")
     q.set_defaults(func=cmd_glb)
+
+    q = kinds.add_parser("vrm", help="VRM 1.0 avatar of a rigged mesh: humanoid bones, spring bones, materials")
+    q.add_argument("file", help="a mesh (.glb .vrm .obj ...) whose vertices the rig skins")
+    q.add_argument("--rig", help="NAME.rig.json with skin weights over the mesh's vertices (default: rig the file now "
+                                 "with the shipped models)")
+    q.add_argument("-o", "--output", required=True, help="OUT.vrm")
+    q.add_argument("--up", default="+Y", help="the file's up axis (default Y)")
+    meta = q.add_argument_group("VRM meta and licence (VRM Public License 1.0 fields; defaults are the spec's)")
+    meta.add_argument("--name", help="model name (default: the input file's name)")
+    meta.add_argument("--author", action="append", help="an author (repeat for several; default: Unknown)")
+    meta.add_argument("--model-version", help="the model's version string")
+    meta.add_argument("--copyright", help="copyright information")
+    meta.add_argument("--contact", help="the authors' contact information")
+    meta.add_argument("--avatar-permission", default="onlyAuthor",
+                      help="onlyAuthor (default), onlySeparatelyLicensedPerson or everyone")
+    meta.add_argument("--commercial-usage", default="personalNonProfit",
+                      help="personalNonProfit (default), personalProfit or corporation")
+    meta.add_argument("--credit", default="required", help="credit notation: required (default) or unnecessary")
+    meta.add_argument("--allow-redistribution", action="store_true")
+    meta.add_argument("--modification", default="prohibited",
+                      help="prohibited (default), allowModification or allowModificationRedistribution")
+    meta.add_argument("--other-license-url", help="URL of further licence terms")
+    q.set_defaults(func=cmd_vrm)
 
     q = kinds.add_parser("bvh", help="the motion retargeted onto the rig's skeleton, as BVH")
     rigged(q, motion_required=True)

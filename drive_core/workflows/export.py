@@ -1,8 +1,10 @@
-"""`drive export`: a rigged character (and a clip) to GLB, BVH or a sequence of posed PLY files.
+"""`drive export`: a rigged character (and a clip) to GLB, VRM, BVH or a sequence of posed PLY files.
 
 Inputs are splat files (skinned per splat) or meshes (skinned per vertex: the rig's skin points
 are the mesh's vertices in file order, as `drive_core.io.mesh` concatenates a scene's parts).
-Everything is turned from the file's `up` axis to +Y up, as glTF and the retargeter expect.
+Everything is turned from the file's `up` axis to +Y up, as glTF and the retargeter expect; a
+VRM is also turned about +Y to face +Z (`drive_core.io.humanoid.facing_matrix` of the rig's
+body joints), as VRM 1.0 requires. Clips are any motion file `read_motion` reads (BVH, VRMA).
 """
 
 from __future__ import annotations
@@ -14,13 +16,19 @@ import numpy as np
 
 from drive_core.workflows.character import (clip_for_rig, is_mesh_file, load_character, require_rig, rig_automatically,
                                        skin_for, turned_springs)
+from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.rig import SkinWeights, read_rig
 from drive_core.skeleton import Skeleton
+from drive_core.spring_params import default_params
+from drive_core.animation.colliders import body_colliders
 from drive_core.animation.lbs import skin_gaussians
+from drive_core.animation.springs import SpringRig
 from drive_core.axes import up_axis_matrix
 from drive_core.io import save_gaussians
 from drive_core.io.bvh import write_bvh
 from drive_core.io.gltf_export import write_rigged_glb
+from drive_core.io.humanoid import facing_matrix
+from drive_core.io.vrm_export import SpringChain, SpringCollider, VrmMeta, humanoid_bones, mesh_parts, write_vrm
 from drive_core.io.mesh import mesh_to_gaussians
 from drive_core.pose import skinning_matrices
 from drive_core.progress import Progress
@@ -60,6 +68,44 @@ def export_glb(input_path: str | os.PathLike, rig_path: str | os.PathLike | None
               if motion_path is not None else None)
     write_rigged_glb(output, skeleton, skin, gaussians=gaussians, mesh=mesh, motion=motion)
     return {"kind": kind, "count": count, "joints": len(skeleton), "frames": motion.frame_count if motion else 0}
+
+
+def _vrm_springs(skeleton: Skeleton, springs: dict, points: np.ndarray) -> tuple[list[SpringChain], list[SpringCollider]]:
+    """The rig's spring chains (settings as the simulation picks them: the chain's own, else its
+    group's defaults) and its body colliders fitted to `points` (N, 3), for VRMC_springBone."""
+    colliders = body_colliders(skeleton, points)
+    rig = SpringRig(skeleton, springs, colliders)
+    slot = {int(j): s for s, j in enumerate(rig.joints)}
+    rest = skeleton.positions.astype(np.float64)
+    chains = [SpringChain(skeleton.names[c.joints[0]], c.joints,
+                          springs.get(skeleton.names[c.joints[0]], springs.get(c.group, default_params(c.group))),
+                          rig.rest_tails[slot[c.joints[-1]]] - rest[c.joints[-1]]) for c in rig.chains]
+    return chains, [SpringCollider(c.joint, c.start, c.end, c.radius) for c in colliders]
+
+
+def export_vrm(input_path: str | os.PathLike, rig_path: str | os.PathLike | None, output: str | os.PathLike,
+               meta: VrmMeta | None = None, up: str = "+Y") -> dict:
+    """Write the rigged mesh as a VRM 1.0 file (`drive_core.io.vrm_export`): humanoid bones,
+    spring chains with body colliders, the file's materials; +Y up, facing +Z. meta: default
+    named after the input file. Returns {"vertices", "joints", "bones", "springs", "colliders",
+    "facing"} (facing: how the facing was found)."""
+
+    if not is_mesh_file(input_path):
+        raise DriveFormatError(input_path, "VRM export takes a mesh (.glb .vrm .obj ...), not splats")
+    vertices, faces, skeleton, skin, springs = load_skinned_mesh(input_path, rig_path, up)
+    turn, rule = facing_matrix(skeleton.names, skeleton.positions, None)
+    vertices = (vertices.astype(np.float64) @ turn[:3, :3].T).astype(np.float32)
+    skeleton, springs = skeleton.transformed(turn), turned_springs(springs, turn)
+    skin = SkinWeights(vertices, skin.joint_index, skin.joint_weight)
+    meta = meta or VrmMeta(name=Path(input_path).stem)
+    try:
+        chains, colliders = _vrm_springs(skeleton, springs, vertices)
+        parts = mesh_parts(input_path, len(vertices), len(faces))
+        write_vrm(output, vertices, faces, skeleton, skin, meta, parts, chains, colliders)
+    except DriveValueError as exc:
+        raise DriveFormatError(rig_path or input_path, f"cannot export as VRM: {exc}") from None
+    return {"vertices": len(vertices), "joints": len(skeleton), "bones": len(humanoid_bones(skeleton)),
+            "springs": len(chains), "colliders": len(colliders), "facing": rule}
 
 
 def export_bvh(rig_path: str | os.PathLike | None, motion_path: str | os.PathLike, output: str | os.PathLike,
