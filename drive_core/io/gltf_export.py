@@ -10,7 +10,7 @@ sharing one time accessor (with min/max).
 
 Splats are a POINTS primitive following KHR_gaussian_splatting (review draft): POSITION, COLOR_0
 (diffuse RGB from the DC term and opacity as alpha, the fallback colour), and the extension's
-attributes `KHR_gaussian_splatting:SCALE` (log scales, VEC3), `:ROTATION` (unit quaternion
+attributes `KHR_gaussian_splatting:SCALE` (linear scales, VEC3), `:ROTATION` (unit quaternion
 x, y, z, w), `:OPACITY` (activated, SCALAR) and `:SH_DEGREE_l_COEF_n` (VEC3 per coefficient, in
 the file's band order), plus JOINTS_0 / WEIGHTS_0. A mesh is a TRIANGLES primitive with
 POSITION, NORMAL (area-weighted vertex normals), JOINTS_0 / WEIGHTS_0.
@@ -92,7 +92,7 @@ def _splat_primitive(out: Binary, g: Gaussians) -> dict:
     attributes = {
         "POSITION": out.add(g.means, FLOAT, ARRAY_BUFFER, bounds=True),
         "COLOR_0": out.add(rgba, FLOAT, ARRAY_BUFFER),
-        f"{EXTENSION}:SCALE": out.add(g.log_scales, FLOAT, ARRAY_BUFFER),
+        f"{EXTENSION}:SCALE": out.add(np.minimum(g.scales, np.finfo(np.float32).max), FLOAT, ARRAY_BUFFER),
         f"{EXTENSION}:ROTATION": out.add(quats[:, [1, 2, 3, 0]], FLOAT, ARRAY_BUFFER),
         f"{EXTENSION}:OPACITY": out.add(g.opacities, FLOAT, ARRAY_BUFFER),
     }
