@@ -30,8 +30,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.atomic import write_atomic
-from drive_core.rig import Rig, rig_document, rig_from_document, write_skin
+from drive_core.atomic import write_atomic, write_atomic_files
+from drive_core.npz import content_digest
+from drive_core.rig import Rig, rig_document, rig_from_document, skin_file_bytes
 
 FORMAT = "drive-project"
 VERSION = 1
@@ -135,7 +136,7 @@ def save_project(path: str | os.PathLike, project: Project, compress: bool = Tru
 
 
 def _write(path: Path, project: Project, base: Path, compress: bool, recovery: bool = False) -> None:
-    """Write the JSON at `path` and the skin beside it; relative paths from `base`. A recovery
+    """Write the JSON at `path` and the skin beside it as one unit; relative paths from `base`. A recovery
     copy also records the project it belongs to ("recovery_of": its path or null)."""
     rig = project.rig
     doc = {
@@ -147,11 +148,10 @@ def _write(path: Path, project: Project, base: Path, compress: bool, recovery: b
         "motion": None if project.motion is None else _path_entry(project.motion, base),
         "camera": project.camera,
     }
+    skin = None if rig is None or rig.skin is None else skin_file_bytes(rig.skin, compress)
     if rig is not None:
-        npz = None if rig.skin is None else skin_path(path)
-        if npz is not None:
-            write_skin(npz, rig.skin, compress)
-        doc["rig"] = rig_document(rig, None if npz is None else npz.name)
+        npz = None if skin is None else skin_path(path)
+        doc["rig"] = rig_document(rig, None if npz is None else npz.name, None if skin is None else content_digest(skin))
         doc["skin_stale"] = bool(project.skin_stale)
     if recovery:
         doc["recovery_of"] = None if project.path is None else str(project.path)
@@ -159,7 +159,10 @@ def _write(path: Path, project: Project, base: Path, compress: bool, recovery: b
         text = json.dumps(doc, indent=1, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise DriveValueError(f"{path}: the project holds a value JSON cannot store: {exc}") from None
-    write_atomic(path, [text.encode("utf-8")])
+    if skin is None:
+        write_atomic(path, [text.encode("utf-8")])
+    else:  # the skin first, then the JSON that names its digest
+        write_atomic_files([(skin_path(path), skin), (path, text.encode("utf-8"))])
 
 
 def _path_entry(path: Path, base: Path) -> dict:

@@ -30,11 +30,15 @@ def _run(label: str, fn: Callable[[], Any]) -> TaskResult:
         value = fn()
     except DriveError as exc:
         return TaskResult(label, None, str(exc), time.perf_counter() - start)
+    except MemoryError:  # a file asking for more than this machine has: the user's work goes on
+        return TaskResult(label, None, f"{label}: out of memory: the file asks for more memory than this machine has",
+                          time.perf_counter() - start)
     return TaskResult(label, value, None, time.perf_counter() - start)
 
 
 class BackgroundTask:
-    """One task at a time. `fn()` raises DriveError for bad input (reported as `error`); any other
+    """One task at a time. `fn()` raises DriveError for bad input (reported as `error`, as is a
+    MemoryError); any other
     exception is a bug and is re-raised by `poll` on the main thread.
 
     executor: run on this shared executor (its owner shuts it down) instead of a thread of its own.

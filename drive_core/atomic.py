@@ -1,13 +1,20 @@
 """Atomic writes: output goes to a temporary file beside the target and is renamed over it only
-when complete, so a failed or interrupted write never leaves a half-written file."""
+when complete, so a failed or interrupted write never leaves a half-written file. The temporary
+file is removed on any exception, including the SystemExit the CLI and the studio raise on
+SIGTERM (`exit_on_sigterm`), so a killed export leaves nothing behind. Files that belong together
+(a rig's JSON and its skin) go through `write_atomic_files`: all are written and fsynced before
+the first rename, so at most the renames themselves can be split by a crash, and readers detect
+that by a digest (see drive_core/rig.py)."""
 
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
-from contextlib import contextmanager
+import threading
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Iterable, Iterator, Sequence
 
 from drive_core.errors import DriveError
 
@@ -29,6 +36,7 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
         yield tmp
         os.chmod(tmp, mode)
         os.replace(tmp, target)
+        _fsync_folder(target.parent)
     except OSError as exc:
         raise DriveError(f"{target}: cannot write: {exc.strerror or exc}") from None
     finally:
@@ -39,8 +47,48 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
 def write_atomic(path: str | os.PathLike, payloads: Iterable[bytes]) -> None:
     """Write the concatenated `payloads` to `path` atomically (fsynced before the rename)."""
     with atomic_output(path) as tmp:
-        with open(tmp, "wb") as f:
-            for chunk in payloads:
-                f.write(chunk)
-            f.flush()
-            os.fsync(f.fileno())
+        _write_synced(tmp, payloads)
+
+
+def write_atomic_files(files: Sequence[tuple[str | os.PathLike, bytes]]) -> None:
+    """Write each (path, data) to a temporary file beside it and fsync them all; only then rename
+    them over their targets, in the given order. Nothing is renamed if any write fails."""
+    with ExitStack() as stack:
+        temps = [stack.enter_context(atomic_output(path, suffix=Path(path).suffix)) for path, _ in reversed(files)]
+        for tmp, (_, data) in zip(reversed(temps), files):
+            _write_synced(tmp, [data])
+    # leaving the stack renamed them last-entered first: in the given order
+
+
+def exit_on_sigterm() -> None:
+    """Make SIGTERM raise SystemExit(143) in the main thread, so `finally` blocks (temporary
+    files, child processes) run as they do for Ctrl-C. Called from another thread: no-op."""
+    def terminated(signum, frame):
+        raise SystemExit(128 + signal.SIGTERM)
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, terminated)
+
+
+def _write_synced(path: Path, payloads: Iterable[bytes]) -> None:
+    with open(path, "wb") as f:
+        for chunk in payloads:
+            f.write(chunk)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _fsync_folder(folder: Path) -> None:
+    """Make a rename in `folder` durable (POSIX; a no-op where folders cannot be opened)."""
+    if not hasattr(os, "O_DIRECTORY"):
+        return
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)

@@ -4,27 +4,37 @@
 {first joint name: {"stiffness", "drag", "gravity_power", "gravity_dir": [x, y, z], "hit_radius"}}
 (drive_core.animation.springs.SpringParams; chains without an entry use their group's defaults).
 `NAME.rig.npz` (named by the JSON's "skin") holds points (N, 3) float32, joint_index (N, 4)
-int32 and joint_weight (N, 4) float32.
+int32 and joint_weight (N, 4) float32; the JSON's "skin_sha256" is that file's digest, so a
+JSON and an npz from two different saves (a save killed between its two renames) never pass as
+one rig. Every reader of rig files goes through `rig_from_document`, which also enforces the
+limits every command relies on (`check_skeleton`).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import os
-import zipfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.atomic import atomic_output, write_atomic
+from drive_core.atomic import write_atomic, write_atomic_files
+from drive_core.files import read_file_bytes
+from drive_core.npz import content_digest, read_npz
 from drive_core.skeleton import GROUPS, Skeleton
 from drive_core.spring_params import SpringParams
 
 FORMAT = "drive-rig"
 VERSION = 1
 WEIGHT_SUM_TOLERANCE = 1e-3
+#: Most joints a rig file may hold (joint indices of glTF skins are 16-bit at most).
+MAX_JOINTS = 65535
+#: Smallest extent of a rig's joints along its largest axis, in its units: below it the joints
+#: sit at one point and no pose, retargeting or skinning means anything.
+MIN_EXTENT = 1e-4
 
 
 @dataclass(frozen=True)
@@ -112,8 +122,9 @@ def _skin_path(json_path: Path) -> Path:
     return json_path.with_name(f"{stem}.rig.npz")
 
 
-def rig_document(rig: Rig, skin_name: str | None) -> dict:
-    """The rig file's JSON object for `rig`; skin_name: the skin .npz beside it (None: no skin)."""
+def rig_document(rig: Rig, skin_name: str | None, skin_digest: str | None = None) -> dict:
+    """The rig file's JSON object for `rig`; skin_name: the skin .npz beside it (None: no skin),
+    skin_digest: that file's `content_digest`."""
     sk = rig.skeleton
     doc = {
         "format": FORMAT, "version": VERSION, "source": rig.source, "units": "m", "up": "+Y",
@@ -127,36 +138,58 @@ def rig_document(rig: Rig, skin_name: str | None) -> dict:
                           for name, p in rig.springs.items()}
     if skin_name is not None:
         doc["skin"] = skin_name
+        if skin_digest is not None:
+            doc["skin_sha256"] = skin_digest
     return doc
 
 
-def write_skin(path: str | os.PathLike, skin: SkinWeights, compress: bool = True) -> None:
-    """The skin arrays as an .npz at `path`, atomically (compress=False is faster, larger)."""
-    with atomic_output(Path(path), suffix=".npz") as tmp:
-        (np.savez_compressed if compress else np.savez)(tmp, points=skin.points, joint_index=skin.joint_index,
-                                                        joint_weight=skin.joint_weight)
+def skin_file_bytes(skin: SkinWeights, compress: bool = True) -> bytes:
+    """The skin arrays as the bytes of an .npz file (compress=False is faster, larger)."""
+    buffer = io.BytesIO()
+    (np.savez_compressed if compress else np.savez)(buffer, points=skin.points, joint_index=skin.joint_index,
+                                                    joint_weight=skin.joint_weight)
+    return buffer.getvalue()
 
 
 def write_rig(path: str | os.PathLike, rig: Rig) -> None:
-    """Write `path` (NAME.rig.json) and, with skinning, NAME.rig.npz beside it; both atomic."""
+    """Write `path` (NAME.rig.json) and, with skinning, NAME.rig.npz beside it, as one unit:
+    both are written and fsynced under temporary names, then the npz and the JSON renamed."""
     path = Path(path)
-    skin_path = None if rig.skin is None else _skin_path(path)
-    if skin_path is not None:
-        write_skin(skin_path, rig.skin)
-    doc = rig_document(rig, None if skin_path is None else skin_path.name)
-    write_atomic(path, [json.dumps(doc, indent=1).encode("utf-8")])
+    if rig.skin is None:
+        write_atomic(path, [json.dumps(rig_document(rig, None), indent=1).encode("utf-8")])
+        return
+    skin_path, skin = _skin_path(path), skin_file_bytes(rig.skin)
+    doc = rig_document(rig, skin_path.name, content_digest(skin))
+    write_atomic_files([(skin_path, skin), (path, json.dumps(doc, indent=1).encode("utf-8"))])
 
 
 def read_rig(path: str | os.PathLike) -> Rig:
     """Read a rig file; any problem raises DriveFormatError naming the file."""
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
+        doc = json.loads(read_file_bytes(path).decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise DriveFormatError(path, f"not valid JSON: {exc}") from None
+    except RecursionError:
+        raise DriveFormatError(path, "not a rig file: its JSON is nested too deeply") from None
     return rig_from_document(doc, path)
+
+
+def check_skeleton(path: str | os.PathLike, skeleton: Skeleton) -> None:
+    """The limits every command relies on: at least one joint and at most MAX_JOINTS, exactly
+    one root, joints spread over at least MIN_EXTENT. Raises DriveFormatError naming `path`."""
+    if len(skeleton) == 0:
+        raise DriveFormatError(path, "the rig has no joints")
+    if len(skeleton) > MAX_JOINTS:
+        raise DriveFormatError(path, f"the rig has {len(skeleton)} joints; at most {MAX_JOINTS} are supported")
+    roots = np.flatnonzero(np.asarray(skeleton.parents) < 0)
+    if len(roots) != 1:
+        names = ", ".join(skeleton.names[r] for r in roots[:3])
+        raise DriveFormatError(path, f"the rig has {len(roots)} root joints ({names}); it needs exactly one")
+    extent = float(np.ptp(skeleton.positions, axis=0).max())
+    if not extent >= MIN_EXTENT:
+        raise DriveFormatError(path, f"the rig's joints all lie within {extent:.2g} of one point: "
+                                     "it has no size to pose or skin")
 
 
 def rig_from_document(doc, path: str | os.PathLike) -> Rig:
@@ -170,6 +203,8 @@ def rig_from_document(doc, path: str | os.PathLike) -> Rig:
     joints = doc.get("joints")
     if not isinstance(joints, list):
         raise DriveFormatError(path, '"joints" must be a list')
+    if len(joints) > MAX_JOINTS:
+        raise DriveFormatError(path, f"the rig has {len(joints)} joints; at most {MAX_JOINTS} are supported")
     names, parents, positions, groups = [], [], [], []
     for i, j in enumerate(joints):
         if not isinstance(j, dict):
@@ -193,9 +228,10 @@ def rig_from_document(doc, path: str | os.PathLike) -> Rig:
                             np.array(positions, dtype=np.float64).reshape(-1, 3), tuple(groups))
     except DriveValueError as exc:
         raise DriveFormatError(path, str(exc)) from None
+    check_skeleton(path, skeleton)
     skin = None
     if doc.get("skin") is not None:
-        skin = _read_skin(path, doc["skin"])
+        skin = _read_skin(path, doc["skin"], doc.get("skin_sha256"))
     springs = _read_springs(path, doc.get("springs", {}))
     try:
         return Rig(skeleton, skin, str(doc.get("source", "")), springs)
@@ -238,19 +274,21 @@ def _check_hierarchy(path: Path, names: list[str], parents: list[int]) -> None:
             raise DriveFormatError(path, f"joint {i} ({names[i]}) comes before its parent {p} ({names[p]})")
 
 
-def _read_skin(path: Path, name) -> SkinWeights:
+def _read_skin(path: Path, name, digest) -> SkinWeights:
+    """The skin file `name` beside the rig file `path`; digest: its recorded SHA-256 (None in
+    files written before digests were recorded), which the file must match."""
     if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name:
         raise DriveFormatError(path, '"skin" must be a file name beside the rig file')
+    if digest is not None and not isinstance(digest, str):
+        raise DriveFormatError(path, '"skin_sha256" must be a hex string')
     skin_path = path.with_name(name)
-    try:
-        with np.load(skin_path, allow_pickle=False) as data:
-            arrays = {key: data[key] for key in ("points", "joint_index", "joint_weight")}
-    except FileNotFoundError:
-        raise DriveFormatError(skin_path, "skin file named by the rig is missing") from None
-    except KeyError as exc:
-        raise DriveFormatError(skin_path, f"skin file lacks the array {exc}") from None
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise DriveFormatError(skin_path, f"not a readable .npz skin file: {exc}") from None
+    if not skin_path.exists():
+        raise DriveFormatError(skin_path, "skin file named by the rig is missing")
+    data = read_file_bytes(skin_path)
+    if digest is not None and content_digest(data) != digest.lower():
+        raise DriveFormatError(skin_path, f"does not belong to {path.name}: it was written by another save "
+                                          "(an interrupted save, or a file copied over it)")
+    arrays = read_npz(skin_path, ("points", "joint_index", "joint_weight"), data)
     try:
         return SkinWeights(**arrays)
     except DriveValueError as exc:

@@ -99,7 +99,7 @@ def test_broken_files_raise_errors_naming_the_file(tmp_path):
 
     path.write_text(text)
     npz.write_bytes(good_npz[: len(good_npz) // 2])
-    with pytest.raises(ProjectFileError, match="work.drive.npz: not a readable .npz") as caught:
+    with pytest.raises(ProjectFileError, match="work.drive.npz: does not belong to work.drive") as caught:
         load_project(path)
     assert caught.value.path == str(npz)
     npz.write_bytes(good_npz)

@@ -116,7 +116,8 @@ def write_doc(path, joints, **extra):
     return path
 
 
-J = lambda name, parent, group="body": {"name": name, "parent": parent, "position": [0, 1, 2], "group": group}  # noqa: E731
+J = lambda name, parent, group="body": {"name": name, "parent": parent, "position": [0, 1 + len(name) + ord(name[0]) / 100, 2],  # noqa: E731
+                                       "group": group}
 
 
 @pytest.mark.parametrize("joints,message", [
@@ -154,7 +155,7 @@ def test_bad_skin_files(tmp_path):
     (tmp_path / "r.rig.npz").write_bytes(b"PK\x03\x04 broken")
     with pytest.raises(DriveFormatError, match="npz"):
         read_rig(path)
-    path = write_doc(tmp_path / "s.rig.json", [J("a", -1)], skin="../elsewhere.npz")
+    path = write_doc(tmp_path / "s.rig.json", [J("a", -1), J("b", 0)], skin="../elsewhere.npz")
     with pytest.raises(DriveFormatError, match="beside"):
         read_rig(path)
 

@@ -22,7 +22,7 @@ Tolerance. Tabs, CR/LF/CRLF line ends, blank lines, `#` comments, keyword case a
 "Frames:"/"Frame Time:" spacing may vary. Rows beyond the declared frame count are ignored and
 fewer complete rows than declared are used as they are, both with a `BVHWarning`. A frame time
 is taken as an integer rate when it equals 1/round(fps) to the precision it is written with
-(".0083333" and "0.008333" are 120 fps). Anything else malformed raises `DriveFormatError`
+(".0083333" and "0.008333" are 120 fps); rates outside MIN_FPS..MAX_FPS are refused. Anything else malformed raises `DriveFormatError`
 naming the file and, for a problem in its text, the line.
 """
 
@@ -41,8 +41,11 @@ import numpy as np
 from drive_core.motion import Motion, leg_length
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.atomic import write_atomic
+from drive_core.files import read_file_bytes
 from drive_core.rotation import matrix_to_quat, quat_to_matrix
 
+#: Frame rates a clip may have, frames per second (outside: the frame time is a typo or garbage).
+MIN_FPS, MAX_FPS = 0.1, 10000.0
 #: Metres per file unit for the `units` names read_bvh and write_bvh accept.
 UNIT_SCALES = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cmu": 0.0254 / 0.45}
 #: The scales `units="auto"` chooses from.
@@ -82,11 +85,7 @@ def read_bvh(path: str | os.PathLike, units: str | float = "auto") -> Motion:
     """Read a BVH file into a `Motion` (metres, quaternions); see the module docstring for the
     rules. units: "auto", a key of `UNIT_SCALES`, or metres per file unit."""
     fixed = _resolve_units(units, allow_auto=True)
-    try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot read: {exc.strerror or exc}") from None
+    raw = read_file_bytes(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
@@ -371,6 +370,9 @@ def _fps(path, tok: str, n: int) -> float:
         raise DriveFormatError(path, f"line {n}: frame time {_show(tok)} is not a number") from None
     if not exact.is_finite() or not 0 < frame_time < math.inf or not math.isfinite(1.0 / frame_time):
         raise DriveFormatError(path, f"line {n}: frame time {_show(tok)} is not a positive number")
+    if not 1.0 / MAX_FPS <= frame_time <= 1.0 / MIN_FPS:
+        raise DriveFormatError(path, f"line {n}: frame time {_show(tok)} s is outside {1 / MAX_FPS:g}..{1 / MIN_FPS:g} s "
+                                     f"({MIN_FPS:g} to {MAX_FPS:g} frames per second)")
     fps = 1.0 / frame_time
     rate = round(fps)
     half_digit = 0.5 * 10.0 ** exact.as_tuple().exponent

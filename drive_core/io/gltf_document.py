@@ -24,6 +24,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from drive_core.errors import DriveFormatError
+from drive_core.files import read_file_bytes
 from drive_core.io.gltf_compression import (DRACO_EXTENSION, MESHOPT_EXTENSIONS, decode_draco, decode_meshopt_view,
                                             draco_extension, is_fallback, meshopt_extension)
 
@@ -310,10 +311,7 @@ class GltfDocument:
 def read_gltf(path: str | os.PathLike) -> GltfDocument:
     """Parse a .gltf/.glb/.vrm file and load its buffers; DriveFormatError on any problem."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise DriveFormatError(path, f"cannot read file: {exc.strerror or exc}") from None
+    data = read_file_bytes(path)
     try:
         gltf = _parse(path, data)
         if gltf is None or not all(isinstance(getattr(gltf, k), list) for k in _LISTS):

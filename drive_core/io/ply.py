@@ -24,6 +24,7 @@ from numpy.lib import recfunctions
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.atomic import write_atomic
+from drive_core.files import read_file_bytes
 
 #: PLY scalar type names -> numpy type codes (without byte order).
 PLY_TYPES = {
@@ -79,14 +80,6 @@ class PlyHeader:
 
     def element(self, name: str) -> PlyElement | None:
         return next((e for e in self.elements if e.name == name), None)
-
-
-def read_file_bytes(path: str | os.PathLike) -> bytes:
-    """The whole file, with OS errors reported as DriveFormatError."""
-    try:
-        return Path(path).read_bytes()
-    except (OSError, MemoryError) as exc:
-        raise DriveFormatError(path, f"cannot read file: {exc}") from None
 
 
 def _ply_type(token: str, path, lineno: int) -> str:
