@@ -36,7 +36,8 @@ def _rigger(args):
 
     t0 = time.perf_counter()
     rigger = Rigger.from_pretrained(args.models, threads=args.threads, joints=getattr(args, "joints", "gsdiff"),
-                                    pull_inside=not getattr(args, "no_pull_inside", False))
+                                    pull_inside=not getattr(args, "no_pull_inside", False),
+                                    secondary=getattr(args, "predictor", None))
     return rigger, time.perf_counter() - t0
 
 
@@ -46,17 +47,54 @@ def _axes(args) -> tuple[str | None, str | None]:
     return args.up, args.facing
 
 
+def parse_density(text: str | None):
+    """`--density`: None, one number for every group ("0.7"), or per group ("hair=0.3,cloth=0.7";
+    groups not named keep the default) -> None, a float or {group: float}."""
+    from drive_core.rigging.gsdiff import SECONDARY_GROUPS
+
+    if text is None:
+        return None
+    pairs = [part.partition("=") for part in text.split(",")] if "=" in text else [("", "", text)]
+    out = {}
+    for name, _, number in pairs:
+        name = name.strip()
+        if name and name not in SECONDARY_GROUPS:
+            raise DriveValueError(f"--density: unknown group {name!r} (use {', '.join(SECONDARY_GROUPS)})")
+        try:
+            out[name] = float(number)
+        except ValueError:
+            raise DriveValueError(f"--density {text!r}: give a number in [0, 1] or GROUP=NUMBER,... "
+                                  "(e.g. hair=0.3,cloth=0.7)") from None
+        if not 0.0 <= out[name] <= 1.0:
+            raise DriveValueError(f"--density {text!r}: densities lie in [0, 1]")
+    return out.pop("") if "" in out else out
+
+
+def parse_groups(text: str) -> tuple[str, ...]:
+    """`--resample hair,cloth` -> ("hair", "cloth"), each a secondary group."""
+    from drive_core.rigging.gsdiff import SECONDARY_GROUPS
+
+    groups = tuple(g.strip() for g in text.split(",") if g.strip())
+    bad = [g for g in groups if g not in SECONDARY_GROUPS]
+    if bad or not groups:
+        raise DriveValueError(f"--resample {text!r}: name groups among {', '.join(SECONDARY_GROUPS)}")
+    return groups
+
+
 def cmd_rig(args) -> int:
-    from drive_core.rig import write_rig
+    from drive_core.rig import read_rig, write_rig
 
     if args.steps is not None and args.steps < 1:
         raise DriveValueError("--steps must be at least 1")
+    density = parse_density(args.density)
+    resample = parse_groups(args.resample)
     up, facing = _axes(args)
+    keep = None if args.keep is None else read_rig(args.keep).skeleton
     g, points, what = load_input(args.input)
     rigger, load_s = _rigger(args)
     t0 = time.perf_counter()
     result = rigger.rig(g, skin_points=points, steps=args.steps, seed=args.seed, up=up, facing=facing,
-                        source=Path(args.input).name)
+                        source=Path(args.input).name, density=density, keep=keep, resample=resample)
     rig_s = time.perf_counter() - t0
     out = Path(args.output) if args.output else default_output(args.input)
     write_rig(out, result.rig)
@@ -103,6 +141,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
                    help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "
                         "baseline (docs/results.md compares them)")
+    p.add_argument("--predictor", choices=("gsdiff", "regression"),
+                   help="secondary (hair, cloth) joint predictor alone: GSDiff's consensus of 48 samples or "
+                        "the one-pass regression baseline (default: as --joints)")
+    p.add_argument("--density", metavar="D",
+                   help="how many secondary joints, 0-1: 0 only the joints every sample agrees on, 1 every "
+                        "joint any sample proposes; default the expected-IoU choice (= 0.5). One number, or per "
+                        "group: hair=0.3,cloth=0.7 (groups not named keep the default)")
+    p.add_argument("--keep", metavar="KEEP.rig.json",
+                   help="keep this rig's body joints and the secondary joints outside --resample exactly "
+                        "(names, parents, positions) and sample the rest anew around them")
+    p.add_argument("--resample", default="hair,cloth,accessory", metavar="GROUPS",
+                   help="with --keep: the groups sampled anew (default hair,cloth,accessory: all secondary)")
     p.add_argument("--no-pull-inside", action="store_true",
                    help="keep body joints where the model puts them, even outside the character")
     _common(p)

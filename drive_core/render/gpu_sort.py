@@ -85,11 +85,12 @@ class GpuRadixSort:
 
 
 def sort_pairs_on_cpu(keys: moderngl.Buffer, values: moderngl.Buffer, count: int) -> None:
-    """The CPU fallback: read `count` pairs back, numpy stable argsort, upload the sorted values
-    (the draw reads only the order; keys stay as they were)."""
+    """The CPU fallback: read `count` pairs back, sort by key and then by value (splat index), so
+    equal keys draw in the same order whatever order the prepare stage's atomics wrote them in;
+    upload the sorted values (the draw reads only the order; keys stay as they were)."""
     k = np.frombuffer(keys.read(size=4 * count), dtype=np.uint32)
     v = np.frombuffer(values.read(size=4 * count), dtype=np.uint32)
-    values.write(v[np.argsort(k, kind="stable")].tobytes())
+    values.write(v[np.lexsort((v, k))].tobytes())
 
 
 def sort_on_gpu(ctx: moderngl.Context, keys: np.ndarray, values: np.ndarray | None = None,

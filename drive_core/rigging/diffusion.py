@@ -6,6 +6,12 @@ at low noise the network only adds a small correction to its input. (Predicting 
 trained to a denoiser that ignored x_t and answered from the condition alone, 5% of the height
 off even at t = 0.) Sampling is DDIM with η = 0 over `steps` evenly spaced timesteps, driven by
 the x_0 estimates.
+
+**Inpainting** (`Known`): some tokens are given (kept joints) and the rest are sampled around
+them. Two ways, both ending with the given tokens exactly: "replace" (RePaint without its
+resampling jumps) overwrites the given tokens of x_t with their own noised values,
+√ᾱ_t·x_0 + √(1−ᾱ_t)·ε with ε that token's starting noise, before every step; "x0" overwrites them
+in each step's x_0 estimate, so the DDIM step carries them towards their values.
 """
 
 from __future__ import annotations
@@ -64,11 +70,35 @@ class NoiseSchedule:
         return ab_n.sqrt() * x0_pred + (1 - ab_n).sqrt() * eps
 
     def sample(self, denoise: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], shape: tuple[int, ...],
-               steps: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """Run the sampler: denoise(x_t (shape), t (B,)) -> x0 prediction; returns the final x0."""
+               steps: int, generator: torch.Generator | None = None, known: "Known | None" = None) -> torch.Tensor:
+        """Run the sampler: denoise(x_t (shape), t (B,)) -> x0 prediction; returns the final x0.
+        known: tokens that are given (inpainting); the noise drawn is the same with or without."""
         x = torch.randn(shape, generator=generator)
+        noise = x.clone()
         times = self.inference_timesteps(steps)
         for i, t in enumerate(times):
+            if known is not None and known.mode == "replace":
+                x = known.apply(x, self.add_noise(known.values, torch.full((shape[0],), t), noise))
             x0 = denoise(x, torch.full((shape[0],), t, dtype=torch.long))
+            if known is not None:
+                x0 = known.apply(x0, known.values) if known.mode == "x0" or i + 1 == len(times) else x0
             x = self.step(x, x0, t, times[i + 1] if i + 1 < len(times) else None)
         return x
+
+
+@dataclass(frozen=True)
+class Known:
+    """Given tokens for inpainting: mask (B, J) bool, values (B, J, D) x_0 (read where mask is
+    set); mode "replace" or "x0" (see the module docstring)."""
+
+    mask: torch.Tensor
+    values: torch.Tensor
+    mode: str = "replace"
+
+    def __post_init__(self):
+        if self.mode not in ("replace", "x0"):
+            raise ValueError(f"inpainting mode must be 'replace' or 'x0', got {self.mode!r}")
+
+    def apply(self, x: torch.Tensor, given: torch.Tensor) -> torch.Tensor:
+        """x (B, J, D) with the masked tokens taken from `given` (B, J, D)."""
+        return torch.where(self.mask[..., None], given, x)

@@ -14,10 +14,10 @@ from torch import nn
 
 from drive_core.rigging.boneflow import BoneFlowNet
 from drive_core.rigging.consensus import consensus_joints
-from drive_core.rigging.diffusion import NoiseSchedule
+from drive_core.rigging.diffusion import Known, NoiseSchedule
 from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
 from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SECONDARY_GROUPS, SLOTS, Denoiser, DenoiserConfig,
-                                       Regressor, merge_slots, to_canonical)
+                                       Regressor, merge_slots, to_canonical, to_normalised)
 from drive_core.rigging.orientation import OrientationNet
 from drive_core.rigging.skinning import K_CANDIDATES, SkinNet
 
@@ -50,17 +50,20 @@ def x0_estimate(schedule: NoiseSchedule, head: Denoiser, x_t: torch.Tensor, t: t
 
 
 def sample_joints(schedule: NoiseSchedule, head: Denoiser, enc: Encoded, shape: tuple[int, ...], steps: int,
-                  generator: torch.Generator | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
+                  generator: torch.Generator | None = None,
+                  known: Known | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
     """DDIM sampling with `head` (each step's x_0 estimate fed to the next when the head is
-    self-conditioned) -> (x_0 (shape), the last step's group logits or None)."""
+    self-conditioned, with the `known` tokens at their values) -> (x_0 (shape), the last step's
+    group logits or None). known: tokens given in z space (inpainting, see diffusion.Known)."""
     memory = head.memory(enc)
     last = {"x0": None, "logits": None}
 
     def denoise(x, t):
-        last["x0"], last["logits"] = x0_estimate(schedule, head, x, t, enc, memory, last["x0"])
-        return last["x0"]
+        x0, last["logits"] = x0_estimate(schedule, head, x, t, enc, memory, last["x0"])
+        last["x0"] = x0 if known is None else known.apply(x0, known.values)
+        return x0
 
-    return schedule.sample(denoise, shape, steps, generator), last["logits"]
+    return schedule.sample(denoise, shape, steps, generator, known), last["logits"]
 
 
 def repeat_encoded(enc: Encoded, r: int) -> Encoded:
@@ -156,17 +159,36 @@ class OtherPredictor:
                              set_loss=config.get("set_loss", False))
         return with_encoders(Denoiser(cfg), encoders)
 
+    def sample(self, model, enc: Encoded, steps: int, generator=None, fixed: torch.Tensor | None = None,
+               mode: str = "replace") -> tuple[torch.Tensor, torch.Tensor]:
+        """CONSENSUS_SAMPLES sampled slot sets per row -> (slots (B, R, SLOTS, 4) normalised
+        (x, y, z, e), group indices (B, R, SLOTS) into SECONDARY_GROUPS, the final step's).
+
+        fixed: (F, 3) canonical joints every row's sets must hold (inpainting, batch of one): the
+        first F slots are given them (existence on) and the rest are sampled around them, by
+        `mode` ("replace" or "x0", see diffusion.Known)."""
+        r = CONSENSUS_SAMPLES
+        b = enc.points.shape[0]
+        shape = (b * r, SLOTS, 4)
+        known = None
+        if fixed is not None and len(fixed):
+            if b != 1 or len(fixed) > SLOTS:
+                raise ValueError(f"inpainting takes one character and at most {SLOTS} joints")
+            values = torch.zeros(shape)
+            values[:, :len(fixed), :3] = to_normalised(fixed.to(values.dtype))
+            values[:, :len(fixed), 3] = 1.0
+            mask = torch.zeros(shape[:2], dtype=torch.bool)
+            mask[:, :len(fixed)] = True
+            known = Known(mask, values, mode)
+        x, logits = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), shape, steps, generator, known)
+        return x.reshape(b, r, SLOTS, 4), logits.argmax(-1).reshape(b, r, SLOTS)
+
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """-> per row (positions (K, 3) canonical, group index (K,) into SECONDARY_GROUPS), the
         expected-IoU consensus of CONSENSUS_SAMPLES sampled sets (drive_core.rigging.consensus)."""
-        r = CONSENSUS_SAMPLES
-        b = enc.points.shape[0]
-        x, logits = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), (b * r, SLOTS, 4), steps,
-                                  generator)
-        x = x.reshape(b, r, SLOTS, 4)
-        groups = logits.argmax(-1).reshape(b, r, SLOTS)  # the group logits of the final step
+        x, groups = self.sample(model, enc, steps, generator)
         return [consensus_joints(to_canonical(x[i, ..., :3]), groups[i], x[i, ..., 3] > 0, enc.points[i],
-                                 CONSENSUS_MERGE, SURFACE_GAP, len(SECONDARY_GROUPS)) for i in range(b)]
+                                 CONSENSUS_MERGE, SURFACE_GAP, len(SECONDARY_GROUPS)) for i in range(x.shape[0])]
 
 
 class OtherRegressionPredictor(OtherPredictor):

@@ -10,7 +10,7 @@ file's frame.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -21,8 +21,12 @@ from drive_core.errors import DriveError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.rigging.checkpoints import load_checkpoint
+from drive_core.rigging.consensus import Clusters, sample_clusters
+from drive_core.rigging.decoding import Density, SecondarySamples, decode, named_skeleton, ordered_kept
 from drive_core.rigging.features import Encoded, Encoders
-from drive_core.rigging.predictors import predictor_registry
+from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
+from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
+                                          slots_to_joints)
 from drive_core.rigging.refine import pull_inside
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
@@ -31,8 +35,6 @@ from drive_core.metrics import point_segment_distances, skeleton_segments
 from drive_core.render.offscreen import render_images, to_uint8
 from drive_core.render.views import canonical_cameras
 from drive_core.resources import asset_path
-from drive_core.rigging.bones import connect, reindex_parents, topological_order
-from drive_core.rigging.naming import secondary_names
 from drive_core.rigging.orientation import detect_orientation
 from drive_core.rigging.skinning import skin_points
 
@@ -45,6 +47,9 @@ STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt"
 JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
+#: How kept joints condition the secondary sampler (drive_core.rigging.diffusion.Known):
+#: "replace" keeps re-sampled hair as accurate as a fresh sample (docs/method.md#keep).
+INPAINT_MODE = "replace"
 #: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
 #: samples is most accurate at 4 DDIM steps on the validation split (predictors.BODY_SAMPLES);
 #: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
@@ -76,6 +81,9 @@ class RigResult:
     timings: dict[str, float] = field(default_factory=dict)
     rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     orientation_confidence: float = 1.0
+    #: The secondary samples behind the rig, decoding into the input's coordinates:
+    #: `decoding.decode(result.samples, density)` gives the skeleton at another density.
+    samples: SecondarySamples | None = None
 
 
 #: The stages of `Rigger.rig`, in order, as reported to a progress callback.
@@ -162,18 +170,21 @@ class Rigger:
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
-                        joints: str = "gsdiff", pull_inside: bool = True) -> "Rigger":
+                        joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
-        predictors (JOINT_MODELS: "gsdiff" or "regression"); pull_inside: see Rigger."""
-        if joints not in JOINT_MODELS:
-            raise DriveValueError(f"unknown joint predictor {joints!r}: use one of {', '.join(JOINT_MODELS)}")
+        predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
+        alone (default: as `joints`); pull_inside: see Rigger."""
+        for choice in (joints, secondary or joints):
+            if choice not in JOINT_MODELS:
+                raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
         if threads:
             torch.set_num_threads(threads)
         directory = Path(directory) if directory else default_model_dir()
         registry = predictor_registry()
         stages, models, cards, known = {}, {}, {}, []
         for name in ("body", "other", "boneflow", "skin", "orientation"):
-            file, stage = JOINT_MODELS[joints].get(name, (STAGE_FILES[name], name))
+            chosen = (secondary or joints) if name == "other" else joints
+            file, stage = JOINT_MODELS[chosen].get(name, (STAGE_FILES[name], name))
             path = directory / file
             if not path.exists():
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
@@ -201,8 +212,10 @@ class Rigger:
 
     def _canonical_inputs(self, g: Gaussians, clock: _Clock, seed: int) -> RigInputs:
         cams = canonical_cameras(128, 128)
+        # the CPU sort orders equal depth keys by splat index: the views (and the rig) come out the
+        # same on every run, which the GPU sort's thread-ordered ties do not guarantee
         views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in ("front", "back", "left",
-                                                                                    "right")])])
+                                                                                    "right")], sort="cpu")])
         clock.lap("views")
         opaque = _opaque_pool(g, SAMPLING_POOL, seed)
         index = opaque_sample(g.subset(opaque))
@@ -216,43 +229,77 @@ class Rigger:
 
     @torch.no_grad()
     def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
-                          clock: _Clock | None = None, cloud: np.ndarray | None = None) -> tuple[Skeleton, Encodings]:
+                          clock: _Clock | None = None, cloud: np.ndarray | None = None,
+                          density: Density = None) -> tuple[Skeleton, Encodings]:
         """Joints, bones and names in the canonical frame, and the encodings (for skinning).
         cloud: (N, 3) canonical Gaussian means; with it and `self.pull_inside`, body joints
-        outside the character are pulled into it (drive_core.rigging.refine)."""
+        outside the character are pulled into it (drive_core.rigging.refine). density: see
+        drive_core.rigging.decoding.decode."""
+        samples, enc = self.sample(inputs, steps, seed, clock, cloud)
+        skeleton = decode(samples, density)
+        if clock is not None:
+            clock.lap("bones")
+        return skeleton, enc
+
+    @torch.no_grad()
+    def sample(self, inputs: RigInputs, steps: int | None = None, seed: int = 0, clock: _Clock | None = None,
+               cloud: np.ndarray | None = None, kept: Skeleton | None = None,
+               resample: tuple[str, ...] = SECONDARY_GROUPS) -> tuple[SecondarySamples, Encodings]:
+        """The body joints and the secondary samples of one character (canonical frame), and the
+        encodings. kept: joints to keep (canonical; all 25 body joints and any secondary ones):
+        the body is not sampled, the secondary sampler is given the kept secondary joints and
+        only clusters of the `resample` groups become new joints."""
         clock = clock or _Clock()
         enc = self.encodings(inputs)
         gen = torch.Generator().manual_seed(seed)
         for stage in ("body", "other", "boneflow", "skin"):
             enc[stage]
         clock.lap("encoders")
-        body = self.stages["body"].predict(self.models["body"], enc["body"], steps or DEFAULT_STEPS["body"],
-                                           gen)[0].numpy()
-        if cloud is not None and self.pull_inside:
-            body = pull_inside(body, cloud).astype(np.float32)
+        if kept is None:
+            body = self.stages["body"].predict(self.models["body"], enc["body"], steps or DEFAULT_STEPS["body"],
+                                               gen)[0].numpy()
+            if cloud is not None and self.pull_inside:
+                body = pull_inside(body, cloud).astype(np.float32)
+        else:
+            body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")
-        pos, grp = self.stages["other"].predict(self.models["other"], enc["other"], steps or DEFAULT_STEPS["other"],
-                                                gen)[0]
+        fixed = None if kept is None else kept.positions[np.array([g != "body" for g in kept.groups], bool)]
+        slots, slot_groups, clusters = self._secondary(enc["other"], steps or DEFAULT_STEPS["other"], gen, fixed)
         clock.lap("other joints")
-        skeleton = self.connect_joints(body, pos.numpy(), grp.numpy(), inputs, enc)
-        clock.lap("bones")
-        return skeleton, enc
+        flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
+        samples = SecondarySamples(slots, slot_groups, clusters, body, inputs.points, flow, np.eye(4))
+        return (samples if kept is None else samples.with_kept(kept, resample)), enc
+
+    def _secondary(self, enc: Encoded, steps: int, gen: torch.Generator,
+                   fixed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, Clusters]:
+        """(slots (R, S, 4), slot groups (R, S), Clusters of the free slots) of the secondary
+        predictor; fixed: (F, 3) canonical kept secondary joints given to GSDiff's sampler. The
+        regression baseline's one pass is one sample whose merged joints all have p = 1."""
+        stage, model = self.stages["other"], self.models["other"]
+        if isinstance(stage, OtherRegressionPredictor):
+            x, logits = model.head(enc)
+            pos, grp = slots_to_joints(x, logits.argmax(-1), enc.points, stage.min_support)[0]
+            centres = pos.numpy().astype(np.float64)
+            clusters = Clusters(centres, np.ones(len(centres)), grp.numpy().astype(np.int64),
+                                np.ones(len(centres), dtype=bool))
+            return x[0].numpy()[None], logits[0].argmax(-1).numpy()[None], clusters
+        fixed_t = None if fixed is None or len(fixed) == 0 else torch.from_numpy(np.asarray(fixed, np.float32))
+        x, groups = stage.sample(model, enc, steps, gen, fixed_t, INPAINT_MODE)
+        x, groups = x[0], groups[0]
+        free = x[..., 3] > 0
+        if fixed_t is not None:
+            free[:, :len(fixed_t)] = False
+        clusters = sample_clusters(slots_to_canonical(x[..., :3]).numpy(), groups.numpy(), free.numpy(),
+                                   enc.points[0].numpy(), CONSENSUS_MERGE, SURFACE_GAP, len(SECONDARY_GROUPS))
+        return x.numpy(), groups.numpy().astype(np.int64), clusters
 
     @torch.no_grad()
     def connect_joints(self, body: np.ndarray, secondary: np.ndarray, secondary_groups: np.ndarray,
                        inputs: RigInputs, enc: Encodings) -> Skeleton:
         """Canonical body joints (25, 3) and secondary joints (K, 3) with group indices (K,) into
         SECONDARY_GROUPS -> the named skeleton, bones by BoneFlow + MST, in topological order."""
-
-        joints = np.concatenate([body, secondary.reshape(-1, 3)]).astype(np.float32)
-        groups = np.concatenate([np.zeros(len(body), dtype=np.int64), np.asarray(secondary_groups, np.int64) + 1])
         flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
-        parents = connect(joints, groups, inputs.points, flow)
-        names = list(BODY_JOINTS) + secondary_names(parents, groups, joints)
-        order = topological_order(parents)
-        parents = reindex_parents(parents, order)
-        joints, groups, names = joints[order], groups[order], [names[i] for i in order]
-        return Skeleton(tuple(names), parents.astype(np.int32), joints, tuple(GROUPS[i] for i in groups))
+        return named_skeleton(body, secondary, secondary_groups, inputs.points, flow)
 
     @torch.no_grad()
     def skin_canonical(self, enc: Encodings, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -275,26 +322,39 @@ class Rigger:
 
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int | None = None, seed: int = 0,
             up: str | None = None, facing: str | None = None, source: str = "",
-            progress: Callable[[str, float], bool | None] | None = None) -> RigResult:
+            progress: Callable[[str, float], bool | None] | None = None, density: Density = None,
+            keep: Skeleton | None = None, resample: tuple[str, ...] = SECONDARY_GROUPS) -> RigResult:
         """Rig `g` (file coordinates). skin_points: (M, 3) elements to skin in file coordinates
         (default: g.means; mesh vertices for a mesh input). progress(stage, fraction) is called
         after each of STAGES; returning False cancels (RigCancelled). steps: denoising steps of
-        both diffusion models (None: DEFAULT_STEPS). Another seed samples another skeleton."""
+        both diffusion models (None: DEFAULT_STEPS). Another seed samples another skeleton.
+        density: how many secondary joints (drive_core.rigging.decoding.decode; None: the
+        expected-IoU choice). keep: joints to keep exactly (file coordinates; all 25 body joints
+        and any secondary ones); the secondary joints of the `resample` groups are sampled anew
+        around them."""
         _check_input(g)
+        if keep is not None:
+            keep = _kept_joints(keep, resample)
         clock = _Clock(progress)
         to_canonical, rot, conf = self.canonical_transform(g, up, facing)
         clock.lap("orientation")
         gc = g.transformed(to_canonical)
         inputs = self._canonical_inputs(gc, clock, seed)
-        skeleton_c, enc = self.predict_canonical(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY])
+        to_file = np.linalg.inv(to_canonical)
+        kept_c = None if keep is None else keep.transformed(to_canonical)
+        samples, enc = self.sample(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY], kept_c, resample)
+        samples = samples.in_frame(to_file)
+        if keep is not None:
+            samples = replace(samples, kept=ordered_kept(keep))  # the caller's exact positions, no round trip
+        skeleton = decode(samples, density)
+        clock.lap("bones")
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
-        pts_c = _apply(to_canonical, pts)
-        index, weight = self.skin_canonical(enc, skeleton_c, pts_c)
+        skeleton_c = skeleton.transformed(to_canonical)
+        index, weight = self.skin_canonical(enc, skeleton_c, _apply(to_canonical, pts))
         clock.lap("skinning")
         warnings = _humanoid_warnings(skeleton_c, inputs.points, conf)
-        to_file = np.linalg.inv(to_canonical)
-        rig = Rig(skeleton_c.transformed(to_file), SkinWeights(pts.astype(np.float32), index, weight), source=source)
-        return RigResult(rig, warnings, clock.timings, rot, conf)
+        rig = Rig(skeleton, SkinWeights(pts.astype(np.float32), index, weight), source=source)
+        return RigResult(rig, warnings, clock.timings, rot, conf, samples)
 
     def skin(self, g: Gaussians, skeleton: Skeleton, skin_points: np.ndarray | None = None,
              up: str | None = None, facing: str | None = None) -> SkinWeights:
@@ -309,6 +369,19 @@ class Rigger:
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         index, weight = self.skin_canonical(enc, skeleton.transformed(to_canonical), _apply(to_canonical, pts))
         return SkinWeights(pts.astype(np.float32), index, weight)
+
+
+def _kept_joints(keep: Skeleton, resample: tuple[str, ...]) -> Skeleton:
+    """The joints of `keep` outside the `resample` groups (children of a dropped joint re-attach
+    to its nearest kept ancestor); every body joint must be there."""
+    unknown = sorted(set(resample) - set(SECONDARY_GROUPS))
+    if unknown:
+        raise DriveValueError(f"cannot re-sample group {unknown[0]!r}: use {', '.join(SECONDARY_GROUPS)}")
+    missing = [n for n in BODY_JOINTS if n not in keep.names]
+    if missing:
+        raise DriveValueError(f"the kept rig lacks body joint {missing[0]} (keep a rig made by drive rig)")
+    kept, _ = keep.subset(np.array([g not in resample for g in keep.groups], dtype=bool))
+    return kept
 
 
 def _opaque_pool(g: Gaussians, size: int, seed: int) -> np.ndarray:
