@@ -231,14 +231,17 @@ def is_sog_folder(path: str | os.PathLike) -> bool:
 
 # ----------------------------------------------------------------------------- writing
 def fit_codebook(values: np.ndarray, size: int = 256, iterations: int = 10) -> tuple[np.ndarray, np.ndarray]:
-    """1D k-means: (codebook (size,) ascending float32, labels (values.shape) uint8) of `values`."""
+    """1D k-means with the first and last entries pinned to the smallest and largest value, so
+    every value lies between two entries: (codebook (size,) ascending float32, labels
+    (values.shape) uint8, each the nearest entry)."""
     flat = values.astype(np.float64).ravel()
-    centres = np.quantile(flat, (np.arange(size) + 0.5) / size)
+    centres = np.quantile(flat, np.linspace(0.0, 1.0, size))
     for _ in range(iterations):
         labels = _nearest(centres, flat)
         sums = np.bincount(labels, flat, minlength=size)
         counts = np.bincount(labels, minlength=size)
         centres = np.where(counts > 0, sums / np.maximum(counts, 1), centres)
+        centres[0], centres[-1] = flat.min(), flat.max()
         centres.sort()
     centres = centres.astype(np.float32)
     return centres, _nearest(centres.astype(np.float64), flat).astype(np.uint8).reshape(values.shape)
