@@ -11,11 +11,12 @@ from pathlib import Path
 from imgui_bundle import portable_file_dialogs as pfd
 
 from drive_core.io.mesh import MESH_EXTENSIONS
+from drive_core.io.motion_file import MOTION_EXTENSIONS
 
 FILE_FILTERS = ["Splats and meshes", " ".join(sorted({"*.ply", "*.splat", *(f"*{e}" for e in MESH_EXTENSIONS)})),
                 "All files", "*"]
 RIG_FILTERS = ["Rig files", "*.rig.json", "All files", "*"]
-BVH_FILTERS = ["BVH motion", "*.bvh", "All files", "*"]
+MOTION_FILTERS = ["Motion clips (BVH, VRM Animation)", " ".join(f"*{e}" for e in MOTION_EXTENSIONS), "All files", "*"]
 PROJECT_FILTERS = ["DRiVE projects", "*.drive", "All files", "*"]
 LINUX_DIALOG_HELPERS = ("zenity", "matedialog", "qarma", "kdialog")  # what portable-file-dialogs runs
 
@@ -43,7 +44,8 @@ class NativeDialogs:
         self._ask("save-rig", lambda: pfd.save_file("Save rig", start or str(Path.cwd()), RIG_FILTERS))
 
     def add_clips(self) -> None:
-        self._ask("clip", lambda: pfd.open_file("Add BVH clips", str(Path.cwd()), BVH_FILTERS, pfd.opt.multiselect))
+        self._ask("clip", lambda: pfd.open_file("Add motion clips", str(Path.cwd()), MOTION_FILTERS,
+                                                                 pfd.opt.multiselect))
 
     def open_project(self) -> None:
         self._ask("open-project", lambda: pfd.open_file("Open project", str(Path.cwd()), PROJECT_FILTERS))

@@ -322,11 +322,12 @@ def _clip_library(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeD
                 files.remove_clip(path)
             imgui.end_popup()
     imgui.end_disabled()
-    motion.typed_bvh, fired = _path_row("BVH", motion.typed_bvh, "Bake", not busy)
+    motion.typed_bvh, fired = _path_row("Clip", motion.typed_bvh, "Bake", not busy)
     if fired:
         files.add_clip(motion.typed_bvh.strip())
         motion.bake(motion.typed_bvh.strip())
-    imgui.set_item_tooltip("Add the typed BVH to the clip library and bake it (or drop .bvh files on the window)")
+    imgui.set_item_tooltip("Add the typed .bvh or .vrma clip to the clip library and bake it (or drop motion files "
+                           "on the window)")
     if dialogs.available:
         imgui.same_line()
         if imgui.button("Add..."):

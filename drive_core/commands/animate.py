@@ -1,4 +1,4 @@
-"""`drive animate`: a rigged character playing a BVH clip, rendered to MP4 or PNG frames."""
+"""`drive animate`: a rigged character playing a motion clip (BVH or VRMA), rendered to MP4 or PNG frames."""
 
 from __future__ import annotations
 
@@ -17,11 +17,11 @@ def cmd_animate(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("animate", help="render a rigged character playing a BVH motion (H.264 MP4 or PNG frames)")
+    p = sub.add_parser("animate", help="render a rigged character playing a BVH or VRMA motion (H.264 MP4 or PNG frames)")
     p.add_argument("file", help="3DGS .ply, .splat or compressed .ply, or a mesh (.glb .vrm .obj ...): posed as discs on its surface; a --rig for a mesh skins its vertices")
     p.add_argument("--rig", help="NAME.rig.json with skin weights over the file's splats (default: rig the file now "
                                  "with the shipped models)")
-    p.add_argument("--motion", required=True, help="BVH clip, retargeted onto the rig")
+    p.add_argument("--motion", required=True, help="BVH or VRM Animation (.vrma) clip, retargeted onto the rig")
     p.add_argument("-o", "--output", help="MP4 to write")
     p.add_argument("--frames", metavar="DIR", help="write a PNG sequence DIR/frame_0000.png ... instead of a video")
     p.add_argument("--camera", choices=("orbit", "front", "follow"), default="front")

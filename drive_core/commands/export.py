@@ -51,7 +51,7 @@ def cmd_ply_sequence(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="export a rigged character (GLB), a retargeted motion (BVH) or posed PLY frames")
+    p = sub.add_parser("export", help="export a rigged character (GLB, VRM), a retargeted motion (BVH) or posed PLY frames")
     kinds = p.add_subparsers(dest="kind", required=True)
 
     def rigged(q, motion_required: bool):

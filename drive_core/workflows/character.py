@@ -22,7 +22,7 @@ from drive_core.animation.retarget import retarget
 from drive_core.animation.springs import simulate
 from drive_core.axes import up_axis_matrix
 from drive_core.io import load_gaussians
-from drive_core.io.bvh import read_bvh
+from drive_core.io.motion_file import read_motion
 from drive_core.io.mesh import MESH_EXTENSIONS, mesh_to_gaussians
 from drive_core.io.ply import read_file_bytes, read_ply_header
 from drive_core.rigging.rigger import Rigger
@@ -140,7 +140,7 @@ def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | N
     colliders' radii to the character (default: radii from its height). springs: per-chain
     SpringParams (Rig.springs; the others use their group's defaults)."""
 
-    source = read_bvh(bvh_path)
+    source = read_motion(bvh_path)
     try:
         motion = retarget(source, skeleton, in_place=in_place).motion
     except DriveValueError as exc:
