@@ -9,11 +9,12 @@ from drive_core.animation.colliders import body_colliders, segment_distance
 from drive_core.pose import skeleton_motion
 from drive_core.animation.procedural import reference_skeleton, walk_cycle
 from drive_core.animation.retarget import retarget
-from drive_core.animation.springs import H_REF, SpringRig, find_chains, simulate
+from drive_core.animation.springs import H_REF, SpringRig, find_chains, simulate, simulate_chunks, simulate_stepwise
 from drive_core.spring_params import SpringParams, default_params
 from drive_core.data.synthetic import SyntheticConfig, generate_character
 from drive_core.errors import DriveValueError
 from drive_core.skeleton import Skeleton
+from drive_core.rotation import matrix_to_quat
 
 BODY = reference_skeleton()
 HEAD = BODY.index("J_Bip_C_Head")
@@ -248,3 +249,58 @@ def test_a_rig_without_secondary_joints_is_unchanged():
     np.testing.assert_array_equal(out.root_translation, motion.root_translation)
     with pytest.raises(DriveValueError):
         simulate(motion, ponytail(2))
+
+
+def jittered(motion, seed: int):
+    """`motion` with every body rotation turned a random few degrees per frame and the root
+    shaken by up to 3 cm: a random motion that still looks like a body moving."""
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(scale=0.05, size=motion.rotations.shape)
+    noise[..., 0] = 0.0
+    root = motion.root_translation + rng.uniform(-0.03, 0.03, size=motion.root_translation.shape)
+    return type(motion)(motion.joint_names, motion.parents, motion.offsets, motion.rotations + noise, root, motion.fps)
+
+
+@pytest.mark.parametrize("seed,fps", [(6, 30), (2, 60)])
+def test_the_wavefront_equals_the_reference_steps(seed, fps):
+    character = generate_character(seed, 500)
+    sk = character.skeleton
+    motion = jittered(retarget(walk_cycle(fps, 1.0), sk).motion, seed)
+    colliders = body_colliders(sk, character.skin.points)
+    fast = simulate(motion, sk, colliders=colliders)
+    reference = simulate_stepwise(motion, sk, colliders=colliders)
+    rig = SpringRig(sk, colliders=colliders)
+    moved = rig.posed_tails(reference) - rig.posed_tails(reference)[:1]
+    assert np.abs(moved).max() > 0.05  # the tails swing
+    assert np.abs(rig.posed_tails(fast).astype(np.float64) - rig.posed_tails(reference)).max() < 1e-6
+    # the same frames a chunk at a time, for showing a clip while it is simulated
+    chunks = list(simulate_chunks(motion, sk, colliders=colliders, chunk_frames=7))
+    assert [start for start, _ in chunks] == [0, *range(1, motion.frame_count, 7)] and len(chunks[0][1]) == 1
+    np.testing.assert_allclose(np.concatenate([r for _, r in chunks]), fast.rotations, atol=1e-6)
+
+
+def test_run_equals_step_on_a_branching_chain_with_colliders():
+    """Many steps at once (`run`) against one `step` at a time, the body shaken at random: a branch
+    (a joint whose head is not its parent's tail) and tails pushed by the head sphere."""
+    sk = ponytail(4, branch=True)
+    params = {"hair": SpringParams(stiffness=0.3, drag=0.2, gravity_power=1.0, hit_radius=0.05)}
+    fast, reference = SpringRig(sk, params), SpringRig(sk, params)
+    pose = skeleton_motion(sk).global_transforms()[0].astype(np.float64)
+    rng = np.random.default_rng(1)
+    steps = 200
+    shake = np.cumsum(rng.normal(scale=0.004, size=(steps, 3)), axis=0)
+    pos = np.repeat(pose[None, :, :3, 3], steps, axis=0)
+    pos[:, :len(BODY)] += shake[:, None]
+    rot = np.repeat(pose[None, :, :3, :3], steps, axis=0)
+    for rig in (fast, reference):
+        rig.reset(pose[:, :3, :3], pose[:, :3, 3])
+    local = fast.run(rot[:, fast.drivers], pos[:, fast.drivers], 1 / 240, every=10)
+    tails = []
+    for k in range(steps):
+        state = reference.step(rot[k], pos[k], 1 / 240)
+        if k % 10 == 9:
+            tails.append(state.tails)
+            quat = matrix_to_quat(local[k // 10])
+            np.testing.assert_allclose(np.abs(np.sum(quat * state.rotations, axis=1)), 1.0, atol=1e-6)
+    np.testing.assert_allclose(fast._tails, reference._tails, atol=1e-6)
+    assert np.abs(np.diff(np.array(tails), axis=0)).max() > 1e-3  # they moved

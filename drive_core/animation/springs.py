@@ -22,13 +22,22 @@ tail lies within radius + hit_radius of a collider, that joint keeps only its re
 it (or ignores it when that is below REST_SHRINK of the radius: a long hair tip resting on the
 thigh), so the rest pose is a resting state and one joint never shrinks a collider for others.
 The springs start at the first pose with the tails at their rest directions, pushed out.
+
+Two ways to run the same scheme. `SpringRig.step` is the reference: one step, level by level
+(a joint's head is its parent's new tail, so the levels of a chain are sequential).
+`SpringRig.run` advances many steps at once as a wavefront: in its iteration i, level d takes
+step i - d, so every level moves in the same few array operations and a step costs about as much
+as one level of `step` (a chain of L levels needs L - 1 extra iterations per call). It reads the
+body poses of all its steps at once (interpolated in bulk by `simulate_chunks`) and gives the
+same result as `step` to rounding (tests/test_springs.py checks it against `simulate_stepwise`,
+the reference loop; bench/springs.py times both).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Iterator, Mapping
 
 import numpy as np
 
@@ -53,6 +62,8 @@ COLLISION_PASSES = 3
 REST_CLEARANCE_M = 1e-4
 #: ...unless that is below this fraction of the radius: then the joint ignores the collider.
 REST_SHRINK = 0.5
+#: Frames per chunk of `simulate_chunks` after the first (frame 0 alone).
+CHUNK_FRAMES = 24
 
 
 @dataclass(frozen=True)
@@ -155,8 +166,43 @@ class SpringRig:
         self.colliders = body_colliders(skeleton) if colliders is None else tuple(colliders)
         #: (S, C) float64 distance each tail keeps from each collider's axis (0: ignored).
         self.reach = self._rest_reach(tails)
+        #: (S, C) float64 squared reach, -1 where ignored (never hit).
+        self._reach2 = np.where(self.reach > 0, self.reach ** 2, -1.0)
         self._tails = np.zeros((len(self.joints), 3))
         self._prev = np.zeros((len(self.joints), 3))
+        self._wavefront_layout(depth)
+
+    def _wavefront_layout(self, depth: np.ndarray) -> None:
+        """What `run` needs: the simulated joints level by level, where each one's parent is in
+        its buffers, and the body joints whose poses drive the springs (`drivers`)."""
+        sim_parents = self.skeleton.parents[self.joints]
+        order = np.argsort(depth, kind="stable")  # (S,) slots, level by level
+        place = np.empty(len(order), dtype=np.int64)
+        place[order] = np.arange(len(order))
+        roots = int((depth == 0).sum())
+        slot = np.full(len(self.skeleton), -1)
+        slot[self.joints] = np.arange(len(self.joints))
+        parent_slot = slot[sim_parents[order]]
+        #: (D,) int64 the body joints `run` reads poses of: the chains' body parents and the colliders' joints.
+        self.drivers = np.unique(np.concatenate([sim_parents[depth == 0], [c.joint for c in self.colliders]])
+                                 .astype(np.int64))
+        driver = {int(j): d for d, j in enumerate(self.drivers)}
+        self._order, self._place, self._roots = order, place, roots
+        self._sorted_depth = depth[order]
+        self._level_start = np.searchsorted(self._sorted_depth, np.arange(len(self._levels) + 1))
+        # parent of each joint (in level order) in run's buffers: the root joints' body parents come
+        # first (one row each), then the simulated joints in level order
+        self._parent_row = np.where(parent_slot >= 0, roots + place[np.maximum(parent_slot, 0)], np.arange(len(order)))
+        self._root_driver = np.array([driver[int(p)] for p in sim_parents[order[:roots]]], dtype=np.int64)
+        # how far each tail can be from its chain's body parent: offsets and bones down the chain
+        root_of, head_span = np.arange(len(order)), np.linalg.norm(self._offset[order], axis=1)
+        for q in range(roots, len(order)):
+            root_of[q] = root_of[self._parent_row[q] - roots]
+            head_span[q] += head_span[self._parent_row[q] - roots]
+        self._root_of = root_of
+        #: (S,) float64 in level order: the largest distance of a tail from its chain's body parent.
+        self._span = head_span + self._length[order]
+        self._collider_driver = np.array([driver[c.joint] for c in self.colliders], dtype=np.int64)
 
     def posed_tails(self, motion: Motion) -> np.ndarray:
         """(T, S, 3) float32 world tail positions of the simulated joints in every frame of a
@@ -195,6 +241,7 @@ class SpringRig:
             raise DriveValueError(f"a pose needs rot ({j}, 3, 3) and pos ({j}, 3), got {rot.shape}, {pos.shape}")
         starts = np.array([rot[c.joint] @ c.start + pos[c.joint] for c in self.colliders]).reshape(-1, 3)
         ends = np.array([rot[c.joint] @ c.end + pos[c.joint] for c in self.colliders]).reshape(-1, 3)
+        axes = _capsule_axes(starts.T[None], ends.T[None])
         local = np.empty((len(self.joints), 3, 3))
         for level in self._levels:
             joints = self.joints[level]
@@ -202,7 +249,7 @@ class SpringRig:
             head = pos[self.skeleton.parents[joints]] + np.einsum("nij,nj->ni", parent_rot, self._offset[level])
             rest_dir = np.einsum("nij,nj->ni", parent_rot, self._axis[level])
             if h is None:
-                nxt = self._collide(level, head, head + rest_dir * self._length[level, None], rest_dir, starts, ends)
+                nxt = self._collide(level, head, head + rest_dir * self._length[level, None], rest_dir, *axes)
                 self._prev[level] = nxt
             else:
                 cur, prev = self._tails[level], self._prev[level]
@@ -210,7 +257,7 @@ class SpringRig:
                 pull = self._stiff[level, None] * rest_dir + self._gravity[level]
                 moved = cur + (cur - prev) * keep + pull * (h * h / H_REF)
                 nxt = _on_sphere(head, moved, self._length[level], rest_dir)
-                nxt = self._collide(level, head, nxt, rest_dir, starts, ends)
+                nxt = self._collide(level, head, nxt, rest_dir, *axes)
                 self._prev[level] = cur
             self._tails[level] = nxt
             bone_dir = np.einsum("nji,nj->ni", parent_rot, nxt - head) / self._length[level, None]
@@ -220,29 +267,150 @@ class SpringRig:
         return SpringState(self._tails.astype(np.float32), velocities.astype(np.float32),
                            matrix_to_quat(local).astype(np.float32))
 
-    def _collide(self, level: np.ndarray, head: np.ndarray, tail: np.ndarray, fallback: np.ndarray,
-                 starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-        """Tails (n, 3) of the joints `level` pushed out of the colliders, whose axes run from
-        starts (C, 3) to ends (C, 3), deepest first, and kept at bone length from head (n, 3)."""
-        if not len(starts):
+    def _collide(self, rows, head: np.ndarray, tail: np.ndarray, fallback: np.ndarray,
+                 a: np.ndarray, ab: np.ndarray, inv: np.ndarray) -> np.ndarray:
+        """Tails (n, 3) of the joints `rows` (an index or slice of the S simulated joints) pushed
+        out of the colliders and kept at bone length from head (n, 3). Each tail's colliders are
+        the axes from a (n or 1, 3, C) along ab (n or 1, 3, C), inv (n or 1, C) = 1 / |ab|²: the
+        deepest first, COLLISION_PASSES times (a pass looks again only at the tails the last one
+        moved: the others are where they were)."""
+        if not len(self.colliders):
             return tail
-        reach = self.reach[level]  # (n, C)
+        x, r, r2, ln = tail, self.reach[rows], self._reach2[rows], self._length[rows]
+        place = None  # where the tails still pushed sit in `tail` (None: all of them)
         for _ in range(COLLISION_PASSES):
-            dist, t = segment_distance(tail[:, None], starts[None], ends[None])  # (n, C)
-            closest = starts[None] + t[..., None] * (ends - starts)[None]  # (n, C, 3)
-            depth = np.where(reach > 0, reach - dist, 0.0)
-            worst = np.argmax(depth, axis=1)
-            rows = np.flatnonzero(depth[np.arange(len(tail)), worst] > 0)
-            if not len(rows):
+            off = x[:, :, None] - a  # (m, 3, C) from each axis start, then from the closest point
+            t = np.einsum("njc,njc->nc", off, np.broadcast_to(ab, off.shape))
+            t *= inv
+            np.clip(t, 0.0, 1.0, out=t)
+            off -= t[:, None] * ab
+            dist2 = np.einsum("njc,njc->nc", off, off)
+            if not (dist2 < r2).any():
                 break
-            c = worst[rows]
-            away = tail[rows] - closest[rows, c]
-            norm = np.linalg.norm(away, axis=1, keepdims=True)
-            away = np.where(norm > 1e-9, away / np.maximum(norm, 1e-9), fallback[rows])
-            tail = tail.copy()
-            tail[rows] = closest[rows, c] + away * reach[rows, c, None]
-            tail[rows] = _on_sphere(head[rows], tail[rows], self._length[level][rows], fallback[rows])
+            depth = np.where(r > 0, r - np.sqrt(dist2), 0.0)
+            worst = np.argmax(depth, axis=1)
+            hit = np.flatnonzero(depth[np.arange(len(x)), worst] > 0)
+            if not len(hit):
+                break
+            if len(hit) < len(x):  # the others stay where they are
+                x, r, r2, ln, head, fallback, off, dist2, worst = (
+                    v[hit] for v in (x, r, r2, ln, head, fallback, off, dist2, worst))
+                a, ab, inv = (v if len(v) == 1 else v[hit] for v in (a, ab, inv))
+                place = hit if place is None else place[hit]
+            every = np.arange(len(x))
+            away, norm = off[every, :, worst], np.sqrt(dist2[every, worst])[:, None]
+            closest = x - away
+            away = np.where(norm > 1e-9, away / np.maximum(norm, 1e-9), fallback)
+            x = _on_sphere(head, closest + away * r[every, worst, None], ln, fallback)
+            if place is None:
+                tail = x
+            else:
+                tail = tail.copy()
+                tail[place] = x
         return tail
+
+    def _contact_pairs(self, body_pos: np.ndarray, a: np.ndarray, ab: np.ndarray, inv: np.ndarray) -> "_ContactPairs":
+        return _ContactPairs(self, body_pos, a, ab, inv)
+
+    def run(self, rot: np.ndarray, pos: np.ndarray, h: float, every: int = 1) -> np.ndarray:
+        """Advance K = len(rot) steps of h seconds with the body at the world poses rot (K, D, 3, 3)
+        and pos (K, D, 3) (float64) of the `drivers` joints in each step: what K calls of `step`
+        do (to rounding), as a wavefront over the levels (module docstring). Returns
+        (K // every, S, 3, 3) float64 local rotations of the simulated joints after every
+        `every`-th step."""
+        if not h > 0:
+            raise DriveValueError(f"the time step must be positive, got {h}")
+        steps, count, levels = len(rot), len(self.joints), len(self._levels)
+        if rot.shape != (steps, len(self.drivers), 3, 3) or pos.shape != (steps, len(self.drivers), 3):
+            raise DriveValueError(f"run needs rot (K, {len(self.drivers)}, 3, 3) and pos (K, {len(self.drivers)}, 3), "
+                                  f"got {rot.shape}, {pos.shape}")
+        local = np.empty((steps, count, 3, 3))
+        if not count or not steps:
+            return local[every - 1::every]
+        order, roots, depth = self._order, self._roots, self._sorted_depth
+        body_rot, body_pos = rot[:, self._root_driver], pos[:, self._root_driver]
+        turns, at = rot[:, self._collider_driver], pos[:, self._collider_driver].transpose(0, 2, 1)
+        starts, ends = (np.einsum("kcij,cj->kic", turns, np.array([getattr(c, end) for c in self.colliders],
+                                                                   dtype=np.float64).reshape(-1, 3)) + at
+                        for end in ("start", "end"))
+        a, ab, inv = _capsule_axes(starts, ends)  # (K, 3, C), (K, 3, C), (K, C)
+        shifted = np.stack([self._offset[order], self._axis[order]], axis=2)  # (S, 3, 2) offset and bone axis
+        keep = ((1.0 - self._drag[order]) ** (h / H_REF))[:, None]
+        stiff, gravity = self._stiff[order, None], self._gravity[order]
+        length, axis = self._length[order], self._axis[order]
+        frames_rot, frames_pos = np.empty((roots + count, 3, 3)), np.empty((roots + count, 3))
+        tails, prev = self._tails[order], self._prev[order]
+        hh = h * h / H_REF
+        columns = np.arange(count)
+        pairs = self._contact_pairs(body_pos, a, ab, inv)
+        for i in range(steps + levels - 1):
+            lo = self._level_start[max(i - steps + 1, 0)]  # levels past their last step are done
+            hi = self._level_start[min(i, levels - 1) + 1]  # levels below i have not started
+            if i < steps:
+                frames_rot[:roots], frames_pos[:roots] = body_rot[i], body_pos[i]
+            parent = self._parent_row[lo:hi]
+            parent_rot = frames_rot[parent]
+            moved_rest = parent_rot @ shifted[lo:hi]
+            head = frames_pos[parent] + moved_rest[..., 0]
+            rest_dir = moved_rest[..., 1]
+            cur = tails[lo:hi]
+            pull = stiff[lo:hi] * rest_dir + gravity[lo:hi]
+            nxt = _on_sphere(head, cur + (cur - prev[lo:hi]) * keep[lo:hi] + pull * hh, length[lo:hi], rest_dir)
+            step = i - depth[lo:hi]
+            near = pairs.near(lo, hi, i, nxt, a, ab, inv)
+            if len(near):
+                rows = step[near]
+                nxt[near] = self._collide(order[lo:hi][near], head[near], nxt[near], rest_dir[near],
+                                          a[rows], ab[rows], inv[rows])
+            bone_dir = np.einsum("nji,nj->ni", parent_rot, nxt - head) / length[lo:hi, None]
+            turn = _from_to(axis[lo:hi], bone_dir)
+            local[step, columns[lo:hi]] = turn
+            prev[lo:hi], tails[lo:hi] = cur, nxt
+            frames_rot[roots + lo:roots + hi], frames_pos[roots + lo:roots + hi] = parent_rot @ turn, head
+        self._tails[order], self._prev[order] = tails, prev
+        return local[every - 1::every][:, self._place]
+
+
+class _ContactPairs:
+    """The (tail, collider) pairs of one `SpringRig.run` that can touch: a pair is left out when
+    the collider never comes within the tail's reach plus its span (`SpringRig._span`) of the
+    chain's body parent over the run's steps. Pairs are in level order of their joints."""
+
+    def __init__(self, rig: "SpringRig", body_pos: np.ndarray, a: np.ndarray, ab: np.ndarray, inv: np.ndarray):
+        # (K, roots, C) distance of each chain's body parent from each collider axis in each step
+        off = body_pos[..., None] - a[:, None]
+        t = np.clip(np.einsum("krjc,kjc->krc", off, ab) * inv[:, None], 0.0, 1.0)
+        nearest = np.sqrt(np.einsum("krjc,krjc->krc", *(off - t[:, :, None] * ab[:, None],) * 2)).min(axis=0)
+        reach = rig.reach[rig._order]
+        close = (reach > 0) & (nearest[rig._root_of] - rig._span[:, None] < reach + 1e-6)  # (S, C)
+        self.row, self.col = np.nonzero(close)
+        self.start = np.searchsorted(self.row, np.arange(len(close) + 1))
+        self.depth = rig._sorted_depth[self.row]
+        self.reach2 = reach[self.row, self.col] ** 2
+        self.cols = close.shape[1]
+
+    def near(self, lo: int, hi: int, i: int, tails: np.ndarray, a: np.ndarray, ab: np.ndarray,
+             inv: np.ndarray) -> np.ndarray:
+        """Rows of tails (hi - lo, 3) (joints lo..hi-1 in level order, joint at depth d in step
+        i - d) inside one of their colliders: a (K, 3, C), ab (K, 3, C), inv (K, C) (`_capsule_axes`)."""
+        p0, p1 = self.start[lo], self.start[hi]
+        if p0 == p1:
+            return self.row[:0]
+        row, col, step = self.row[p0:p1] - lo, self.col[p0:p1], i - self.depth[p0:p1]
+        start, along = a[step, :, col], ab[step, :, col]  # (P, 3)
+        off = tails[row] - start
+        t = np.einsum("pj,pj->p", off, along) * inv[step, col]
+        np.clip(t, 0.0, 1.0, out=t)
+        off -= t[:, None] * along
+        inside = np.einsum("pj,pj->p", off, off) < self.reach2[p0:p1]
+        return np.unique(row[inside]) if inside.any() else self.row[:0]
+
+
+def _capsule_axes(starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Collider axes from starts to ends (..., 3, C) as `SpringRig._collide` reads them:
+    (starts, ends - starts, 1 / squared length (..., C))."""
+    ab = ends - starts
+    return starts, ab, 1.0 / np.maximum(np.einsum("...jc,...jc->...c", ab, ab), 1e-18)
 
 
 def simulate(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringParams] | None = None,
@@ -252,12 +420,48 @@ def simulate(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringPara
     not used; they hang at their rest offsets); everything else is kept. The springs start settled
     at frame 0 (identity rotations unless a collider pushes a tail out of the first pose).
     substeps: fixed steps per frame (default ceil(SIM_HZ / fps)); params, colliders: as for
-    `SpringRig`."""
-    if motion.joint_names != skeleton.names:
-        raise DriveValueError("the motion's joints are not the rig's joints (retarget it first)")
-    steps = int(math.ceil(SIM_HZ / motion.fps - 1e-9)) if substeps is None else int(substeps)
-    if steps < 1:
-        raise DriveValueError(f"substeps must be at least 1, got {substeps}")
+    `SpringRig`. The frames of `simulate_chunks`, put together."""
+    rotations = np.concatenate([r for _, r in simulate_chunks(motion, skeleton, params, substeps, colliders,
+                                                              chunk_frames=motion.frame_count)])
+    return _with_rotations(motion, rotations)
+
+
+def simulate_chunks(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringParams] | None = None,
+                    substeps: int | None = None, colliders: tuple[Capsule, ...] | None = None,
+                    chunk_frames: int = CHUNK_FRAMES) -> Iterator[tuple[int, np.ndarray]]:
+    """`simulate`, a chunk of frames at a time, for showing a clip while it is simulated: yields
+    (first frame, (n, J, 4) float32 local rotations of that frame and the next n - 1), first frame
+    0 alone (the settled start), then `chunk_frames` frames at a time. Arguments as for `simulate`."""
+    steps = _substeps(motion, skeleton, substeps)
+    rig = SpringRig(skeleton, params, colliders)
+    h = 1.0 / (motion.fps * steps)
+    drivers = rig.drivers
+    world = motion.global_transforms(0).astype(np.float64)[0]
+    rotations = motion.rotations[:1].copy()
+    rotations[0, rig.joints] = rig.reset(world[:, :3, :3], world[:, :3, 3]).rotations
+    yield 0, rotations
+    last = world[drivers]  # (D, 4, 4) the previous frame's driving poses
+    blend = (np.arange(1, steps + 1) / steps)[None, :, None, None]  # (1, steps, 1, 1) substep weights
+    for start in range(1, motion.frame_count, max(int(chunk_frames), 1)):
+        stop = min(start + max(int(chunk_frames), 1), motion.frame_count)
+        world = np.concatenate([last[None], motion.global_transforms(slice(start, stop)).astype(np.float64)[:, drivers]])
+        last = world[-1]
+        quats = matrix_to_quat(world[..., :3, :3])  # (n + 1, D, 4)
+        q0, q1 = quats[:-1, None], quats[1:, None]
+        q1 = np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -q1, q1)
+        rot = quat_to_matrix(normalize_quats((1 - blend) * q0 + blend * q1)).reshape(-1, len(drivers), 3, 3)
+        p0, p1 = world[:-1, None, :, :3, 3], world[1:, None, :, :3, 3]
+        pos = ((1 - blend) * p0 + blend * p1).reshape(-1, len(drivers), 3)
+        rotations = motion.rotations[start:stop].copy()
+        rotations[:, rig.joints] = matrix_to_quat(rig.run(rot, pos, h, every=steps))
+        yield start, rotations
+
+
+def simulate_stepwise(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringParams] | None = None,
+                      substeps: int | None = None, colliders: tuple[Capsule, ...] | None = None) -> Motion:
+    """The reference for `simulate`: the same result, from one `SpringRig.step` per step with
+    the body pose interpolated for that step (slow: the tests and bench/springs.py compare the two)."""
+    steps = _substeps(motion, skeleton, substeps)
     rig = SpringRig(skeleton, params, colliders)
     world = motion.global_transforms().astype(np.float64)
     quats = matrix_to_quat(world[..., :3, :3])
@@ -273,6 +477,21 @@ def simulate(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringPara
             pos = (1 - w) * world[t - 1, :, :3, 3] + w * world[t, :, :3, 3]
             state = rig.step(rot, pos, h)
         rotations[t, rig.joints] = state.rotations
+    return _with_rotations(motion, rotations)
+
+
+def _substeps(motion: Motion, skeleton: Skeleton, substeps: int | None) -> int:
+    """Steps per frame (default ceil(SIM_HZ / fps)), after checking the motion is over the rig."""
+    if motion.joint_names != skeleton.names:
+        raise DriveValueError("the motion's joints are not the rig's joints (retarget it first)")
+    steps = int(math.ceil(SIM_HZ / motion.fps - 1e-9)) if substeps is None else int(substeps)
+    if steps < 1:
+        raise DriveValueError(f"substeps must be at least 1, got {substeps}")
+    return steps
+
+
+def _with_rotations(motion: Motion, rotations: np.ndarray) -> Motion:
+    """`motion` with these (T, J, 4) local rotations."""
     return Motion(motion.joint_names, motion.parents, motion.offsets, rotations, motion.root_translation, motion.fps,
                   motion.end_sites, motion.joint_translations, motion.source_scale)
 
@@ -290,18 +509,32 @@ def _on_sphere(head: np.ndarray, tail: np.ndarray, length: np.ndarray, fallback:
     """Tails (n, 3) moved along the ray from head (n, 3) to lie at `length` (n,) from it; a tail
     on the head goes along fallback (n, 3) (unit)."""
     d = tail - head
-    norm = np.linalg.norm(d, axis=1, keepdims=True)
-    unit = np.where(norm > 1e-12, d / np.maximum(norm, 1e-12), fallback)
+    norm = np.sqrt(np.einsum("ni,ni->n", d, d))
+    if norm.min(initial=1.0) > 1e-12:
+        return head + d * (length / norm)[:, None]
+    unit = np.where(norm[:, None] > 1e-12, d / np.maximum(norm, 1e-12)[:, None], fallback)
     return head + unit * length[:, None]
 
 
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # u × v = u[_NEXT] v[_AFTER] - u[_AFTER] v[_NEXT]
+#: (3, 9): w @ _CROSS is the flattened cross-product matrix [w]×.
+_CROSS = np.array([[0, 0, 0, 0, 0, -1, 0, 1, 0], [0, 0, 1, 0, 0, 0, -1, 0, 0], [0, -1, 0, 1, 0, 0, 0, 0, 0]], dtype=np.float64)
+_EYE9 = np.eye(3).reshape(9)
+
+
 def _from_to(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) shortest rotations taking unit vectors u (n, 3) to v (n, 3) (v renormalised);
-    opposite vectors turn by π about an axis perpendicular to u."""
-    v = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
-    q = np.concatenate([1.0 + np.sum(u * v, axis=1, keepdims=True), np.cross(u, v)], axis=1)
-    flip = q[:, 0] < 1e-9
+    """(n, 3, 3) shortest rotations taking unit vectors u (n, 3) to v (n, 3) (v renormalised):
+    c·I + [w]× + w·wᵀ / (1 + c) with c = u·v, w = u × v; opposite vectors turn by π about an
+    axis perpendicular to u."""
+    v = v / np.maximum(np.sqrt(np.einsum("ni,ni->n", v, v)), 1e-12)[:, None]
+    c = np.einsum("ni,ni->n", u, v)
+    w = u[:, _NEXT] * v[:, _AFTER] - u[:, _AFTER] * v[:, _NEXT]
+    flip = 1.0 + c < 1e-9
+    scaled = w / np.where(flip, 1.0, 1.0 + c)[:, None]
+    m = (w[:, :, None] * scaled[:, None, :]).reshape(-1, 9) + w @ _CROSS + c[:, None] * _EYE9
     if flip.any():
         other = np.where(np.abs(u[flip, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        q[flip] = np.concatenate([np.zeros((int(flip.sum()), 1)), np.cross(u[flip], other)], axis=1)
-    return quat_to_matrix(q)
+        axis = np.cross(u[flip], other)
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        m[flip] = (2.0 * axis[:, :, None] * axis[:, None, :]).reshape(-1, 9) - _EYE9
+    return m.reshape(-1, 3, 3)

@@ -1,0 +1,123 @@
+"""Spring-bone and retargeting benchmark, one thread. Prints JSON:
+
+* simulated frames per second (clip frames at 30 fps, the default ceil(240 / fps) = 8 substeps)
+  for a synthetic character trimmed to 100 secondary joints (long hair and a pleated skirt, body
+  colliders fitted to its splats) on a 4 s walk: the reference loop (`simulate_stepwise`, one
+  `SpringRig.step` per substep) vs `simulate` (`SpringRig.run`'s wavefront), medians of
+  several runs in this process, and the largest tail difference between the two;
+* `retarget` of the longest shared BVH clip onto that rig: the version at BEFORE_COMMIT (read
+  from git) vs the current one, medians.
+
+    .venv/bin/python bench/springs.py [--repeats 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+import types
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from drive_core.animation.colliders import body_colliders
+from drive_core.animation.procedural import walk_cycle
+from drive_core.animation.retarget import retarget
+from drive_core.animation.springs import SpringRig, simulate, simulate_stepwise
+from drive_core.data.synthetic import generate_character
+from drive_core.io.bvh import read_bvh
+from drive_core.skeleton import Skeleton
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_BVH = REPO.parent / "shared" / "data" / "bvh"
+#: The commit whose retarget.py is timed as "before".
+BEFORE_COMMIT = "c918491"
+SECONDARY = 100
+
+
+def median_s(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def trimmed(skeleton: Skeleton, count: int) -> Skeleton:
+    """The skeleton without its last secondary leaf joints, down to `count` secondary joints."""
+    keep = len(skeleton)
+    while (~skeleton.group_mask("body")[:keep]).sum() > count:
+        if skeleton.groups[keep - 1] == "body" or (skeleton.parents[:keep] == keep - 1).any():
+            raise SystemExit("the character's last joints are not secondary leaves")
+        keep -= 1
+    return Skeleton(skeleton.names[:keep], skeleton.parents[:keep], skeleton.positions[:keep], skeleton.groups[:keep])
+
+
+def springs_case(repeats: int) -> tuple[dict, Skeleton]:
+    character = generate_character(8, 4000)
+    skeleton = trimmed(character.skeleton, SECONDARY)
+    colliders = body_colliders(skeleton, character.skin.points)
+    motion = retarget(walk_cycle(30, 4.0), skeleton).motion
+    frames = motion.frame_count - 1  # frame 0 is the settled start
+    new = median_s(lambda: simulate(motion, skeleton, colliders=colliders), repeats)
+    old = median_s(lambda: simulate_stepwise(motion, skeleton, colliders=colliders), max(repeats // 2, 1))
+    rig = SpringRig(skeleton, colliders=colliders)
+    gap = np.abs(rig.posed_tails(simulate(motion, skeleton, colliders=colliders)).astype(np.float64)
+                 - rig.posed_tails(simulate_stepwise(motion, skeleton, colliders=colliders))).max()
+    return {"secondary_joints": len(rig.joints), "levels": len(rig._levels), "colliders": len(colliders),
+            "frames": frames, "fps": motion.fps, "substeps": 8,
+            "reference_frames_per_s": frames / old, "frames_per_s": frames / new, "speedup": old / new,
+            "max_tail_difference_m": float(gap)}, skeleton
+
+
+def retarget_before():
+    """retarget() as of BEFORE_COMMIT, or None without git."""
+    try:
+        source = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:drive_core/animation/retarget.py"], cwd=REPO,
+                                capture_output=True, text=True, check=True).stdout
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    module = types.ModuleType("retarget_before")
+    sys.modules[module.__name__] = module  # dataclasses look their module up
+    exec(compile(source, "retarget_before.py", "exec"), module.__dict__)
+    return module.retarget
+
+
+def retarget_case(skeleton: Skeleton, repeats: int) -> dict | None:
+    if not SHARED_BVH.is_dir():
+        return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clips = {p: read_bvh(p) for p in sorted(SHARED_BVH.glob("*.bvh"))}
+    path, source = max(clips.items(), key=lambda kv: kv[1].duration)
+    before = retarget_before()
+    out = {"clip": path.name, "frames": source.frame_count, "seconds": source.duration,
+           "retarget_s": median_s(lambda: retarget(source, skeleton), repeats)}
+    if before is not None:
+        out["before_commit"] = BEFORE_COMMIT
+        out["retarget_before_s"] = median_s(lambda: before(source, skeleton), repeats)
+        gap = np.abs(before(source, skeleton).motion.global_positions() - retarget(source, skeleton).motion.global_positions())
+        out["max_joint_difference_m"] = float(gap.max())
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    import torch
+
+    torch.set_num_threads(1)
+    springs, skeleton = springs_case(args.repeats)
+    print(json.dumps({"machine": platform.processor() or platform.machine(), "springs": springs,
+                      "retarget": retarget_case(skeleton, args.repeats)}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
