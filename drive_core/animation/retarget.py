@@ -464,13 +464,15 @@ def retarget(source: Motion, target: Skeleton, in_place: bool = False, conventio
     plans = _plans(src, target, tindex)
 
     frames = source.frame_count
-    world = np.empty((frames, len(target), 3, 3))
-    local = np.empty((frames, len(target), 4))
+    world: list[np.ndarray] = []  # per joint (T, 3, 3); a joint that does not turn shares its parent's
+    local = np.zeros((frames, len(target), 4))
+    local[..., 0] = 1.0
     for j in range(len(target)):
-        parent = np.broadcast_to(np.eye(3), (frames, 3, 3)) if target.parents[j] < 0 else world[:, target.parents[j]]
+        parent = np.broadcast_to(np.eye(3), (frames, 3, 3)) if target.parents[j] < 0 else world[target.parents[j]]
         plan = plans.get(target.names[j])
-        world[:, j] = parent if plan is None else _turn(plan, parent, src, rest, tindex)
-        local[:, j] = matrix_to_quat(np.swapaxes(parent, -1, -2) @ world[:, j])
+        world.append(parent if plan is None else _turn(plan, parent, src, rest, tindex))
+        if plan is not None:
+            local[:, j] = matrix_to_quat(np.swapaxes(parent, -1, -2) @ world[j])
 
     target_leg = _leg(lambda n: rest[tindex[n]], tindex) or leg_length(target.names, target.parents,
                                                                        rest_offsets(target))
@@ -484,10 +486,21 @@ def retarget(source: Motion, target: Skeleton, in_place: bool = False, conventio
     foot_joints = {tindex[n] for n in (*_sided("Foot"), *_sided("ToeBase")) if n in tindex}
     feet = [j for j in range(len(target)) if foot_joints & {j, *_ancestors(target.parents, j)}]
     if feet:
-        posed = skeleton_motion(target, local, root_at, source.fps).global_positions()[:, feet, 1]
-        root_at[:, 1] += rest[feet, 1].min() - posed.min()
+        root_at[:, 1] += rest[feet, 1].min() - _posed_heights(target, world, root_at, feet).min()
     motion = skeleton_motion(target, local.astype(np.float32), root_at.astype(np.float32), source.fps)
     return RetargetResult(motion, match.convention, match.mapping, match.missing, scale)
+
+
+def _posed_heights(target: Skeleton, world: Sequence[np.ndarray], root_at: np.ndarray, joints: list[int]) -> np.ndarray:
+    """(T, n) heights of the target's `joints` posed by the world rotations `world` (per joint,
+    (T, 3, 3)) with the root at root_at (T, 3): forward kinematics down to those joints only."""
+    offsets = rest_offsets(target).astype(np.float64)
+    needed = sorted({a for j in joints for a in (j, *_ancestors(target.parents, j))})
+    at = {}
+    for j in needed:
+        p = target.parents[j]
+        at[j] = root_at if p < 0 else at[p] + world[p] @ offsets[j]
+    return np.stack([at[j][:, 1] for j in joints], axis=1)
 
 
 def _ancestors(parents: np.ndarray, j: int) -> list[int]:
