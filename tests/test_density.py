@@ -138,3 +138,22 @@ def test_density_and_predictor_options(tmp_path, capsys):
     assert report["joints"] == len(read_rig(tmp_path / "r.rig.json").skeleton) >= 25
     assert main(["rig", str(src), "--density", "fur=0.2"]) == 2
     assert "unknown group 'fur'" in capsys.readouterr().err
+
+
+def test_redecoding_keeps_the_joints_edited_by_hand(rigged):
+    from drive_core.rigging.decoding import redecode
+
+    _, _, result = rigged
+    sk = result.rig.skeleton
+    assert redecode(sk, sk, result.samples, 1.0).names == decode(result.samples, 1.0).names  # nothing edited
+    moved = next(i for i, g in enumerate(sk.groups) if g != "body")
+    positions = sk.positions.copy()
+    positions[moved] += 0.01
+    positions[sk.index("J_Bip_C_Head")] += 0.005
+    edited = type(sk)(sk.names, sk.parents, positions, sk.groups)
+    for density in (0.0, 1.0):
+        out = redecode(edited, sk, result.samples, density)
+        for j in (moved, sk.index("J_Bip_C_Head")):
+            i = out.index(sk.names[j])
+            assert np.array_equal(out.positions[i], positions[j])
+    assert len(redecode(edited, sk, result.samples, 0.0)) <= len(redecode(edited, sk, result.samples, 1.0))

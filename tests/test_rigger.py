@@ -185,3 +185,37 @@ def test_body_joints_outside_the_character_are_pulled_in(rigger):
     height = float(g.means[:, 1].max() - g.means[:, 1].min())
     before, after = (np.stack([sk.positions[sk.index(n)] for n in CORE_BODY_JOINTS]) for sk in (raw, pulled))
     assert inside_mask(after, means, height).sum() >= inside_mask(before, means, height).sum()
+
+
+def _rig_bytes(folder) -> tuple[bytes, bytes]:
+    return (folder / "c.rig.json").read_bytes(), (folder / "c.rig.npz").read_bytes()
+
+
+def test_the_same_file_and_seed_give_the_same_rig_bytes(tmp_path, capsys):
+    """Ties in the views' depth order, 16-bit depth keys written by GPU threads in any order,
+    once made two runs' secondary joints differ: the rigger's CPU sort orders them by splat."""
+    src = tmp_path / "c.ply"
+    save_gaussians(src, generate_character(CHARACTER_SEED, n_splats=6_000, config=T_POSE).gaussians)
+    outs = []
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+        assert main(["rig", str(src), "-o", str(tmp_path / run / "c.rig.json")]) == 0
+        outs.append(_rig_bytes(tmp_path / run))
+    capsys.readouterr()
+    assert outs[0] == outs[1]
+
+
+@pytest.mark.slow
+def test_the_same_rig_bytes_from_two_processes(tmp_path):
+    import subprocess
+    import sys
+
+    src = tmp_path / "c.ply"
+    save_gaussians(src, generate_character(CHARACTER_SEED, n_splats=100_000, config=T_POSE).gaussians)
+    outs = []
+    for run in ("a", "b"):
+        (tmp_path / run).mkdir()
+        subprocess.run([sys.executable, "-m", "drive_core.cli", "rig", str(src), "-o", str(tmp_path / run / "c.rig.json")],
+                       check=True, capture_output=True)
+        outs.append(_rig_bytes(tmp_path / run))
+    assert outs[0] == outs[1]

@@ -144,3 +144,20 @@ def _free_name(name: str, taken: set) -> str:
         name = f"{stem}{number:0{len(digits)}d}"
     taken.add(name)
     return name
+
+
+def redecode(current: Skeleton, previous: Skeleton, samples: SecondarySamples, density: Density) -> Skeleton:
+    """The studio's density slider: `samples` decoded at `density`, keeping the joints of
+    `current` (the rig as edited) that differ from `previous` (the skeleton last decoded from the
+    samples) in name, position, group or parent, and every body joint of `current`. All three
+    in the samples' frame."""
+    def joint(sk: Skeleton, i: int) -> tuple:
+        p = sk.parents[i]
+        return sk.names[i], sk.positions[i].tobytes(), sk.groups[i], None if p < 0 else sk.names[p]
+
+    before = {joint(previous, i) for i in range(len(previous))}
+    edited = np.array([joint(current, i) not in before for i in range(len(current))], dtype=bool)
+    if not edited.any():
+        return decode(samples, density)
+    kept, _ = current.subset(edited | np.array([g == "body" for g in current.groups], dtype=bool))
+    return decode(samples.with_kept(kept), density)
