@@ -12,8 +12,11 @@ from drive_core.errors import DriveFormatError
 
 
 def read_file_bytes(path: str | os.PathLike) -> bytes:
-    """The whole file at `path`, which must be a regular file."""
+    """The whole file at `path`, which must be a regular file: checked before opening (opening
+    a pipe would block) and again on the open file (it may have been swapped in between)."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise DriveFormatError(path, "not a regular file (a device, pipe or folder)")
         with open(path, "rb") as f:
             if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
                 raise DriveFormatError(path, "not a regular file (a device, pipe or folder)")

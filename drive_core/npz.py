@@ -14,6 +14,7 @@ import hashlib
 import io
 import os
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -48,8 +49,8 @@ def read_npz(path: str | os.PathLike, names: tuple[str, ...], data: bytes | None
             with archive:
                 size = source.seek(0, io.SEEK_END)
                 return {name: _read_member(path, archive, name, size) for name in names}
-        except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, EOFError, NotImplementedError, RuntimeError,
-                ValueError) as exc:
+        except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, OSError, EOFError, NotImplementedError,
+                RuntimeError, ValueError) as exc:
             raise DriveFormatError(path, f"damaged .npz file: {exc}") from None
 
 def content_digest(data: bytes) -> str:

@@ -3,6 +3,9 @@ Gaussians or raise a DriveError (a DriveFormatError naming the file); nothing el
 
 from __future__ import annotations
 
+import json
+import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -194,3 +197,79 @@ def test_seeds_are_valid(folder):
         assert len(load_gaussians(folder / name, n_splats=64)) > 0, name
     (folder / "seed.splat").write_bytes(splat_seed())
     assert len(read_splat(folder / "seed.splat")) == 6
+
+
+# ----------------------------------------------------------------------------- references out of the folder
+FORBIDDEN_READS: list[str] = []
+_WATCHING = [False]
+
+
+def _watch_opens(event: str, args: tuple) -> None:
+    if _WATCHING[0] and event == "open" and isinstance(args[0], (str, bytes, os.PathLike)):
+        FORBIDDEN_READS.append(os.path.realpath(os.fsdecode(args[0])))
+
+
+sys.addaudithook(_watch_opens)  # records only while a test below sets _WATCHING
+
+
+@st.composite
+def escaping_uri(draw) -> str:
+    """A uri that leaves the glTF file's folder or names a device: `..` runs, absolute paths,
+    %-encoded separators and dots, a symlink in the folder, file: and device paths."""
+    kind = draw(st.sampled_from(["dots", "absolute", "encoded", "link", "device", "file"]))
+    if kind == "dots":
+        return "/".join([draw(st.sampled_from(["..", ".", "sub", "sub/.."]))
+                         for _ in range(draw(st.integers(1, 6)))] + ["..", "secret.bin"])
+    if kind == "absolute":
+        return "SECRET"
+    if kind == "encoded":
+        raw = draw(st.sampled_from(["../secret.bin", "sub/../../secret.bin", "/SECRET"]))
+        return "".join(f"%{ord(c):02X}" if c in "./" and draw(st.booleans()) else c for c in raw)
+    if kind == "link":
+        return draw(st.sampled_from(["link_out.bin", "link_zero.bin"]))
+    if kind == "device":
+        return draw(st.sampled_from(["/dev/zero", "/dev/urandom", "/proc/self/mem"]))
+    return "file://SECRET"
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # the image cases warn that they fall back to a colour
+@SLOW
+@given(uri=escaping_uri(), image=st.booleans())
+def test_references_never_leave_the_folder(tmp_path_factory, uri, image):
+    """Buffers and images of a glTF may name only regular files in its own folder: an escaping
+    uri is refused (buffers) or not used (an image), and nothing outside is ever opened."""
+    from skinned_gltf_builder import build, write_gltf
+
+    root = tmp_path_factory.mktemp("refs")
+    secret = root / "secret.bin"
+    built = build()
+    secret.write_bytes(built.blob)
+    model = root / "model" / "deep"
+    (model / "sub").mkdir(parents=True)
+    (model / "link_out.bin").symlink_to(secret)
+    (model / "link_zero.bin").symlink_to("/dev/zero")
+    path = write_gltf(model / "char.gltf", built, embedded=False)
+    doc = json.loads(path.read_text())
+    uri = uri.replace("SECRET", str(secret).lstrip("/") if uri.startswith("file://") else str(secret))
+    if image:
+        doc["images"] = [{"uri": uri}]
+        doc["textures"] = [{"source": 0}]
+        doc["materials"] = [{"pbrMetallicRoughness": {"baseColorTexture": {"index": 0}}}]
+        for mesh in doc["meshes"]:
+            for primitive in mesh["primitives"]:
+                primitive["material"] = 0
+    else:
+        doc["buffers"][0]["uri"] = uri
+    path.write_text(json.dumps(doc))
+    FORBIDDEN_READS.clear()
+    _WATCHING[0] = True
+    try:
+        mesh_to_gaussians(path, n_splats=64)
+    except DriveFormatError as exc:
+        assert "char.gltf" in str(exc)
+    else:
+        assert image, f"a buffer at {uri!r} was accepted"
+    finally:
+        _WATCHING[0] = False
+    outside = [p for p in FORBIDDEN_READS if p in (str(secret), "/dev/zero", "/dev/urandom", "/proc/self/mem")]
+    assert not outside, outside
