@@ -14,7 +14,10 @@ relative to that rest pose the way the specification's note on pose compatibilit
 each node's animated world rotation G(t) (all nodes' tracks applied, rotation part only) and
 rest world rotation W, a bone's world change is D(t) = G(t) · Wᵀ and its Motion rotation is
 D_parent(t)ᵀ · D(t) (the hips: D(t) itself). The root translation is the hips' animated world
-position.
+position; where an animated node between two bones (or a translation track on a bone other than
+the hips) moves a bone away from its rest offset, the bone gets per-frame translations
+(`Motion.joint_translations`), so the Motion's forward kinematics gives every bone's world
+position and rotation change exactly.
 
 Sampling: the clip runs from the earliest to the latest key time of the animation, at the rate
 the keys are spaced (`key_rate`); channels are interpolated as glTF says (LINEAR: slerp for
@@ -42,6 +45,9 @@ EXTENSION = "VRMC_vrm_animation"
 RATE_RANGE = (1, 240)
 #: A rate used when every channel has a single key.
 SINGLE_KEY_FPS = 30.0
+#: A bone whose distance from its parent (in the parent's frame) strays further than this from
+#: the rest offset in some frame (an animated node between them) gets per-frame translations.
+SAME_AS_OFFSET_M = 1e-5
 _LOOK_BONES = ("leftEye", "rightEye")
 _WIDTH = {"rotation": 4, "translation": 3, "scale": 3}
 
@@ -184,10 +190,11 @@ def _motion(doc: GltfDocument) -> Motion:
     channels = _channels(doc)
     if not channels:
         raise doc.fail("the first animation has no rotation or translation channels")
+    bone_of = {node: bone for bone, node in bones.items()}
     for node, path, *_ in channels:
-        if path == "translation" and node in bones.values() and node != bones["hips"]:
-            warnings.warn(f"{doc.path}: a translation track on a bone other than the hips is used as a node "
-                          "transform only", stacklevel=3)
+        if path == "translation" and bone_of.get(node, "hips") != "hips":
+            warnings.warn(f"{doc.path}: a translation track on {bone_of[node]} (VRM Animation allows one on the hips "
+                          "only) is kept as that bone's per-frame offset", stacklevel=3)
     start = min(float(c[3][0]) for c in channels)
     end = max(float(c[3][-1]) for c in channels)
     fps = key_rate([c[3] for c in channels])
@@ -195,18 +202,17 @@ def _motion(doc: GltfDocument) -> Motion:
     rest_local = np.array([_local_matrix(doc, node, i) for i, node in enumerate(doc.gltf.nodes)]).reshape(-1, 4, 4)
     world = _animated_world(doc, parent, rest_local, channels, at)
 
-    node_bone = {node: bone for bone, node in bones.items()}
     order = sorted(bones, key=lambda b: (_depth(parent, bones[b]), bones[b]))
     joint_of: dict[str, int] = {}
     parents = []
     for bone in order:
         p = int(parent[bones[bone]])
-        while p >= 0 and p not in node_bone:
+        while p >= 0 and p not in bone_of:
             p = int(parent[p])
         if p < 0 and bone != "hips":
             raise doc.fail(f"humanoid bone {bone!r} does not lie below the hips")
         joint_of[bone] = len(parents)
-        parents.append(-1 if p < 0 else joint_of[node_bone[p]])
+        parents.append(-1 if p < 0 else joint_of[bone_of[p]])
     if order[0] != "hips":
         raise doc.fail("the hips must be the topmost humanoid bone")
     nodes = [bones[b] for b in order]
@@ -214,10 +220,16 @@ def _motion(doc: GltfDocument) -> Motion:
     offsets = rest_pos - np.where(np.array(parents)[:, None] >= 0, rest_pos[np.maximum(parents, 0)], 0.0)
     rest_rot = polar_rotations(rest_world[nodes, :3, :3])                      # (J, 3, 3)
     change = polar_rotations(world[:, nodes, :3, :3]) @ np.swapaxes(rest_rot, -1, -2)[None]  # (F, J, 3, 3)
+    parents = np.array(parents)
+    inner = np.flatnonzero(parents >= 0)
+    parent_change = np.swapaxes(change[:, parents[inner]], -1, -2)                       # (F, J-1, 3, 3)
     local = change.copy()
-    inner = np.array(parents) >= 0
-    local[:, inner] = np.swapaxes(change[:, np.array(parents)[inner]], -1, -2) @ change[:, inner]
-    return Motion(tuple(order), np.array(parents), offsets, matrix_to_quat(local), world[:, nodes[0], :3, 3], fps)
+    local[:, inner] = parent_change @ change[:, inner]
+    pos = world[:, nodes][..., :3, 3]                                                    # (F, J, 3)
+    steps = np.einsum("fkij,fkj->fki", parent_change, pos[:, inner] - pos[:, parents[inner]])  # in the parent's frame
+    moved = {int(j): steps[:, k] for k, j in enumerate(inner)
+             if np.abs(steps[:, k] - offsets[j]).max() > SAME_AS_OFFSET_M}
+    return Motion(tuple(order), parents, offsets, matrix_to_quat(local), pos[:, 0], fps, joint_translations=moved)
 
 
 def read_vrma(path: str | os.PathLike) -> Motion:
