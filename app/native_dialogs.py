@@ -44,8 +44,7 @@ class NativeDialogs:
         self._ask("save-rig", lambda: pfd.save_file("Save rig", start or str(Path.cwd()), RIG_FILTERS))
 
     def add_clips(self) -> None:
-        self._ask("clip", lambda: pfd.open_file("Add motion clips", str(Path.cwd()), MOTION_FILTERS,
-                                                                 pfd.opt.multiselect))
+        self._ask("clip", lambda: pfd.open_file("Add motion clips", str(Path.cwd()), MOTION_FILTERS, pfd.opt.multiselect))
 
     def open_project(self) -> None:
         self._ask("open-project", lambda: pfd.open_file("Open project", str(Path.cwd()), PROJECT_FILTERS))
