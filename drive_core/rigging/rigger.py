@@ -47,9 +47,10 @@ STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt"
 JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
-#: How kept joints condition the secondary sampler (drive_core.rigging.diffusion.Known):
-#: "replace" keeps re-sampled hair as accurate as a fresh sample (docs/method.md#keep).
-INPAINT_MODE = "replace"
+#: How kept joints condition the secondary sampler (drive_core.rigging.diffusion.Known): on 5
+#: validation characters re-sampled hair scores IoU 0.44 with "x0", 0.42 with "replace" (a fresh
+#: full sample 0.61; docs/method.md#density-kept-joints-and-the-predictor).
+INPAINT_MODE = "x0"
 #: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
 #: samples is most accurate at 4 DDIM steps on the validation split (predictors.BODY_SAMPLES);
 #: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
