@@ -169,3 +169,25 @@ def test_splat_transform_reads_ours_and_we_read_its(tmp_path, degree):
         back = back.subset(order)
         assert np.abs(back.means - g.means).max() < 1e-2
         assert np.abs(back.sh[:, 0] - g.sh[:, 0]).max() <= 0.5 / (COLOR_SCALE * 255) + 0.02
+
+
+def test_compressed_ply_fixture_matches_its_source():
+    from drive_core.io.ply import read_ply_elements, read_ply_header
+
+    path = FIXTURES / "donut_4k.compressed.ply"
+    data = path.read_bytes()
+    chunks = read_ply_elements(data, read_ply_header(data, path), path)["chunk"]
+    src, g = read_ply(SOURCE), load_gaussians(path)
+    order = cKDTree(g.means).query(src.means)[1]  # the writer reorders splats
+    assert len(np.unique(order)) == len(src)
+    chunk = order // 256
+    for key, decoded, truth in (("", g.means[order], src.means), ("scale_", g.log_scales[order], src.log_scales)):
+        for axis, bits in zip("xyz", (11, 10, 11)):
+            span = chunks[f"max_{key}{axis}"][chunk] - chunks[f"min_{key}{axis}"][chunk]
+            c = "xyz".index(axis)
+            assert np.all(np.abs(decoded[:, c] - truth[:, c]) <= span / ((1 << bits) - 1) + 1e-6)
+    colour_span = np.stack([chunks[f"max_{c}"] - chunks[f"min_{c}"] for c in "rgb"], axis=1)[chunk]
+    in_gamut = np.all((src.base_colors > 0) & (src.base_colors < 1), axis=1)
+    assert np.all(np.abs(g.base_colors[order] - src.base_colors)[in_gamut] <= colour_span[in_gamut] / 255 + 1e-5)
+    assert np.abs(g.opacities[order] - src.opacities).max() <= 1 / 255 + 1e-6
+    assert np.abs(np.sum(g.unit_quats[order] * src.unit_quats, axis=1)).min() > 0.999
