@@ -43,7 +43,7 @@ def read_npz(path: str | os.PathLike, names: tuple[str, ...], data: bytes | None
             archive = zipfile.ZipFile(source)
         except zipfile.BadZipFile:
             raise DriveFormatError(path, "not an .npz file (not a zip archive)") from None
-        except (OSError, EOFError, ValueError) as exc:
+        except (OSError, EOFError, ValueError, NotImplementedError, zipfile.LargeZipFile) as exc:
             raise DriveFormatError(path, f"not an .npz file: {exc}") from None
         try:
             with archive:

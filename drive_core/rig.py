@@ -282,8 +282,8 @@ def _read_skin(path: Path, name, digest) -> SkinWeights:
     if digest is not None and not isinstance(digest, str):
         raise DriveFormatError(path, '"skin_sha256" must be a hex string')
     skin_path = path.with_name(name)
-    if not skin_path.exists():
-        raise DriveFormatError(skin_path, "skin file named by the rig is missing")
+    if not skin_path.exists() and not skin_path.is_symlink():
+        raise DriveFormatError(path, f"the skin file it names, {name}, is missing")
     data = read_file_bytes(skin_path)
     if digest is not None and content_digest(data) != digest.lower():
         raise DriveFormatError(skin_path, f"does not belong to {path.name}: it was written by another save "
