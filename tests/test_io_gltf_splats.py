@@ -184,3 +184,17 @@ def test_fuzz_mutated_files(tmp_path_factory, data):
     except DriveError:  # a mutated file that is no longer a splat file is sampled as a mesh
         return
     assert len(g) > 0
+
+
+def test_splat_glb_is_not_taken_for_a_mesh(tmp_path):
+    import trimesh
+
+    from drive_core.io import declares_splats
+    from drive_core.workflows.character import is_mesh_file
+
+    save_gaussians(tmp_path / "s.glb", random_gaussians(n=5, degree=0, normals=False))
+    trimesh.creation.box().export(tmp_path / "box.glb")
+    (tmp_path / "broken.glb").write_bytes(b"glTF" + bytes(30))
+    assert declares_splats(tmp_path / "s.glb") and not is_mesh_file(tmp_path / "s.glb")
+    assert not declares_splats(tmp_path / "box.glb") and is_mesh_file(tmp_path / "box.glb")
+    assert not declares_splats(tmp_path / "broken.glb") and not declares_splats(tmp_path / "missing.glb")

@@ -16,7 +16,7 @@ from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.io.compressed_ply import decode_compressed_ply, is_compressed_ply, read_compressed_ply
 from drive_core.io.gltf_document import read_gltf
-from drive_core.io.gltf_splats import gaussians_from_document, splat_primitives, write_gltf_splats
+from drive_core.io.gltf_splats import declares_splats, gaussians_from_document, splat_primitives, write_gltf_splats
 from drive_core.io.mesh import MESH_EXTENSIONS, MeshSplats, mesh_to_gaussians
 from drive_core.io.ply import PlyHeader, decode_inria_ply, read_file_bytes, read_ply, read_ply_header, write_ply
 from drive_core.io.sog import is_sog_folder, read_sog, write_sog
@@ -26,7 +26,7 @@ from drive_core.io.spz import read_spz, write_spz
 __all__ = [
     "MeshSplats", "load_gaussians", "save_gaussians", "mesh_to_gaussians", "read_ply", "write_ply",
     "read_splat", "write_splat", "read_compressed_ply", "read_spz", "write_spz", "read_sog", "write_sog",
-    "SPLAT_EXTENSIONS", "SAVE_EXTENSIONS",
+    "SPLAT_EXTENSIONS", "SAVE_EXTENSIONS", "declares_splats",
 ]
 
 #: Extensions of splat files `load_gaussians` reads (besides meshes and SOG folders).
@@ -60,7 +60,7 @@ def load_gaussians(path: str | os.PathLike, **opts) -> Gaussians:
         return read_spz(path)
     if ext == ".sog" or os.path.basename(os.fspath(path)).lower() == "meta.json" or is_sog_folder(path):
         return read_sog(path)
-    if ext in _GLTF_EXTENSIONS:
+    if ext in _GLTF_EXTENSIONS and declares_splats(path):
         doc = read_gltf(path)
         if splat_primitives(doc):
             return gaussians_from_document(doc)

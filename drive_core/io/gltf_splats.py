@@ -16,7 +16,10 @@ Writing: one node, one primitive, through `drive_core.io.gltf_export` (the same 
 
 from __future__ import annotations
 
+import json
 import os
+import struct
+from pathlib import Path
 
 import numpy as np
 
@@ -24,12 +27,34 @@ from drive_core.atomic import write_atomic
 from drive_core.errors import DriveFormatError
 from drive_core.gaussians import Gaussians
 from drive_core.io.gltf import _attributes, _hierarchy, _scene_nodes
-from drive_core.io.gltf_document import MALFORMED, GltfDocument, read_gltf
+from drive_core.io.gltf_document import CHUNK_JSON, GLB_MAGIC, MALFORMED, GltfDocument, read_gltf
 from drive_core.io.gltf_export import EXTENSION, Binary, _splat_primitive, glb_bytes
 from drive_core.io.ply import check_writable
 from drive_core.sh import SH_C0
 
 _PREFIX = f"{EXTENSION}:"
+
+
+def declares_splats(path: str | os.PathLike) -> bool:
+    """Whether the .glb/.gltf/.vrm at `path` lists KHR_gaussian_splatting in extensionsUsed; only
+    its JSON is read (a file that cannot be read or parsed gives False: its reader reports it)."""
+    try:
+        if not Path(path).is_file():
+            return False
+        with open(path, "rb") as f:
+            head = f.read(20)
+            if head[:4] == GLB_MAGIC:
+                length, kind = struct.unpack_from("<II", head, 12)
+                if kind != CHUNK_JSON:
+                    return False
+                text = f.read(length)
+            else:
+                text = head + f.read()
+        doc = json.loads(text.decode("utf-8"))
+    except (OSError, ValueError, struct.error, RecursionError):
+        return False
+    used = doc.get("extensionsUsed") if isinstance(doc, dict) else None
+    return isinstance(used, list) and EXTENSION in used
 
 
 def splat_primitives(doc: GltfDocument) -> list[tuple[int, int]]:

@@ -21,7 +21,7 @@ from drive_core.animation.colliders import body_colliders
 from drive_core.animation.retarget import retarget
 from drive_core.animation.springs import simulate
 from drive_core.axes import up_axis_matrix
-from drive_core.io import load_gaussians
+from drive_core.io import declares_splats, load_gaussians
 from drive_core.io.motion_file import read_motion
 from drive_core.io.mesh import MESH_EXTENSIONS, mesh_to_gaussians
 from drive_core.io.ply import read_file_bytes, read_ply_header
@@ -80,7 +80,7 @@ def is_mesh_file(path: str | os.PathLike) -> bool:
 
     ext = os.path.splitext(os.fspath(path))[1].lower()
     if ext != ".ply":
-        return ext in MESH_EXTENSIONS
+        return ext in MESH_EXTENSIONS and not declares_splats(path)
     header = read_ply_header(read_file_bytes(path), path)
     vertex = header.element("vertex")
     names = vertex.names if vertex is not None else []
