@@ -4,6 +4,7 @@ write and writing what we read."""
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shlex
 import shutil
@@ -142,11 +143,7 @@ def test_splat_transform_reads_ours_and_we_read_its(tmp_path, degree):
     def run(*args) -> None:
         subprocess.run([*st, "-q", "-w", *map(str, args)], check=True, timeout=300, capture_output=True)
 
-    try:
-        import zstandard  # noqa: F401  (SPZ version 4, splat-transform's default)
-        spz_version = "4"
-    except ImportError:
-        spz_version = "3"
+    spz_version = "4" if importlib.util.find_spec("zstandard") else "3"  # 4 (splat-transform's default) is zstd
 
     for name in ("ours.spz", "ours.sog", "ours.glb"):  # ours -> splat-transform -> PLY -> our reader
         assert convert(tmp_path / "src.ply", tmp_path / name) == 0

@@ -11,7 +11,7 @@ pixels (the writer: width = 4 * ceil(sqrt(count) / 4), height = 4 * ceil(count /
 * `scales`: RGB index a 256-entry `codebook` of log scales.
 * `sh0`: RGB index a 256-entry `codebook` of DC coefficients; A = sigmoid(opacity) * 255.
 * `shN` (SH degree `bands` 1-3): `shN_labels.webp` R + 256 G is a palette entry (< `count`);
-  `shN_centroids.webp`, 64 entries a row, entry e's coefficient j at pixel (64 e mod 64 * K + j,
+  `shN_centroids.webp`, 64 entries a row, entry e's coefficient j at pixel ((e mod 64) * K + j,
   e // 64) where K = 3, 8 or 15, RGB indexing the 256-entry `codebook` for the three channels.
 
 The writer fits the codebooks by 1D k-means and, above 65,536 splats, the SH palette by k-means

@@ -63,7 +63,7 @@ SH1_BUCKET, SH_REST_BUCKET = 8, 16
 def _block_sizes(n: int, degree: int, version: int) -> list[tuple[str, int]]:
     """(name, bytes) of the attribute blocks of `n` splats in file order."""
     return [("positions", n * (6 if version == 1 else 9)), ("alphas", n), ("colors", 3 * n), ("scales", 3 * n),
-            ("rotations", n * (3 if version == 2 or version == 1 else 4)), ("sh", 3 * n * _SH_REST[degree])]
+            ("rotations", n * (3 if version <= 2 else 4)), ("sh", 3 * n * _SH_REST[degree])]
 
 
 def _check_header(path, version: int, n: int, degree: int) -> None:
