@@ -271,15 +271,14 @@ def test_fuzz_mutated_archives(tmp_path_factory, data):
 
 
 @settings(max_examples=150, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
-@given(meta=st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+@given(key=st.sampled_from(["count", "means", "quats", "scales", "sh0", "shN", "version"]), meta=st.recursive(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
                          lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
                                                                                         max_size=4), max_leaves=12))
-def test_fuzz_meta_json(tmp_path_factory, meta):
+def test_fuzz_meta_json(tmp_path_factory, key, meta):
     folder = tmp_path_factory.mktemp("fuzz")
     for name in ("means_l.webp", "means_u.webp", "quats.webp", "scales.webp", "sh0.webp"):
         (folder / name).write_bytes((FIXTURES / "donut_4k_sog" / name).read_bytes())
     base = json.loads((FIXTURES / "donut_4k_sog" / "meta.json").read_text())
-    key = sorted(base)[hash(json.dumps(meta, default=str)) % len(base)]
     (folder / "meta.json").write_text(json.dumps(dict(base, **{key: meta}), default=str))
     try:
         load_gaussians(folder / "meta.json")
