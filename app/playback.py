@@ -1,25 +1,34 @@
-"""Motion playback, with no GL and no imgui: a baked clip (every frame's skinning matrices) and
-the play head over it.
+"""Motion playback, with no GL and no imgui: a clip (every frame's pose on the rig) and the play
+head over it.
 
-Baking (`bake_clip`) is done by the library: `clip_for_rig` retargets the BVH onto the rig and
-runs its spring bones, `skinning_matrices` turns every frame into (J, 4, 4) matrices. The
-studio uploads `Playback.matrices()` to the renderer whenever `pose_key` changes.
+A clip plays while it is being made. `ClipStream.run` (on a worker) reads the motion file,
+retargets it onto the rig and hands over a `StreamedClip` whose first frame is ready at once; the
+spring bones are then simulated a chunk at a time (`simulate_chunks`) ahead of the play head,
+which waits at the last simulated frame should it ever catch up. A clip keeps the poses (local
+rotations, root) at the file's own frame rate and makes the skinning matrices of the frame shown
+(`matrices_at`). `BakedClip` is a clip given as matrices. The studio uploads
+`Playback.matrices()` to the renderer whenever `pose_key` changes.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from drive_core.workflows.character import clip_for_rig
-from drive_core.pose import skinning_matrices, skinning_matrices_in_frame
+from drive_core.animation.colliders import body_colliders
+from drive_core.animation.retarget import retarget
+from drive_core.animation.springs import simulate_chunks
+from drive_core.errors import DriveFormatError, DriveValueError
+from drive_core.io.motion_file import read_motion
+from drive_core.motion import Motion
+from drive_core.pose import skeleton_motion, skinning_matrices, skinning_matrices_in_frame
 from drive_core.rig import Rig
 from drive_core.resources import asset_path
 
-BAKE_FPS = 30.0
 SPEED_RANGE = (0.25, 2.0)
 
 
@@ -41,13 +50,81 @@ class BakedClip:
     def frames(self) -> int:
         return len(self.matrices)
 
+    @property
+    def ready(self) -> int:
+        return self.frames
 
-def bake_clip(rig: Rig, bvh_path: str | os.PathLike, fps: float = BAKE_FPS) -> BakedClip:
-    """Retarget the BVH onto `rig` (spring bones baked in, with the rig's own spring settings) and
-    precompute every frame's skinning matrices. Raises DriveError for a bad or incompatible file.
-    Safe on a worker thread."""
-    motion = clip_for_rig(rig.skeleton, bvh_path, fps=fps, points=rig.skin.points, springs=rig.springs)
-    return BakedClip(Path(bvh_path), skinning_matrices(motion, rig.skeleton), float(motion.fps))
+    def matrices_at(self, frame: int) -> np.ndarray:
+        return self.matrices[frame]
+
+
+@dataclass(eq=False)
+class StreamedClip:
+    """A clip on the rig whose frames come in while it plays. motion: the retargeted Motion over
+    the rig's joints (secondary joints not yet simulated). rotations: (F, J, 4) float32 local
+    rotations, frames below `ready` final (the worker writes a chunk, then moves `ready`)."""
+
+    path: Path
+    motion: Motion
+    rig: Rig
+    rotations: np.ndarray = field(init=False)
+    ready: int = 0
+    _shown: tuple[int, np.ndarray] | None = field(default=None, init=False)
+
+    def __post_init__(self):
+        self.rotations = np.array(self.motion.rotations)
+
+    @property
+    def frames(self) -> int:
+        return self.motion.frame_count
+
+    @property
+    def fps(self) -> float:
+        return self.motion.fps
+
+    def add(self, start: int, rotations: np.ndarray) -> None:
+        """Frames start.. (n, J, 4) from the simulation (worker thread)."""
+        self.rotations[start:start + len(rotations)] = rotations
+        self.ready = start + len(rotations)
+
+    def matrices_at(self, frame: int) -> np.ndarray:
+        """(J, 4, 4) float32 skinning matrices of a ready frame (the last one asked for is kept)."""
+        if self._shown is None or self._shown[0] != frame:
+            pose = skeleton_motion(self.rig.skeleton, self.rotations[frame:frame + 1],
+                                   self.motion.root_translation[frame:frame + 1], self.fps)
+            self._shown = frame, skinning_matrices(pose, self.rig.skeleton)[0]
+        return self._shown[1]
+
+
+class ClipStream:
+    """One motion file being put on a rig on a worker (`run`); `clip` is set once it is
+    retargeted (its first frame ready), and `cancel` stops the simulation between chunks."""
+
+    def __init__(self, rig: Rig, path: str | os.PathLike):
+        self.rig, self.path = rig, Path(path)
+        self.clip: StreamedClip | None = None
+        self._cancelled = threading.Event()
+
+    def cancel(self) -> None:
+        self._cancelled.set()
+
+    def run(self) -> StreamedClip | None:
+        """Read, retarget, then simulate chunk by chunk. Raises DriveError for a bad or
+        incompatible file. Returns the clip (None when cancelled)."""
+        source = read_motion(self.path)
+        try:
+            motion = retarget(source, self.rig.skeleton).motion
+        except DriveValueError as exc:
+            raise DriveFormatError(self.path, f"cannot retarget onto the rig: {exc}") from None
+        clip = StreamedClip(self.path, motion, self.rig)
+        colliders = body_colliders(self.rig.skeleton, self.rig.skin.points if self.rig.skin is not None else None)
+        for start, rotations in simulate_chunks(motion, self.rig.skeleton, self.rig.springs, colliders=colliders):
+            if self._cancelled.is_set():
+                return None
+            clip.add(start, rotations)
+            if self.clip is None:
+                self.clip = clip
+        return clip
 
 
 class Playback:
@@ -55,7 +132,7 @@ class Playback:
     unskinned; otherwise it is (clip serial, frame) and changes exactly when the pose does."""
 
     def __init__(self):
-        self.clip: BakedClip | None = None
+        self.clip: BakedClip | StreamedClip | None = None
         self.time = 0.0  # seconds into the clip
         self.playing = False
         self.loop = True
@@ -64,7 +141,7 @@ class Playback:
         self._serial = 0
 
     # ------------------------------------------------------------------ control
-    def set_clip(self, clip: BakedClip) -> None:
+    def set_clip(self, clip: BakedClip | StreamedClip) -> None:
         """Show `clip`'s first frame, paused."""
         self.clip, self.time, self.playing, self.at_rest = clip, 0.0, False, False
         self._serial += 1
@@ -83,10 +160,10 @@ class Playback:
         self.playing = False
 
     def seek(self, frame: int) -> None:
-        """Scrub to `frame` (clamped), leaving play/pause as it is."""
+        """Scrub to `frame` (clamped to the frames ready), leaving play/pause as it is."""
         if self.clip is None:
             return
-        self.time = min(max(int(frame), 0), self.clip.frames - 1) / self.clip.fps
+        self.time = min(max(int(frame), 0), max(self.clip.ready, 1) - 1) / self.clip.fps
         self.at_rest = False
 
     def reset(self) -> None:
@@ -97,12 +174,15 @@ class Playback:
         self.speed = min(max(float(speed), SPEED_RANGE[0]), SPEED_RANGE[1])
 
     def advance(self, seconds: float) -> None:
-        """Move the play head by `seconds` of wall time (scaled by `speed`) while playing."""
+        """Move the play head by `seconds` of wall time (scaled by `speed`) while playing; it
+        waits at the last frame ready of a clip still being simulated."""
         if not self.playing or self.clip is None:
             return
         duration = self.clip.frames / self.clip.fps
         self.time += max(seconds, 0.0) * self.speed
-        if self.time >= duration:
+        if self.clip.ready < self.clip.frames:
+            self.time = min(self.time, (max(self.clip.ready, 1) - 1) / self.clip.fps)
+        elif self.time >= duration:
             if self.loop:
                 self.time %= duration
             else:
@@ -113,7 +193,7 @@ class Playback:
     def frame(self) -> int:
         if self.clip is None:
             return 0
-        return min(int(self.time * self.clip.fps + 1e-6), self.clip.frames - 1)
+        return min(int(self.time * self.clip.fps + 1e-6), max(self.clip.ready, 1) - 1)
 
     @property
     def pose_key(self) -> tuple[int, int] | None:
@@ -126,7 +206,7 @@ class Playback:
         (the document's file-to-studio rotation: the rig lives in the file's frame), or None at rest."""
         if self.pose_key is None:
             return None
-        m = self.clip.matrices[self.frame]
+        m = self.clip.matrices_at(self.frame)
         if orientation is None or np.allclose(orientation, np.eye(4)):
             return m
         return skinning_matrices_in_frame(m, orientation)

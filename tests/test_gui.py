@@ -278,3 +278,26 @@ def test_outliner_edits_projects_and_recovery_across_two_runs(tmp_path):
     SCREENSHOTS.mkdir(parents=True, exist_ok=True)
     for png in out.glob("project_*.png"):
         shutil.copy(png, SCREENSHOTS / png.name)
+
+
+@pytest.mark.timeout(480)  # the scenario's own limit, and then some
+def test_a_long_clip_plays_while_its_springs_are_simulated_and_loops(tmp_path):
+    """The 30 s shared Boxing clip typed into the Motion panel plays before its spring bones are
+    all simulated, keeps drawing meanwhile, and loops once simulated; prints the figures."""
+    from conftest import shared_file
+    from rigged_fixtures import write_rigged_character
+
+    clip = shared_file("bvh", "assimp_Boxing_Toes.bvh")
+    files = write_rigged_character(tmp_path)
+    out = ARTIFACTS / "gui"
+    (out / "long_clip.json").unlink(missing_ok=True)
+    proc = run_scenario("long_clip", str(files.splats), str(files.splat_rig), str(clip), str(out), timeout=450.0)
+    report = json.loads((out / "long_clip.json").read_text())
+    print(next(line for line in proc.stdout.splitlines() if line.startswith("long_clip figures")))
+
+    assert report["error_after_rig"] is None and report["error"] is None
+    assert report["frames"] == 3069  # the file's frames, at its own 100 fps
+    assert report["playing_at_first_frame"] and report["ready_at_first_frame"] < report["frames"]
+    assert report["poses_while_simulating"] >= 3 and report["frames_while_simulating"] >= 3  # it played meanwhile
+    assert report["ready_after"] == report["frames"]
+    assert report["loop"]["wrapped"] and report["loop"]["playing"]
