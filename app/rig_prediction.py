@@ -1,11 +1,13 @@
 """The Rig panel's prediction: the sampling steps and seed it uses, Predict / Re-sample / Cancel,
 the progress of the run in flight, and taking its result into the document.
 
-The work runs on a RigJob (app/rigging.py); a result predicted for a file no longer open is
-discarded, an error keeps the current rig.
+The work runs in the rigging process of a RigJob (app/rigging.py); a result predicted for a file
+no longer open is discarded, an error or a Cancel keeps the current rig.
 """
 
 from __future__ import annotations
+
+from typing import Callable
 
 from app.document_state import DocumentState
 from app.rigging import RigJob
@@ -17,11 +19,12 @@ RIG_ERROR = "Cannot rig"
 
 
 class RigPrediction:
-    """steps, seed: what the next prediction uses."""
+    """steps, seed: what the next prediction uses. wake: called from another thread when the
+    rigging process reports progress or a result (the studio draws a frame at once)."""
 
-    def __init__(self, document: DocumentState):
+    def __init__(self, document: DocumentState, wake: Callable[[], None] = lambda: None):
         self.document = document
-        self.job = RigJob()
+        self.job = RigJob(wake=wake)
         self.steps = DEFAULT_STEPS
         self.seed = 0
 

@@ -184,10 +184,21 @@ def test_a_result_for_a_file_no_longer_open_is_discarded():
     assert state.rig is None and state.rig_revision == rev and "Discarded" in state.status
 
 
+class FakeRigger:
+    """Fails for seed 1; seed 2 waits at its first stage until cancelled (it runs in the rigging
+    process, which imports it from here)."""
+
+    def rig(self, gaussians, steps, seed, progress):
+        from drive_core.errors import DriveError
+
+        if seed == 1:
+            raise DriveError("the model files are broken")
+        while progress("orientation", 0.125) is not False:
+            time.sleep(0.01)
+
+
 def test_a_failed_or_cancelled_prediction_keeps_the_previous_rig():
     from app.rigging import RigJob
-    from drive_core.errors import DriveError
-    from drive_core.rigging.rigger import RigCancelled
 
     state = AppState()
     state.open_document(Path("a.ply"), blob())
@@ -195,20 +206,10 @@ def test_a_failed_or_cancelled_prediction_keeps_the_previous_rig():
     state.accept_predicted_rig(first, studio_frame_rig(first.gaussians)[0])
     kept, kept_rev, kept_info = state.rig, state.rig_revision, state.rig_info
 
-    class FakeRigger:
-        """Fails for seed 1; seed 2 waits at its first stage until cancelled."""
-
-        def rig(self, gaussians, steps, seed, progress):
-            if seed == 1:
-                raise DriveError("the model files are broken")
-            while progress("orientation", 0.125) is not False:
-                time.sleep(0.01)
-            raise RigCancelled("rigging cancelled after orientation")
-
     job = RigJob(load=FakeRigger)
 
     def finish():
-        deadline = time.time() + 10
+        deadline = time.time() + 60  # the first run starts the rigging process
         while time.time() < deadline:
             done = job.poll()
             if done is not None:

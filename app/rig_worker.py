@@ -1,0 +1,168 @@
+"""The rigging process: the studio's Predict runs `Rigger.rig` in a child process of its own
+(`python -m app.rig_worker`), so the model's threads never wait for the UI's interpreter lock,
+use every core while the UI sleeps, and a Cancel ends the run at once by ending the process.
+
+The child loads the models once at start and then rigs one request after another until its
+stdin closes. Messages are pickled tuples of plain values and numpy arrays, exchanged between
+the studio and its own child only (no user file is ever unpickled): requests on the child's
+stdin, replies on a private copy of its stdout (stdout itself is pointed at stderr, so a
+library's print cannot break the stream).
+
+Requests:
+    ("rig", gaussians, options)          gaussians: `gaussians_arrays`; options: Rigger.rig keywords
+Replies, in order:
+    ("ready", stages)                    the models are loaded; stages: the rigger's STAGES
+    ("progress", stage, fraction)        after each stage of a run
+    ("rigged", rig)                      a run's result: `rig_arrays`
+    ("failed", message)                  a run's error, or the models' (the child then exits)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import pickle
+import signal
+import sys
+import traceback
+from dataclasses import dataclass
+from typing import Any, BinaryIO, Callable
+
+import numpy as np
+
+from drive_core.errors import DriveError
+from drive_core.gaussians import Gaussians
+from drive_core.rig import Rig, SkinWeights
+from drive_core.skeleton import Skeleton
+
+OUT_OF_MEMORY = "out of memory while rigging (close other programs or rig fewer splats)"
+
+
+@dataclass(frozen=True)
+class PredictedRig:
+    """A run's result back in the studio: rig (skinning the requested Gaussians' means, in
+    order), seconds per stage, the rigger's warnings."""
+
+    rig: Rig
+    timings: dict[str, float]
+    warnings: tuple[str, ...]
+
+
+def worker_threads() -> int:
+    """Torch threads of the child: the cores this process may run on (the UI sleeps meanwhile)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def load_rigger():
+    """The shipped Rigger with `worker_threads()` torch threads."""
+    from drive_core.rigging.rigger import Rigger
+
+    return Rigger.from_pretrained(threads=worker_threads())
+
+
+def callable_name(fn: Callable) -> str:
+    """"module:qualified.name" of a module-level callable, which the child imports."""
+    name = f"{fn.__module__}:{fn.__qualname__}"
+    if "<locals>" in name or fn.__module__ == "__main__":
+        raise ValueError(f"{name}: the rigging process can only import a module-level callable")
+    return name
+
+
+def import_callable(name: str) -> Callable:
+    module, _, qualname = name.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in qualname.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+# ---------------------------------------------------------------------------------- messages
+def gaussians_arrays(g: Gaussians) -> dict[str, np.ndarray]:
+    """What the rigger reads of `g` (the per-splat extras stay behind)."""
+    return {"means": g.means, "log_scales": g.log_scales, "quats": g.quats, "opacity_logits": g.opacity_logits,
+            "sh": g.sh}
+
+
+def rig_arrays(rig: Rig, timings: dict[str, float], warnings) -> dict:
+    """A rig with its skin as plain values: the skin's points are left out (they are the
+    requested means)."""
+    sk, skin = rig.skeleton, rig.skin
+    return {"names": list(sk.names), "parents": sk.parents, "positions": sk.positions, "groups": list(sk.groups),
+            "joint_index": skin.joint_index, "joint_weight": skin.joint_weight,
+            "timings": {k: float(v) for k, v in timings.items()}, "warnings": [str(w) for w in warnings]}
+
+
+def predicted_rig(arrays: dict, points: np.ndarray) -> PredictedRig:
+    """`rig_arrays` back into a Rig skinning `points` (N, 3), checked by the Rig's own constructors."""
+    skeleton = Skeleton(tuple(arrays["names"]), arrays["parents"], arrays["positions"], tuple(arrays["groups"]))
+    skin = SkinWeights(points, arrays["joint_index"], arrays["joint_weight"])
+    return PredictedRig(Rig(skeleton, skin), dict(arrays["timings"]), tuple(arrays["warnings"]))
+
+
+def write_message(stream: BinaryIO, message: tuple) -> None:
+    pickle.dump(message, stream, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.flush()
+
+
+def read_message(stream: BinaryIO) -> tuple:
+    """The next message; EOFError once the other side closed its end (or ended mid-message)."""
+    try:
+        return pickle.load(stream)
+    except (pickle.UnpicklingError, ValueError, OSError) as exc:
+        raise EOFError(str(exc)) from None
+
+
+# ---------------------------------------------------------------------------------- child
+def serve(load: Callable[[], Any], requests: BinaryIO, replies: BinaryIO) -> int:
+    """Load the rigger, then rig each request until `requests` ends. Returns the exit status."""
+    send = lambda *message: write_message(replies, message)  # noqa: E731
+    try:
+        rigger = load()
+    except DriveError as exc:
+        send("failed", str(exc))
+        return 2
+    except MemoryError:
+        send("failed", OUT_OF_MEMORY)
+        return 2
+    from drive_core.rigging.rigger import STAGES
+
+    send("ready", STAGES)
+    while True:
+        try:
+            _, arrays, options = read_message(requests)
+        except EOFError:
+            return 0
+        try:
+            result = rigger.rig(Gaussians(**arrays), progress=lambda stage, fraction: send("progress", stage, fraction),
+                                **options)
+        except DriveError as exc:
+            send("failed", str(exc))
+        except MemoryError:
+            send("failed", OUT_OF_MEMORY)
+        except Exception as exc:  # a bug: the traceback goes to the terminal, the user gets one line
+            traceback.print_exc()
+            send("failed", f"{type(exc).__name__}: {exc}")
+        else:
+            send("rigged", rig_arrays(result.rig, result.timings, result.warnings))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m app.rig_worker", description=__doc__.splitlines()[0])
+    parser.add_argument("--load", required=True, metavar="MODULE:CALLABLE",
+                        help="what returns the rigger, e.g. app.rig_worker:load_rigger (the shipped models)")
+    args = parser.parse_args(argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C in the studio's terminal is the studio's to handle
+    replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    try:
+        return serve(import_callable(args.load), sys.stdin.buffer, replies)
+    except BrokenPipeError:  # the studio went away
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

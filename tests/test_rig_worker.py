@@ -1,0 +1,113 @@
+"""The rigging process (app/rig_worker.py) behind the studio's RigJob, with stand-in riggers
+that the child imports from here: the rig comes back exactly, stages are followed, errors are
+one line, a failed model load is tried again by a new process."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+from app.rigging import RigJob
+from app.state import AppState
+from drive_core.errors import DriveValueError
+from drive_core.gaussians import Gaussians
+from drive_core.rig import Rig, SkinWeights
+from drive_core.skeleton import Skeleton
+
+RUN_TIMEOUT_S = 60.0  # a first run starts a Python process (shared, loaded cores)
+
+
+def blob(n: int = 40) -> Gaussians:
+    rng = np.random.default_rng(1)
+    return Gaussians.from_activated(rng.normal(size=(n, 3)), np.full((n, 3), 0.02), np.tile([1.0, 0, 0, 0], (n, 1)),
+                                    np.full(n, 0.9), colors=rng.uniform(size=(n, 3)))
+
+
+def expected_rig(g: Gaussians, seed: int) -> Rig:
+    """What SplatChainRigger returns: joints at the first three means (shifted by the seed), each
+    splat skinned to joint (index mod 3) with weight 1."""
+    skeleton = Skeleton(("root", "spine", "head"), np.array([-1, 0, 1]), g.means[:3] + seed, ("body",) * 3)
+    n = len(g)
+    index = np.zeros((n, 4), np.int32)
+    index[:, 0] = np.arange(n) % 3
+    weight = np.zeros((n, 4), np.float32)
+    weight[:, 0] = 1.0
+    return Rig(skeleton, SkinWeights(g.means, index, weight))
+
+
+class SplatChainRigger:
+    """Reports two stages, then returns `expected_rig`; steps 13 is refused."""
+
+    def rig(self, gaussians, steps, seed, progress):
+        if steps == 13:
+            raise DriveValueError("13 sampling steps are unlucky")
+        progress("orientation", 0.125)
+        progress("views", 0.25)
+        return SimpleNamespace(rig=expected_rig(gaussians, seed), timings={"orientation": 0.5, "views": 0.25},
+                               warnings=["looks like a chain"])
+
+
+
+def broken_models():
+    raise DriveValueError("models/body.pt: missing model file")
+
+
+def finish(job: RigJob):
+    deadline = time.monotonic() + RUN_TIMEOUT_S
+    while time.monotonic() < deadline:
+        done = job.poll()
+        if done is not None:
+            return done
+        time.sleep(0.01)
+    raise AssertionError("the rigging process did not answer")
+
+
+def test_the_rig_comes_back_exactly_with_its_stages_timings_and_warnings():
+    state = AppState()
+    g = blob()
+    state.open_document(Path("chain.ply"), g)
+    woken = []
+    job = RigJob(load=SplatChainRigger, wake=lambda: woken.append(1))
+    try:
+        request = state.rig_request(0, 2)
+        assert job.start(request) and job.busy and job.progress[0] == "loading models"
+        done = finish(job)
+        assert done.error is None and not done.outcome.cancelled and not job.busy
+        predicted, want = done.outcome.result, expected_rig(request.gaussians, 2)
+        assert predicted.rig.skeleton.names == want.skeleton.names
+        np.testing.assert_array_equal(predicted.rig.skeleton.positions, want.skeleton.positions)
+        np.testing.assert_array_equal(predicted.rig.skeleton.parents, want.skeleton.parents)
+        np.testing.assert_array_equal(predicted.rig.skin.joint_index, want.skin.joint_index)
+        np.testing.assert_array_equal(predicted.rig.skin.points, g.means)
+        assert predicted.timings == {"orientation": 0.5, "views": 0.25}
+        assert predicted.warnings == ("looks like a chain",)
+        assert done.outcome.load_seconds > 0 and woken  # the first run waited for the process; the UI was woken
+        assert job.progress == ("sampling", 0.25)  # the stage after the last one reported
+
+        # the same process rigs the next request; its error comes back as one line
+        assert job.start(state.rig_request(13, 0))
+        failed = finish(job)
+        assert failed.outcome is None and failed.error == "13 sampling steps are unlucky"
+        assert job.start(state.rig_request(0, 5))
+        again = finish(job)
+        assert again.error is None and again.outcome.load_seconds == 0.0
+        np.testing.assert_array_equal(again.outcome.result.rig.skeleton.positions, g.means[:3] + 5)
+    finally:
+        job.shutdown()
+
+
+def test_a_failed_model_load_is_one_line_and_the_next_run_tries_again():
+    state = AppState()
+    state.open_document(Path("chain.ply"), blob())
+    job = RigJob(load=broken_models)
+    try:
+        for _ in range(2):
+            assert job.start(state.rig_request(0, 0))
+            done = finish(job)
+            assert done.outcome is None and done.error == "models/body.pt: missing model file"
+            assert not job.busy
+    finally:
+        job.shutdown()
