@@ -17,6 +17,11 @@ unsaved rig work as a recovery copy.
 
 After an edit the skin is stale: a ReskinJob (app/reskin.py) recomputes it in the background,
 debounced, and `AppState.apply_skin` installs it.
+
+Frames: HelloImGui idles (waits for input, at most 1 / fps_idle seconds) and the viewport
+re-renders the splats only when the view or what it shows changed. While a rig is predicted
+the idle rate drops to RIGGING_FPS_IDLE, leaving the cores to the rigging process, which wakes
+the UI whenever it reports a stage or its result.
 """
 
 from __future__ import annotations
@@ -52,6 +57,8 @@ from app.work_files import WorkFiles
 from drive_core.errors import DriveError
 from drive_core.io.motion_file import is_motion_file
 
+RIGGING_FPS_IDLE = 3.0  # frames per second without input while a rig is predicted
+
 
 class Studio:
     """The running application.
@@ -71,7 +78,7 @@ class Studio:
         self.gizmo = JointGizmo()
         self.document = DocumentState(self.state, reveal=self.outliner.reveal, rig_replaced=self._rig_replaced,
                                       history_moved=self.gizmo.reset)
-        self.prediction = RigPrediction(self.document)
+        self.prediction = RigPrediction(self.document, wake=hello_imgui.request_refresh)
         self.motion = MotionControl(self.document)
         self.reskin = ReskinJob()
         prefs = Preferences.load() if persist else Preferences()
@@ -95,6 +102,7 @@ class Studio:
         self._uploaded_revision = 0
         self._bound_skin_revision = -1
         self._dropped: list[str] = []
+        self._fps_idle: float | None = None  # the idle rate to restore once the rig prediction ends
 
     def _rig_replaced(self) -> None:
         """A different rig (or none): no pose preview, gizmo drag or clip."""
@@ -166,6 +174,7 @@ class Studio:
         self._take_dropped()
         self._take_dialogs()
         self.prediction.take_result()
+        self._pace_frames()
         self._start_up()
         self._take_reskin()
         self.exporter.take_result()
@@ -273,6 +282,15 @@ class Studio:
         elif self.autoplay is not None and self.state.rig is not None and not self.motion.baking:
             clip, self.autoplay = self.autoplay, None
             self.motion.bake(clip, play=True)
+
+    def _pace_frames(self) -> None:
+        """Idle at RIGGING_FPS_IDLE while a rig is predicted, at the usual rate otherwise."""
+        idling = hello_imgui.get_runner_params().fps_idling
+        if self.prediction.busy and self._fps_idle is None:
+            self._fps_idle = idling.fps_idle
+            idling.fps_idle = min(idling.fps_idle, RIGGING_FPS_IDLE) if idling.fps_idle > 0 else 0.0
+        elif not self.prediction.busy and self._fps_idle is not None:
+            idling.fps_idle, self._fps_idle = self._fps_idle, None
 
     def _update_pose(self) -> None:
         """Bind the rig's skin when it changed and hand the motion's pose (with the pose
