@@ -10,10 +10,11 @@ from pathlib import Path
 
 from imgui_bundle import portable_file_dialogs as pfd
 
+from drive_core.io import SPLAT_EXTENSIONS
 from drive_core.io.mesh import MESH_EXTENSIONS
 from drive_core.io.motion_file import MOTION_EXTENSIONS
 
-FILE_FILTERS = ["Splats and meshes", " ".join(sorted({"*.ply", "*.splat", *(f"*{e}" for e in MESH_EXTENSIONS)})),
+FILE_FILTERS = ["Splats and meshes", " ".join(sorted({*(f"*{e}" for e in SPLAT_EXTENSIONS + MESH_EXTENSIONS), "meta.json"})),
                 "All files", "*"]
 RIG_FILTERS = ["Rig files", "*.rig.json", "All files", "*"]
 MOTION_FILTERS = ["Motion clips (BVH, VRM Animation)", " ".join(f"*{e}" for e in MOTION_EXTENSIONS), "All files", "*"]

@@ -18,7 +18,7 @@ def cmd_animate(args) -> int:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("animate", help="render a rigged character playing a BVH or VRMA motion (H.264 MP4 or PNG frames)")
-    p.add_argument("file", help="3DGS .ply, .splat or compressed .ply, or a mesh (.glb .vrm .obj ...): posed as discs on its surface; a --rig for a mesh skins its vertices")
+    p.add_argument("file", help="splats (.ply, compressed .ply, .splat, .spz, .sog, KHR .glb), or a mesh (.glb .vrm .obj ...): posed as discs on its surface; a --rig for a mesh skins its vertices")
     p.add_argument("--rig", help="NAME.rig.json with skin weights over the file's splats (default: rig the file now "
                                  "with the shipped models)")
     p.add_argument("--motion", required=True, help="BVH or VRM Animation (.vrma) clip, retargeted onto the rig")

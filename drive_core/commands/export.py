@@ -101,7 +101,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.set_defaults(func=cmd_bvh)
 
     q = kinds.add_parser("ply-sequence", help="one posed 3DGS PLY per frame: OUT/frame_0000.ply ...")
-    q.add_argument("file", help="3DGS .ply, .splat or compressed .ply, or a mesh (sampled as discs; a --rig for a mesh skins its vertices)")
+    q.add_argument("file", help="splats (.ply, compressed .ply, .splat, .spz, .sog, KHR .glb), or a mesh (sampled as discs; a --rig for a mesh skins its vertices)")
     rigged(q, motion_required=True)
     q.add_argument("--out", required=True, metavar="DIR")
     q.add_argument("--up", default="+Y", help="the file's up axis (default Y)")

@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_info)
 
     def common(p):
-        p.add_argument("file", help="3DGS .ply, .splat, compressed .ply, or a mesh (.obj .glb .ply)")
+        p.add_argument("file", help="splats (.ply, compressed .ply, .splat, .spz, .sog, KHR .glb), or a mesh (.obj .glb .ply)")
         p.add_argument("-o", "--output", required=True)
         p.add_argument("--size", nargs=2, type=int, metavar=("W", "H"))
         p.add_argument("--up", default="+Y", help="the file's up axis: Y (default), Z, X, or negative as --up=-Y")

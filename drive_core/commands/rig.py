@@ -133,7 +133,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("rig", help="predict a skeleton (body, hair, cloth joints) and skin weights")
-    p.add_argument("input", help="3DGS .ply, .splat, compressed .ply, or a mesh (.glb, .obj, ...)")
+    p.add_argument("input", help="splats (.ply, compressed .ply, .splat, .spz, .sog, KHR .glb), or a mesh (.glb, .obj, ...)")
     p.add_argument("-o", "--output", help="NAME.rig.json to write (default: beside the input)")
     p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 4 for the body "
                                              "and for hair and cloth, chosen on the validation split)")
