@@ -4,7 +4,8 @@
   for a synthetic character trimmed to 100 secondary joints (long hair and a pleated skirt, body
   colliders fitted to its splats) on a 4 s walk: the reference loop (`simulate_stepwise`, one
   `SpringRig.step` per substep) vs `simulate` (`SpringRig.run`'s wavefront), medians of
-  several runs in this process, and the largest tail difference between the two;
+  several runs in this process, and the largest tail difference between the two; also `simulate`
+  as of BEFORE_COMMIT (read from git: the per-level step before its helpers were made leaner);
 * `retarget` of the longest shared BVH clip onto that rig: the version at BEFORE_COMMIT (read
   from git) vs the current one, medians.
 
@@ -67,26 +68,30 @@ def springs_case(repeats: int) -> tuple[dict, Skeleton]:
     frames = motion.frame_count - 1  # frame 0 is the settled start
     new = median_s(lambda: simulate(motion, skeleton, colliders=colliders), repeats)
     old = median_s(lambda: simulate_stepwise(motion, skeleton, colliders=colliders), max(repeats // 2, 1))
+    old_code = before("springs", "simulate")
+    first = (median_s(lambda: old_code(motion, skeleton, colliders=colliders), max(repeats // 2, 1))
+             if old_code is not None else None)
     rig = SpringRig(skeleton, colliders=colliders)
     gap = np.abs(rig.posed_tails(simulate(motion, skeleton, colliders=colliders)).astype(np.float64)
                  - rig.posed_tails(simulate_stepwise(motion, skeleton, colliders=colliders))).max()
     return {"secondary_joints": len(rig.joints), "levels": len(rig._levels), "colliders": len(colliders),
             "frames": frames, "fps": motion.fps, "substeps": 8,
             "reference_frames_per_s": frames / old, "frames_per_s": frames / new, "speedup": old / new,
+            "before_commit": BEFORE_COMMIT, "before_frames_per_s": None if first is None else frames / first,
             "max_tail_difference_m": float(gap)}, skeleton
 
 
-def retarget_before():
-    """retarget() as of BEFORE_COMMIT, or None without git."""
+def before(module: str, name: str):
+    """Function `name` of drive_core/animation/MODULE.py as of BEFORE_COMMIT, or None without git."""
     try:
-        source = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:drive_core/animation/retarget.py"], cwd=REPO,
+        source = subprocess.run(["git", "show", f"{BEFORE_COMMIT}:drive_core/animation/{module}.py"], cwd=REPO,
                                 capture_output=True, text=True, check=True).stdout
     except (OSError, subprocess.CalledProcessError):
         return None
-    module = types.ModuleType("retarget_before")
-    sys.modules[module.__name__] = module  # dataclasses look their module up
-    exec(compile(source, "retarget_before.py", "exec"), module.__dict__)
-    return module.retarget
+    loaded = types.ModuleType(f"{module}_before")
+    sys.modules[loaded.__name__] = loaded  # dataclasses look their module up
+    exec(compile(source, f"{module}_before.py", "exec"), loaded.__dict__)
+    return getattr(loaded, name)
 
 
 def retarget_case(skeleton: Skeleton, repeats: int) -> dict | None:
@@ -96,13 +101,13 @@ def retarget_case(skeleton: Skeleton, repeats: int) -> dict | None:
         warnings.simplefilter("ignore")
         clips = {p: read_bvh(p) for p in sorted(SHARED_BVH.glob("*.bvh"))}
     path, source = max(clips.items(), key=lambda kv: kv[1].duration)
-    before = retarget_before()
+    old = before("retarget", "retarget")
     out = {"clip": path.name, "frames": source.frame_count, "seconds": source.duration,
            "retarget_s": median_s(lambda: retarget(source, skeleton), repeats)}
-    if before is not None:
+    if old is not None:
         out["before_commit"] = BEFORE_COMMIT
-        out["retarget_before_s"] = median_s(lambda: before(source, skeleton), repeats)
-        gap = np.abs(before(source, skeleton).motion.global_positions() - retarget(source, skeleton).motion.global_positions())
+        out["retarget_before_s"] = median_s(lambda: old(source, skeleton), repeats)
+        gap = np.abs(old(source, skeleton).motion.global_positions() - retarget(source, skeleton).motion.global_positions())
         out["max_joint_difference_m"] = float(gap.max())
     return out
 

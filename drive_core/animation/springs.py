@@ -166,8 +166,9 @@ class SpringRig:
         self.colliders = body_colliders(skeleton) if colliders is None else tuple(colliders)
         #: (S, C) float64 distance each tail keeps from each collider's axis (0: ignored).
         self.reach = self._rest_reach(tails)
-        #: (S, C) float64 squared reach, -1 where ignored (never hit).
+        #: (S, C) float64 squared reach, -1 where ignored (never hit), and the reach, -inf there.
         self._reach2 = np.where(self.reach > 0, self.reach ** 2, -1.0)
+        self._reach_hit = np.where(self.reach > 0, self.reach, -np.inf)
         self._tails = np.zeros((len(self.joints), 3))
         self._prev = np.zeros((len(self.joints), 3))
         self._wavefront_layout(depth)
@@ -276,20 +277,22 @@ class SpringRig:
         moved: the others are where they were)."""
         if not len(self.colliders):
             return tail
-        x, r, r2, ln = tail, self.reach[rows], self._reach2[rows], self._length[rows]
+        x, r, r2, ln = tail, self._reach_hit[rows], self._reach2[rows], self._length[rows]
         place = None  # where the tails still pushed sit in `tail` (None: all of them)
         for _ in range(COLLISION_PASSES):
             off = x[:, :, None] - a  # (m, 3, C) from each axis start, then from the closest point
-            t = np.einsum("njc,njc->nc", off, np.broadcast_to(ab, off.shape))
+            t = np.einsum("njc,njc->nc", off, ab if len(ab) == len(off) else np.broadcast_to(ab, off.shape))
             t *= inv
-            np.clip(t, 0.0, 1.0, out=t)
+            np.maximum(t, 0.0, out=t)
+            np.minimum(t, 1.0, out=t)
             off -= t[:, None] * ab
             dist2 = np.einsum("njc,njc->nc", off, off)
             if not (dist2 < r2).any():
                 break
-            depth = np.where(r > 0, r - np.sqrt(dist2), 0.0)
-            worst = np.argmax(depth, axis=1)
-            hit = np.flatnonzero(depth[np.arange(len(x)), worst] > 0)
+            depth = r - np.sqrt(dist2)  # -inf for the colliders a joint ignores
+            worst = depth.argmax(axis=1)
+            every = np.arange(len(x))
+            hit = (depth[every, worst] > 0).nonzero()[0]
             if not len(hit):
                 break
             if len(hit) < len(x):  # the others stay where they are
@@ -297,10 +300,13 @@ class SpringRig:
                     v[hit] for v in (x, r, r2, ln, head, fallback, off, dist2, worst))
                 a, ab, inv = (v if len(v) == 1 else v[hit] for v in (a, ab, inv))
                 place = hit if place is None else place[hit]
-            every = np.arange(len(x))
+                every = every[:len(hit)]
             away, norm = off[every, :, worst], np.sqrt(dist2[every, worst])[:, None]
             closest = x - away
-            away = np.where(norm > 1e-9, away / np.maximum(norm, 1e-9), fallback)
+            if norm.min() > 1e-9:
+                away /= norm
+            else:
+                away = np.where(norm > 1e-9, away / np.maximum(norm, 1e-9), fallback)
             x = _on_sphere(head, closest + away * r[every, worst, None], ln, fallback)
             if place is None:
                 tail = x
@@ -308,9 +314,6 @@ class SpringRig:
                 tail = tail.copy()
                 tail[place] = x
         return tail
-
-    def _contact_pairs(self, body_pos: np.ndarray, a: np.ndarray, ab: np.ndarray, inv: np.ndarray) -> "_ContactPairs":
-        return _ContactPairs(self, body_pos, a, ab, inv)
 
     def run(self, rot: np.ndarray, pos: np.ndarray, h: float, every: int = 1) -> np.ndarray:
         """Advance K = len(rot) steps of h seconds with the body at the world poses rot (K, D, 3, 3)
@@ -342,7 +345,7 @@ class SpringRig:
         tails, prev = self._tails[order], self._prev[order]
         hh = h * h / H_REF
         columns = np.arange(count)
-        pairs = self._contact_pairs(body_pos, a, ab, inv)
+        pairs = _ContactPairs(self, body_pos, a, ab, inv)
         for i in range(steps + levels - 1):
             lo = self._level_start[max(i - steps + 1, 0)]  # levels past their last step are done
             hi = self._level_start[min(i, levels - 1) + 1]  # levels below i have not started
