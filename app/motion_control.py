@@ -129,6 +129,8 @@ class MotionControl:
             self._rebake = False
             self.bake(self.last_clip, play=self.playback.playing)
         self.playback.advance(seconds)
+        if self._stream is not None:
+            self._stream.play_head = self.playback.frame
         doc = state.document
         self.base_matrices = self.playback.matrices(doc.orientation if doc is not None else None)
         sk = self.document.overlay_skeleton()

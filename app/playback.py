@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +31,10 @@ from drive_core.rig import Rig
 from drive_core.resources import asset_path
 
 SPEED_RANGE = (0.25, 2.0)
+#: Seconds of clip the spring simulation keeps ahead of the play head at full speed...
+LEAD_S = 4.0
+#: ...and its rest between chunks beyond that, seconds.
+PACE_S = 0.01
 
 
 def bundled_clips() -> list[Path]:
@@ -98,11 +103,14 @@ class StreamedClip:
 
 class ClipStream:
     """One motion file being put on a rig on a worker (`run`); `clip` is set once it is
-    retargeted (its first frame ready), and `cancel` stops the simulation between chunks."""
+    retargeted (its first frame ready), and `cancel` stops the simulation between chunks.
+    play_head: the frame shown (the studio sets it): more than LEAD_S of the clip ahead of it,
+    the worker rests PACE_S between chunks, leaving the cores to the window."""
 
     def __init__(self, rig: Rig, path: str | os.PathLike):
         self.rig, self.path = rig, Path(path)
         self.clip: StreamedClip | None = None
+        self.play_head = 0
         self._cancelled = threading.Event()
 
     def cancel(self) -> None:
@@ -124,6 +132,8 @@ class ClipStream:
             clip.add(start, rotations)
             if self.clip is None:
                 self.clip = clip
+            ahead = (clip.ready - self.play_head) % clip.frames / clip.fps  # (the play head loops)
+            time.sleep(PACE_S if ahead > LEAD_S else 0.0)  # sleep(0) still lets the window thread run
         return clip
 
 

@@ -304,3 +304,39 @@ def test_run_equals_step_on_a_branching_chain_with_colliders():
             np.testing.assert_allclose(np.abs(np.sum(quat * state.rotations, axis=1)), 1.0, atol=1e-6)
     np.testing.assert_allclose(fast._tails, reference._tails, atol=1e-6)
     assert np.abs(np.diff(np.array(tails), axis=0)).max() > 1e-3  # they moved
+
+
+def test_the_studio_plays_a_clip_while_simulating_it_and_shows_what_export_writes(tmp_path):
+    """app.playback.ClipStream: the frames it streams are the library's clip (clip_for_rig, as
+    export and animate make it); the play head waits at the last frame ready and runs on after."""
+    from app.playback import ClipStream, Playback, StreamedClip
+    from drive_core.pose import skinning_matrices
+    from drive_core.rig import read_rig
+    from drive_core.workflows.character import clip_for_rig
+    from rigged_fixtures import WALK, write_rigged_character
+
+    rig = read_rig(write_rigged_character(tmp_path).splat_rig)
+    clip = ClipStream(rig, WALK).run()
+    expected = clip_for_rig(rig.skeleton, WALK, points=rig.skin.points, springs=rig.springs)
+    assert clip.ready == clip.frames == expected.frame_count and clip.fps == expected.fps
+    wanted = skinning_matrices(expected, rig.skeleton)
+    for frame in (0, 1, clip.frames // 2, clip.frames - 1):
+        np.testing.assert_allclose(clip.matrices_at(frame), wanted[frame], atol=1e-5)
+
+    partial = StreamedClip(clip.path, clip.motion, rig)
+    partial.add(0, clip.rotations[:5])
+    pb = Playback()
+    pb.set_clip(partial)
+    pb.play()
+    pb.advance(10.0)
+    assert pb.playing and pb.frame == 4  # waits for the simulation
+    pb.seek(clip.frames - 1)
+    assert pb.frame == 4
+    np.testing.assert_allclose(pb.matrices(), wanted[4], atol=1e-5)
+    partial.add(5, clip.rotations[5:])
+    pb.advance((clip.frames - 3.5) / clip.fps)  # past the end: loops
+    assert pb.playing and pb.frame == 0
+
+    cancelled = ClipStream(rig, WALK)
+    cancelled.cancel()
+    assert cancelled.run() is None and cancelled.clip is None

@@ -5,8 +5,9 @@ engine can run once per process).
 
 Starts the studio on SPLATS.ply, loads RIG.rig.json, adds the long CLIP.bvh to the clip library
 and clicks it in the Motion panel: the clip must start playing while its spring bones are still
-being simulated. Times every frame from the click to the first posed frame and on while the rest
-is simulated, waits for the whole clip, scrubs near its end and lets it play across the loop.
+being simulated. Times frames before the click, every frame from the click to the first posed frame and on while
+the rest is simulated, and frames while it plays once simulated; scrubs near its end and lets it
+play across the loop.
 Writes OUT_DIR/long_clip.json and prints its figures as one JSON line (no bounds asserted: a
 loaded machine and llvmpipe only make them slower); the assertions live in the pytest test.
 """
@@ -31,6 +32,15 @@ from tests.gui_scenarios.waits import settle, wait_until, with_watchdog  # noqa:
 NEAR_END = 10  # frames before the end to scrub to, to see the loop
 
 
+def median_frame_ms(ctx, frames: int = 20) -> float:
+    """Median time of the next `frames` frames, ms."""
+    times = [time.perf_counter()]
+    for _ in range(frames):
+        ctx.yield_()
+        times.append(time.perf_counter())
+    return float(np.median(np.diff(times)) * 1e3)
+
+
 def main(splats: Path, rig: Path, clip: Path, out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     studio = Studio(splats)
@@ -45,6 +55,7 @@ def main(splats: Path, rig: Path, clip: Path, out: Path) -> None:
         report["error_after_rig"] = studio.state.error
 
         motion, pb, vp = studio.motion, studio.motion.playback, studio.viewport
+        report["median_frame_ms_before"] = median_frame_ms(ctx)
         studio.files.add_clip(clip)  # what the BVH field's "Bake" or a dropped file does first
         ctx.set_ref("//Motion")
         ctx.yield_(2)
@@ -87,6 +98,7 @@ def main(splats: Path, rig: Path, clip: Path, out: Path) -> None:
         report["ready_after"] = pb.clip.ready
         report["status"] = studio.state.status
 
+        report["median_frame_ms_playing_after"] = median_frame_ms(ctx)
         pb.seek(pb.clip.frames - NEAR_END)  # what dragging the Frame slider does
         start, previous, wrapped = pb.frame, pb.frame, False
 
@@ -103,7 +115,8 @@ def main(splats: Path, rig: Path, clip: Path, out: Path) -> None:
     testing.run(test_function=scenario, runner_params=params)
     (out / "long_clip.json").write_text(json.dumps(report, indent=1))
     figures = {k: report.get(k) for k in ("first_frame_s", "first_frame_s_in_studio", "simulated_s", "frames",
-                                          "worst_frame_ms_while_simulating", "median_frame_ms_while_simulating")}
+                                          "median_frame_ms_before", "worst_frame_ms_while_simulating",
+                                          "median_frame_ms_while_simulating", "median_frame_ms_playing_after")}
     print("long_clip figures", json.dumps(figures))
 
 
