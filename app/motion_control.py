@@ -62,7 +62,21 @@ class MotionControl:
 
     @property
     def baking(self) -> bool:
+        """The worker is at a clip: reading and retargeting it, then simulating its spring bones
+        while it plays (see `loading`)."""
         return self.baker.busy
+
+    @property
+    def loading(self) -> bool:
+        """A picked clip is being read and retargeted: nothing of it to show yet."""
+        return self.baker.busy and not (self._stream is not None and self._stream.clip is not None
+                                        and self.playback.clip is self._stream.clip)
+
+    @property
+    def progress(self) -> float | None:
+        """Share of the shown clip's frames simulated (None: no clip)."""
+        clip = self.playback.clip
+        return None if clip is None else clip.ready / clip.frames
 
     @property
     def baking_label(self) -> str:
@@ -120,6 +134,8 @@ class MotionControl:
             self.playback.clear()
             self.preview.clear()
             self._rebake = rig is not None
+            if self._stream is not None and not same_motion_rig(key, self._stream_key):
+                self._stream.cancel()  # no use simulating the rest of it
         editor = state.editor
         if self._queued is not None and not self.baker.busy:
             (path, play), self._queued = self._queued, None

@@ -34,7 +34,7 @@ SPEED_RANGE = (0.25, 2.0)
 #: Seconds of clip the spring simulation keeps ahead of the play head at full speed...
 LEAD_S = 4.0
 #: ...and its rest between chunks beyond that, seconds.
-PACE_S = 0.01
+PACE_S = 0.03
 
 
 def bundled_clips() -> list[Path]:

@@ -293,11 +293,12 @@ def test_a_long_clip_plays_while_its_springs_are_simulated_and_loops(tmp_path):
     (out / "long_clip.json").unlink(missing_ok=True)
     proc = run_scenario("long_clip", str(files.splats), str(files.splat_rig), str(clip), str(out), timeout=450.0)
     report = json.loads((out / "long_clip.json").read_text())
-    print(next(line for line in proc.stdout.splitlines() if line.startswith("long_clip figures")))
+    print(next(line[line.index("long_clip figures"):] for line in proc.stdout.splitlines() if "long_clip figures" in line))
 
     assert report["error_after_rig"] is None and report["error"] is None
     assert report["frames"] == 3069  # the file's frames, at its own 100 fps
     assert report["playing_at_first_frame"] and report["ready_at_first_frame"] < report["frames"]
+    assert not report["loading_after_first_frame"] and report["baking_after_first_frame"]  # playing while simulated
     assert report["poses_while_simulating"] >= 3 and report["frames_while_simulating"] >= 3  # it played meanwhile
     assert report["ready_after"] == report["frames"]
     assert report["loop"]["wrapped"] and report["loop"]["playing"]

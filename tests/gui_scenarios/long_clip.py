@@ -81,6 +81,8 @@ def main(splats: Path, rig: Path, clip: Path, out: Path) -> None:
         report["frames"] = pb.clip.frames if pb.clip is not None else None
         report["ready_at_first_frame"] = pb.clip.ready if pb.clip is not None else None
         report["playing_at_first_frame"] = pb.playing
+        report["loading_after_first_frame"] = motion.loading
+        report["baking_after_first_frame"] = motion.baking
         poses = set()
 
         def simulated() -> bool:
