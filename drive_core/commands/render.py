@@ -18,6 +18,29 @@ def _load(path: str, up: str) -> Gaussians:
     return g if up == "+Y" else g.transformed(up_axis_matrix(up))
 
 
+def _rig_skeleton(rig_path: str, up: str):
+    """The skeleton of a rig file, turned from the file's `up` axis to +Y up like its splats."""
+    from drive_core.axes import up_axis_matrix
+    from drive_core.rig import read_rig
+
+    skeleton = read_rig(rig_path).skeleton
+    return skeleton if up == "+Y" else skeleton.transformed(up_axis_matrix(up))
+
+
+def overlay_skeleton(image: np.ndarray, camera, skeleton) -> np.ndarray:
+    """image: (H, W, 3) uint8, or (H, W, 4) straight alpha, rendered with `camera` -> a copy with
+    the skeleton drawn over it, joints as dots and bones as lines in the studio's group colours;
+    drawn pixels are opaque."""
+    from drive_core.render.overlay import draw_skeleton
+
+    radius = max(2.0, min(camera.width, camera.height) / 200)
+    drawn = draw_skeleton(image[..., :3], camera, skeleton, joint_radius=radius)
+    if image.shape[-1] == 3:
+        return drawn
+    alpha = np.where((drawn != image[..., :3]).any(axis=-1), 255, image[..., 3]).astype(np.uint8)
+    return np.concatenate([drawn, alpha[..., None]], axis=-1)
+
+
 def _background(args) -> tuple[float, float, float, float]:
     if args.transparent:
         return (0.0, 0.0, 0.0, 0.0)
@@ -65,12 +88,17 @@ def cmd_render(args) -> int:
     from drive_core.render.views import framed_camera, parse_view
 
     g = _load(args.file, args.up)
+    skeleton = _rig_skeleton(args.rig, args.up) if args.rig else None
     yaw = parse_view(args.view)
     lo, hi = g.robust_bounds(trim=0.01)
     cam = framed_camera(lo, hi, yaw, args.size[0], args.size[1])
-    image = render_images(g, [cam], background=_background(args), sort=args.sort)[0]
-    save_image(args.output, to_uint8(image, keep_alpha=args.transparent))
-    print(f"wrote {args.output} ({args.size[0]}x{args.size[1]}, {len(g):,} splats, view {args.view})")
+    image = to_uint8(render_images(g, [cam], background=_background(args), sort=args.sort)[0],
+                     keep_alpha=args.transparent)
+    if skeleton is not None:
+        image = overlay_skeleton(image, cam, skeleton)
+    save_image(args.output, image)
+    print(f"wrote {args.output} ({args.size[0]}x{args.size[1]}, {len(g):,} splats, view {args.view}"
+          f"{', skeleton of ' + args.rig if args.rig else ''})")
     return 0
 
 
@@ -126,6 +154,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(size=(800, 800))
     p.add_argument("--view", default="front", help="front, back, left, right or orbit:DEG (default front)")
     p.add_argument("--transparent", action="store_true", help="transparent background (PNG with alpha)")
+    p.add_argument("--rig", metavar="R.rig.json", help="draw this rig's skeleton over the splats: joints as dots, "
+                                                       "bones as lines, coloured by group (body, hair, cloth, "
+                                                       "accessory) as in the studio")
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("turntable", help="render a 360° turntable video (H.264 MP4)")
