@@ -7,7 +7,10 @@
   several runs in this process, and the largest tail difference between the two; also `simulate`
   as of BEFORE_COMMIT (read from git: the per-level step before its helpers were made leaner);
 * `retarget` of the longest shared BVH clip onto that rig: the version at BEFORE_COMMIT (read
-  from git) vs the current one, medians.
+  from git) vs the current one, medians;
+* the studio's `ClipStream` on that clip and the whole character: seconds from the start to the
+  first frame to show, and to the whole clip simulated with the play head left at frame 0 (so
+  the worker rests between chunks once LEAD_S ahead; no window: the worker's own figures).
 
     .venv/bin/python bench/springs.py [--repeats 5]
 """
@@ -16,9 +19,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import subprocess
 import sys
+import threading
 import time
 import types
 import warnings
@@ -112,6 +117,23 @@ def retarget_case(skeleton: Skeleton, repeats: int) -> dict | None:
     return out
 
 
+def stream_case(path: Path) -> dict:
+    from app.playback import ClipStream
+    from drive_core.rig import Rig
+
+    character = generate_character(8, 4000)
+    stream = ClipStream(Rig(character.skeleton, character.skin), path)
+    start = time.perf_counter()
+    worker = threading.Thread(target=stream.run)
+    worker.start()
+    while stream.clip is None and worker.is_alive():
+        time.sleep(0.001)
+    first = time.perf_counter() - start
+    worker.join()
+    return {"clip": path.name, "secondary_joints": int((~character.skeleton.group_mask("body")).sum()),
+            "first_frame_s": first, "simulated_s": time.perf_counter() - start}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
@@ -120,8 +142,10 @@ def main() -> None:
 
     torch.set_num_threads(1)
     springs, skeleton = springs_case(args.repeats)
-    print(json.dumps({"machine": platform.processor() or platform.machine(), "springs": springs,
-                      "retarget": retarget_case(skeleton, args.repeats)}, indent=1))
+    retargeted = retarget_case(skeleton, args.repeats)
+    stream = stream_case(SHARED_BVH / retargeted["clip"]) if retargeted is not None else None
+    print(json.dumps({"machine": platform.processor() or platform.machine(), "load_average": os.getloadavg(),
+                      "springs": springs, "retarget": retargeted, "studio_stream": stream}, indent=1))
 
 
 if __name__ == "__main__":
