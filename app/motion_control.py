@@ -57,6 +57,7 @@ class MotionControl:
         self._queued: tuple[Path, bool] | None = None  # picked while the worker finishes a cancelled clip
         self._clip_key: tuple | None = None  # motion_key of the rig the shown clip was made for
         self._rebake = False  # the clip was dropped by an edit: make it again once edits pause
+        self._resume = False  # ... and play it if it was playing
         self._seen_key: tuple | None = None
         self._skeleton_changed_at = 0.0
 
@@ -131,6 +132,7 @@ class MotionControl:
         self._show_streamed_clip(key)
         self._take_result(key)
         if self.playback.clip is not None and (key is None or not same_motion_rig(key, self._clip_key)):
+            self._resume = self.playback.playing
             self.playback.clear()
             self.preview.clear()
             self._rebake = rig is not None
@@ -143,7 +145,7 @@ class MotionControl:
         elif self._rebake and self.last_clip is not None and rig is not None and not self.baker.busy \
                 and not (editor is not None and editor.dragging) and now - self._skeleton_changed_at > REBAKE_AFTER_S:
             self._rebake = False
-            self.bake(self.last_clip, play=self.playback.playing)
+            self.bake(self.last_clip, play=self._resume)
         self.playback.advance(seconds)
         if self._stream is not None:
             self._stream.play_head = self.playback.frame

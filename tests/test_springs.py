@@ -340,3 +340,59 @@ def test_the_studio_plays_a_clip_while_simulating_it_and_shows_what_export_write
     cancelled = ClipStream(rig, WALK)
     cancelled.cancel()
     assert cancelled.run() is None and cancelled.clip is None
+
+
+@pytest.mark.filterwarnings("ignore:.*declared frames")  # the Boxing file has one row too many
+def test_the_motion_control_plays_a_pick_at_once_swaps_clips_and_remakes_after_an_edit(tmp_path):
+    """app.motion_control.MotionControl without a window: a picked clip plays once its first
+    frame is ready (before it is all simulated for a long one), a second pick replaces it, and
+    a spring setting edited while it plays drops it and makes it again, still playing."""
+    import time
+
+    from app.document_state import DocumentState
+    from app.motion_control import REBAKE_AFTER_S, MotionControl
+    from app.state import AppState
+    from drive_core.io import load_gaussians
+    from rigged_fixtures import WALK, write_rigged_character
+
+    files = write_rigged_character(tmp_path)
+    state = AppState()
+    state.open_document(files.splats, load_gaussians(files.splats))
+    state.load_rig(files.splat_rig)
+    motion = MotionControl(DocumentState(state, lambda j: None, lambda: None, lambda: None))
+
+    def run_until(condition, seconds: float = 120.0) -> None:
+        deadline = time.monotonic() + seconds
+        while not condition():
+            assert time.monotonic() < deadline, "timed out"
+            motion.update(0.0)
+            time.sleep(0.005)
+
+    try:
+        long_clip = shared_file_or_walk()
+        motion.bake(long_clip)
+        run_until(lambda: motion.playback.clip is not None)
+        clip = motion.playback.clip
+        assert motion.playback.playing and motion.first_frame_s is not None and not motion.loading
+        assert clip.path == long_clip and (clip.ready < clip.frames or long_clip == WALK)
+        motion.bake(WALK)  # picked while the first one is still being simulated
+        run_until(lambda: motion.current_clip() == WALK and not motion.baking)
+        assert motion.playback.playing and motion.playback.clip.ready == motion.playback.clip.frames
+        hair = next(j for j, g in enumerate(state.rig.skeleton.groups) if g == "hair")
+        state.edit("set_spring_params", hair, SpringParams(stiffness=2.0))
+        motion.update(0.0)
+        assert motion.playback.clip is None  # made for the old settings: dropped
+        time.sleep(REBAKE_AFTER_S)
+        run_until(lambda: motion.playback.clip is not None and not motion.baking)
+        assert motion.current_clip() == WALK and motion.playback.playing
+    finally:
+        motion.shutdown()
+
+
+def shared_file_or_walk():
+    """The long shared Boxing clip (30.7 s), or the bundled walk on a fresh clone."""
+    from conftest import SHARED_DATA
+    from rigged_fixtures import WALK
+
+    path = SHARED_DATA / "bvh" / "assimp_Boxing_Toes.bvh"
+    return path if path.is_file() else WALK
