@@ -18,6 +18,12 @@ files of one split of ROOT/index.json, or every .glb/.gltf/.vrm file of DIR, one
 grouped by category, GSDiff beside the regression baseline and the template and nearest-bone
 floors. --json writes the whole report ({"synthetic": ..., "real_characters": {"rigged": ...,
 "real": ...}}, every per-file row included). PRED/REF and the benchmark options exclude each other.
+
+`--sheet OUT.png` (PRED REF, --real, --rigged) also writes a contact sheet of the predicted and
+reference skeletons, front and side, worst character first, and OUT.html with the same tiles and
+each file's figures (drive_core.evaluation.sheet). With PRED REF the splats are the rigs' source
+file (the rig's "source" name) looked up in --sources DIR, else beside PRED, else beside REF;
+without one a character's tiles show its skeletons alone.
 """
 
 from __future__ import annotations
@@ -30,7 +36,8 @@ from pathlib import Path
 from drive_core.errors import DriveError, DriveFormatError
 from drive_core.atomic import write_atomic
 from drive_core.metrics import JOINT_TOLERANCE, SUBSETS, evaluate_rigs
-from drive_core.rig import read_rig
+from drive_core.gaussians import Gaussians
+from drive_core.rig import Rig, read_rig
 
 RIG_SUFFIX = ".rig.json"
 #: (header, key, scale) of each skeleton column, per subset shown.
@@ -139,6 +146,33 @@ def _check_benchmark_options(args) -> None:
         raise DriveError("--limit and --skin-points must be at least 0, --steps at least 1 and --splats at least 16")
     if args.data is None and args.rigged is None and args.real is None:
         raise DriveError("the benchmark needs --data DATASET, --real ROOT and/or --rigged DIR")
+    if args.sources is not None:
+        raise DriveError("--sources is for PRED REF (the benchmark samples the splats of each rigged file)")
+    if args.sheet is not None and args.rigged is None and args.real is None:
+        raise DriveError("--sheet draws real characters: give --real ROOT and/or --rigged DIR (or PRED REF)")
+
+
+def benchmark_sheet_entries(real_report: dict, tiles: dict) -> list:
+    """SheetEntry of every scored file of run_real's report with tiles (name -> tiles)."""
+    from drive_core.evaluation.sheet import SheetEntry
+
+    entries = []
+    for key in ("rigged", "real"):
+        for row in (real_report[key] or {}).get("rows", []):
+            if row["status"] != "scored" or row["file"] not in tiles:
+                continue
+            gsdiff = row["methods"]["gsdiff"]
+            entries.append(SheetEntry(row["file"], tiles[row["file"]], {
+                "body_mje": gsdiff["body_mje"], "body_iou": gsdiff["body"]["iou"], "all_iou": gsdiff["all"]["iou"],
+                "joints": gsdiff["joints"], "reference_joints": row["reference_joints"]}))
+    return entries
+
+
+def _write_sheet(path: str, entries: list) -> None:
+    from drive_core.evaluation.sheet import write_sheet
+
+    png, page = write_sheet(path, entries, "drive eval: predicted and reference skeletons")
+    print(f"wrote {png} and {page} ({len(entries)} characters, worst first)")
 
 
 def cmd_benchmark(args) -> int:
@@ -154,12 +188,20 @@ def cmd_benchmark(args) -> int:
         for line in format_report(report):
             print(line)
     if args.rigged is not None or args.real is not None:
+        collector = None
+        if args.sheet is not None:
+            from drive_core.evaluation.sheet import TileCollector
+
+            collector = TileCollector()
         report["real_characters"] = run_real(
             models=args.models, rigged=args.rigged, real=args.real, split=args.split or "val", categories=categories,
             limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-            n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside)
+            n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside,
+            observe=collector.observe if collector else None)
         for line in format_real(report["real_characters"]):
             print(line)
+        if collector is not None:
+            _write_sheet(args.sheet, benchmark_sheet_entries(report["real_characters"], collector.tiles))
     if args.json:
         write_report(args.json, report)
         print(f"wrote {args.json}")
@@ -175,12 +217,18 @@ def cmd_eval(args) -> int:
     if not (args.pred and args.ref):
         raise DriveError("give PRED and REF rig files or folders, or --data DATASET (and --models DIR) to benchmark "
                          "the rigger")
+    if args.sources is not None and args.sheet is None:
+        raise DriveError("--sources is where --sheet finds the splats: give --sheet OUT.png too")
     pred, ref = Path(args.pred), Path(args.ref)
     pairs, missing_pred, missing_ref = find_pairs(pred, ref)
-    results = []
+    results, sheet = [], []
     for name, pred_file, ref_file in pairs:
-        scores = evaluate_rigs(read_rig(pred_file), read_rig(ref_file), tolerance=args.tolerance, height=args.height)
+        pred_rig, ref_rig = read_rig(pred_file), read_rig(ref_file)
+        scores = evaluate_rigs(pred_rig, ref_rig, tolerance=args.tolerance, height=args.height)
         results.append({"name": name, "pred": str(pred_file), "ref": str(ref_file), **scores})
+        if args.sheet is not None:
+            sheet.append(pair_sheet_entry(name, pred_rig, ref_rig, scores,
+                                          _source_folders(args.sources, pred_file, ref_file)))
     mean = mean_scores(results)
     print(f"{len(results)} pair(s), tolerance {args.tolerance:g} of the height. IoU, P(recision), R(ecall) in %; "
           "CD-J2J/J2B/B2B in % of the character height; skin L1 per point (0 to 2)")
@@ -197,7 +245,44 @@ def cmd_eval(args) -> int:
                "missing_in_pred": missing_pred, "missing_in_ref": missing_ref}
         write_atomic(args.json, [json.dumps(_json_ready(doc), indent=1, allow_nan=False).encode("utf-8")])
         print(f"wrote {args.json}")
+    if args.sheet is not None:
+        _write_sheet(args.sheet, sheet)
     return 0
+
+
+def _source_folders(sources: str | None, pred_file: Path, ref_file: Path) -> list[Path]:
+    return [Path(sources)] if sources is not None else [pred_file.parent, ref_file.parent]
+
+
+def splat_source(pred: Rig, ref: Rig, folders: list[Path]) -> tuple[Gaussians | None, str]:
+    """(the Gaussians of the rigs' source file found in `folders`, or None, and a note saying
+    why not)."""
+    from drive_core.commands.rig import load_input
+
+    names = [n for n in dict.fromkeys((pred.source, ref.source)) if n]
+    if not names:
+        return None, "the rigs name no source file"
+    for folder in folders:
+        for name in names:
+            path = folder / Path(name).name
+            if path.is_file():
+                try:
+                    return load_input(str(path))[0], ""
+                except DriveError as exc:
+                    return None, f"splats not read: {exc}"
+    return None, f"{names[0]} not found in {', '.join(str(f) for f in dict.fromkeys(folders))}"
+
+
+def pair_sheet_entry(name: str, pred: Rig, ref: Rig, scores: dict, folders: list[Path]):
+    """The contact sheet's entry of one PRED/REF pair (tiles over its source splats when found)."""
+    from drive_core.evaluation.real import mean_joint_error
+    from drive_core.evaluation.sheet import SheetEntry, character_tiles
+
+    gaussians, note = splat_source(pred, ref, folders)
+    figures = {"body_mje": mean_joint_error(pred.skeleton, ref.skeleton, scores["height"]),
+               "body_iou": scores["body"]["iou"], "all_iou": scores["all"]["iou"], "joints": len(pred.skeleton),
+               "reference_joints": len(ref.skeleton)}
+    return SheetEntry(name, character_tiles(gaussians, pred.skeleton, ref.skeleton), figures, note)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -211,6 +296,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="character height in file units (default: the reference's +Y extent, "
                         "of its skin points, else of its joints)")
     p.add_argument("--json", metavar="OUT.json", help="also write every figure to this JSON file")
+    p.add_argument("--sheet", metavar="OUT.png",
+                   help="also draw a contact sheet: predicted (red) and reference (white) skeletons over each "
+                        "character's splats, front and side, worst first by body MJE then IoU; and OUT.html with "
+                        "the tiles and each file's figures (PRED REF, --real, --rigged)")
+    p.add_argument("--sources", metavar="DIR", help="PRED REF with --sheet: the folder of the rigs' splat or mesh "
+                                                    "files (default: beside PRED, then beside REF)")
     b = p.add_argument_group("benchmark (instead of PRED REF)")
     b.add_argument("--models", metavar="DIR", help="models folder (body.pt, ..., baselines/); default: the shipped "
                                                    "models")

@@ -226,9 +226,10 @@ def skinning_figures(rigger: Rigger, g: Gaussians, ref: Skeleton, ref_skin, keep
 
 def evaluate_file(riggers: dict, entry: Entry, template: np.ndarray, n_splats: int = 100_000,
                   steps: int | None = None, seed: int = 0, tolerance: float = JOINT_TOLERANCE,
-                  skin_points: int = SKIN_POINTS) -> dict:
+                  skin_points: int = SKIN_POINTS, observe: Callable | None = None) -> dict:
     """One file's row (see the module docstring); raises on a file that fails. riggers:
-    {"gsdiff": Rigger, "regression": Rigger or None}."""
+    {"gsdiff": Rigger, "regression": Rigger or None}. observe(name, Gaussians, GSDiff's skeleton,
+    reference skeleton), when given, sees each file (a contact sheet's tiles)."""
     mesh = load_rigged(entry.path)
     rs = rigged_sample(mesh, n_splats=n_splats, seed=seed)
     ref, g = rs.skeleton, rs.gaussians
@@ -244,6 +245,8 @@ def evaluate_file(riggers: dict, entry: Entry, template: np.ndarray, n_splats: i
         result = rigger.rig(g, skin_points=g.means[:1], steps=steps, seed=seed, source=entry.name)
         seconds[key] = time.perf_counter() - t0
         methods[key] = joint_figures(result.rig.skeleton, ref, g.means, height, tolerance)
+        if key == "gsdiff" and observe is not None:
+            observe(entry.name, g, result.rig.skeleton, ref)
         if key == "gsdiff":
             up, facing = detected_axes(result.rotation)
             detected = {"up": up, "facing": facing, "ok": (up, facing) == ("+Y", "+Z"),
@@ -340,7 +343,7 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
              split: str = "val", categories=CATEGORIES, limit: int = 0, steps: int | None = None, seed: int = 0,
              tolerance: float = JOINT_TOLERANCE, threads: int | None = None, n_splats: int = 100_000,
              skin_points: int = SKIN_POINTS, progress: bool = True, template_seeds=None,
-             pull_inside: bool = True) -> dict:
+             pull_inside: bool = True, observe: Callable | None = None) -> dict:
     """Score the files of a `rigged` folder and/or the `split` of the index under `real`:
     {"models", "template_seeds", "tolerance", "splats", "skin_points", "notes", "rigged": set or
     None, "real": set or None}; a set is evaluate_set's dict plus "source" (and "split",
@@ -352,7 +355,8 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
     riggers, notes = load_riggers(models, threads, pull_inside)
     template_seeds = tuple(TEMPLATE_SEEDS if template_seeds is None else template_seeds)
     template = template_body(template_seeds)
-    options = dict(n_splats=n_splats, steps=steps, seed=seed, tolerance=tolerance, skin_points=skin_points)
+    options = dict(n_splats=n_splats, steps=steps, seed=seed, tolerance=tolerance, skin_points=skin_points,
+                   observe=observe)
     report = {"models": str(models), "template_seeds": list(template_seeds), "tolerance": tolerance,
               "splats": n_splats, "skin_points": skin_points, "steps": steps, "seed": seed, "notes": notes,
               "pull_inside": pull_inside,
