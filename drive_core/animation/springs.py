@@ -337,30 +337,34 @@ class SpringRig:
                                                                    dtype=np.float64).reshape(-1, 3)) + at
                         for end in ("start", "end"))
         a, ab, inv = _capsule_axes(starts, ends)  # (K, 3, C), (K, 3, C), (K, C)
-        shifted = np.stack([self._offset[order], self._axis[order]], axis=2)  # (S, 3, 2) offset and bone axis
+        # (S, 4, 2): the offset from the parent (a point) and the bone axis (a direction), homogeneous
+        shifted = np.zeros((count, 4, 2))
+        shifted[:, :3, 0], shifted[:, :3, 1], shifted[:, 3, 0] = self._offset[order], self._axis[order], 1.0
         keep = ((1.0 - self._drag[order]) ** (h / H_REF))[:, None]
         stiff, gravity = self._stiff[order, None], self._gravity[order]
         length, axis = self._length[order], self._axis[order]
-        frames_rot, frames_pos = np.empty((roots + count, 3, 3)), np.empty((roots + count, 3))
+        frames = np.empty((roots + count, 3, 4))  # [world rotation | position] of each joint's parent row
+        body = np.concatenate([body_rot, body_pos[..., None]], axis=3)  # (K, roots, 3, 4)
         tails, prev = self._tails[order], self._prev[order]
         hh = h * h / H_REF
         columns = np.arange(count)
         pairs = _ContactPairs(self, body_pos, a, ab, inv)
+        flat_a, flat_ab = (np.ascontiguousarray(v.transpose(0, 2, 1)).reshape(-1, 3) for v in (a, ab))  # (K·C, 3)
+        flat_inv = inv.reshape(-1)
         for i in range(steps + levels - 1):
             lo = self._level_start[max(i - steps + 1, 0)]  # levels past their last step are done
             hi = self._level_start[min(i, levels - 1) + 1]  # levels below i have not started
             if i < steps:
-                frames_rot[:roots], frames_pos[:roots] = body_rot[i], body_pos[i]
-            parent = self._parent_row[lo:hi]
-            parent_rot = frames_rot[parent]
-            moved_rest = parent_rot @ shifted[lo:hi]
-            head = frames_pos[parent] + moved_rest[..., 0]
-            rest_dir = moved_rest[..., 1]
+                frames[:roots] = body[i]
+            parent = frames[self._parent_row[lo:hi]]
+            parent_rot = parent[..., :3]
+            moved_rest = parent @ shifted[lo:hi]
+            head, rest_dir = moved_rest[..., 0], moved_rest[..., 1]
             cur = tails[lo:hi]
             pull = stiff[lo:hi] * rest_dir + gravity[lo:hi]
             nxt = _on_sphere(head, cur + (cur - prev[lo:hi]) * keep[lo:hi] + pull * hh, length[lo:hi], rest_dir)
             step = i - depth[lo:hi]
-            near = pairs.near(lo, hi, i, nxt, a, ab, inv)
+            near = pairs.near(lo, hi, i, nxt, flat_a, flat_ab, flat_inv)
             if len(near):
                 rows = step[near]
                 nxt[near] = self._collide(order[lo:hi][near], head[near], nxt[near], rest_dir[near],
@@ -369,7 +373,7 @@ class SpringRig:
             turn = _from_to(axis[lo:hi], bone_dir)
             local[step, columns[lo:hi]] = turn
             prev[lo:hi], tails[lo:hi] = cur, nxt
-            frames_rot[roots + lo:roots + hi], frames_pos[roots + lo:roots + hi] = parent_rot @ turn, head
+            frames[roots + lo:roots + hi, :, :3], frames[roots + lo:roots + hi, :, 3] = parent_rot @ turn, head
         self._tails[order], self._prev[order] = tails, prev
         return local[every - 1::every][:, self._place]
 
@@ -388,22 +392,25 @@ class _ContactPairs:
         close = (reach > 0) & (nearest[rig._root_of] - rig._span[:, None] < reach + 1e-6)  # (S, C)
         self.row, self.col = np.nonzero(close)
         self.start = np.searchsorted(self.row, np.arange(len(close) + 1))
-        self.depth = rig._sorted_depth[self.row]
+        # a pair's row in the (K·C, 3) flattened axes in iteration i: i·C - back
+        self.back = rig._sorted_depth[self.row] * close.shape[1] - self.col
         self.reach2 = reach[self.row, self.col] ** 2
         self.cols = close.shape[1]
 
     def near(self, lo: int, hi: int, i: int, tails: np.ndarray, a: np.ndarray, ab: np.ndarray,
              inv: np.ndarray) -> np.ndarray:
         """Rows of tails (hi - lo, 3) (joints lo..hi-1 in level order, joint at depth d in step
-        i - d) inside one of their colliders: a (K, 3, C), ab (K, 3, C), inv (K, C) (`_capsule_axes`)."""
+        i - d) inside one of their colliders: a, ab (K·C, 3), inv (K·C,) (`_capsule_axes` of
+        each step, step-major)."""
         p0, p1 = self.start[lo], self.start[hi]
         if p0 == p1:
             return self.row[:0]
-        row, col, step = self.row[p0:p1] - lo, self.col[p0:p1], i - self.depth[p0:p1]
-        start, along = a[step, :, col], ab[step, :, col]  # (P, 3)
-        off = tails[row] - start
-        t = np.einsum("pj,pj->p", off, along) * inv[step, col]
-        np.clip(t, 0.0, 1.0, out=t)
+        row, at = self.row[p0:p1] - lo, i * self.cols - self.back[p0:p1]
+        along = ab[at]  # (P, 3)
+        off = tails[row] - a[at]
+        t = np.einsum("pj,pj->p", off, along) * inv[at]
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, 1.0, out=t)
         off -= t[:, None] * along
         inside = np.einsum("pj,pj->p", off, off) < self.reach2[p0:p1]
         return np.unique(row[inside]) if inside.any() else self.row[:0]
