@@ -62,8 +62,11 @@ COLLISION_PASSES = 3
 REST_CLEARANCE_M = 1e-4
 #: ...unless that is below this fraction of the radius: then the joint ignores the collider.
 REST_SHRINK = 0.5
-#: Frames per chunk of `simulate_chunks` after the first (frame 0 alone).
+#: Frames per chunk of `simulate_chunks` after the first (frame 0 alone), by default and in
+#: `simulate` (where a chunk's L - 1 extra wavefront iterations hardly count, and a chunk's
+#: per-step buffers stay a few MB).
 CHUNK_FRAMES = 24
+SIMULATE_CHUNK_FRAMES = 240
 
 
 @dataclass(frozen=True)
@@ -432,7 +435,7 @@ def simulate(motion: Motion, skeleton: Skeleton, params: Mapping[str, SpringPara
     substeps: fixed steps per frame (default ceil(SIM_HZ / fps)); params, colliders: as for
     `SpringRig`. The frames of `simulate_chunks`, put together."""
     rotations = np.concatenate([r for _, r in simulate_chunks(motion, skeleton, params, substeps, colliders,
-                                                              chunk_frames=motion.frame_count)])
+                                                              chunk_frames=SIMULATE_CHUNK_FRAMES)])
     return _with_rotations(motion, rotations)
 
 
