@@ -242,36 +242,38 @@ def run_batch(job: BatchJob, inputs: list[Path], outdir: Path, workers: int = 1,
     return BatchResult(report, report_path)
 
 
+CRASHED = "its worker process ended unexpectedly (out of memory or killed?)"
+
+
 def _run_in_workers(job: BatchJob, todo: list[int], inputs: list[Path], outputs: list[Path], workers: int,
                     threads: int, finish) -> None:
     """Each index of `todo` run in `workers` spawned processes, at most one file per process at a
-    time, so a process that dies takes only the files it had (those are failed, a fresh pool
-    runs the rest)."""
-    pending = list(reversed(todo))
+    time. A process that dies breaks the pool: a file that was alone in flight is failed; when
+    several were, each is run again alone in a fresh pool, so only the one that kills its
+    process fails."""
+    pending, suspects = list(reversed(todo)), []
     context = multiprocessing.get_context("spawn")
-    while pending:
+    while pending or suspects:
         pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_set_up_worker, initargs=(job, threads))
         running: dict = {}
         try:
-            while pending or running:
-                while pending and len(running) < workers:
-                    i = pending.pop()
+            while pending or suspects or running:
+                if suspects and not running:
+                    i = suspects[-1]
                     running[pool.submit(_run_file, str(inputs[i]), str(outputs[i]))] = i
+                    suspects.pop()
+                while not suspects and pending and len(running) < workers:
+                    i = pending[-1]
+                    running[pool.submit(_run_file, str(inputs[i]), str(outputs[i]))] = i
+                    pending.pop()
                 done, _ = wait(running, return_when=FIRST_COMPLETED)
                 for future in done:
-                    i = running.pop(future)
-                    try:
-                        finish(i, future.result())
-                    except BrokenProcessPool:
-                        finish(i, {"status": "failed", "error": "its worker process ended unexpectedly (out of "
-                                                               "memory or killed?)"})
-                        for other, j in running.items():
-                            other.cancel()
-                            finish(j, {"status": "failed", "error": "its worker process ended unexpectedly "
-                                                                   "(out of memory or killed?)"})
-                        running.clear()
-                        raise
+                    outcome = future.result()
+                    finish(running.pop(future), outcome)
         except BrokenProcessPool:
-            continue
+            if len(running) == 1:
+                finish(next(iter(running.values())), {"status": "failed", "error": CRASHED})
+            else:
+                suspects.extend(running.values())
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
