@@ -41,13 +41,20 @@ def gather_rows(features: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
     return torch.gather(features, 1, flat).reshape(b, q, k, features.shape[-1])
 
 
+def inverse_distance_weights(query: torch.Tensor, points: torch.Tensor, k: int = 8,
+                             eps: float = 1e-3) -> tuple[torch.Tensor, torch.Tensor]:
+    """Paper eq. 2's weights: query (B, Q, 3), points (B, P, 3) -> (indices (B, Q, k) of each
+    query's k nearest points, weights (B, Q, k) proportional to 1 / (distance + eps), rows summing to 1)."""
+    dist, idx = knn(query, points, k)
+    w = 1.0 / (dist + eps)
+    return idx, w / w.sum(dim=-1, keepdim=True)
+
+
 def inverse_distance_features(query: torch.Tensor, points: torch.Tensor, features: torch.Tensor,
                               k: int = 8, eps: float = 1e-3) -> torch.Tensor:
     """Paper eq. 2: each query (B, Q, 3) averages the features (B, P, C) of its k nearest points
     (B, P, 3), weighted by inverse distance -> (B, Q, C)."""
-    dist, idx = knn(query, points, k)
-    w = 1.0 / (dist + eps)
-    w = w / w.sum(dim=-1, keepdim=True)
+    idx, w = inverse_distance_weights(query, points, k, eps)
     return (gather_rows(features, idx) * w.unsqueeze(-1)).sum(dim=2)
 
 

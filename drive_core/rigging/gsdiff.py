@@ -129,9 +129,13 @@ class Block(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(width, 4 * width), nn.GELU(), nn.Linear(4 * width, width))
 
     def forward(self, h: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+        """h (B·R, J, W) tokens of R samples per character, memory (B, M, W) one per character
+        (R = 1 in training): the cross-attention takes each character's R·J tokens as one query
+        set, so its keys and values are projected once per character, not once per sample."""
         x = self.n1(h)
         h = h + self.self_attn(x, x, x, need_weights=False)[0]
-        h = h + self.cross_attn(self.n2(h), memory, memory, need_weights=False)[0]
+        q = self.n2(h).reshape(memory.shape[0], -1, h.shape[-1])
+        h = h + self.cross_attn(q, memory, memory, need_weights=False)[0].reshape(h.shape)
         return h + self.mlp(self.n3(h))
 
 
@@ -154,8 +158,10 @@ class ConditionTokens(nn.Module):
 
 
 class Denoiser(nn.Module):
-    """forward(x_t (B, J, D), t (B,), enc: Encoded, memory=None, x0_prev=None) -> v prediction
-    (B, J, D) (see drive_core.rigging.diffusion) [and group logits (B, J, 3) for kind="other"].
+    """forward(x_t (B·R, J, D), t (B·R,), enc: Encoded of B characters, memory=None, x0_prev=None)
+    -> v prediction (B·R, J, D) (see drive_core.rigging.diffusion) [and group logits (B·R, J, 3)
+    for kind="other"]. R samples of each character (rows b·R .. b·R + R − 1, R = 1 in training)
+    share its encoding: the condition tokens and the point lookups are built once per character.
 
     With config.self_condition each token's input also holds x0_prev (B, J, D), the x_0 estimate
     of the previous sampling step (zeros at the first step and, half the time, in training), as
@@ -193,8 +199,9 @@ class Denoiser(nn.Module):
             values.append(torch.zeros_like(x_t) if x0_prev is None else x0_prev)
         h = self.embed(torch.cat([*values, fourier(to_normalised(position).clamp(-3, 3))], dim=-1))
         if self.local is not None:
-            h = h + self.local(inverse_distance_features(position, enc.points, enc.point_features,
-                                                         self.config.local_k))
+            per_character = position.reshape(enc.points.shape[0], -1, 3)
+            h = h + self.local(inverse_distance_features(per_character, enc.points, enc.point_features,
+                                                         self.config.local_k)).reshape(h.shape)
         h = h + self.time(timestep_embedding(t, self.config.width))[:, None]
         if self.identity is not None:
             h = h + self.identity[None]

@@ -54,7 +54,8 @@ def sample_joints(schedule: NoiseSchedule, head: Denoiser, enc: Encoded, shape: 
                   known: Known | None = None) -> tuple[torch.Tensor, torch.Tensor | None]:
     """DDIM sampling with `head` (each step's x_0 estimate fed to the next when the head is
     self-conditioned, with the `known` tokens at their values) -> (x_0 (shape), the last step's
-    group logits or None). known: tokens given in z space (inpainting, see diffusion.Known)."""
+    group logits or None). enc: B characters, shape[0] = B·R (R samples of each, rows of a
+    character together). known: tokens given in z space (inpainting, see diffusion.Known)."""
     memory = head.memory(enc)
     last = {"x0": None, "logits": None}
 
@@ -107,8 +108,7 @@ class BodyPredictor:
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> torch.Tensor:
         """-> (B, 25, 3) canonical body joints, the mean of BODY_SAMPLES samples."""
         b, r = enc.points.shape[0], BODY_SAMPLES
-        z, _ = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), (b * r, BODY_COUNT, 3), steps,
-                             generator)
+        z, _ = sample_joints(self.schedule, model.head, enc, (b * r, BODY_COUNT, 3), steps, generator)
         return model.head.frame.to_canonical(z).reshape(b, r, BODY_COUNT, 3).mean(dim=1)
 
 
@@ -180,7 +180,7 @@ class OtherPredictor:
             mask = torch.zeros(shape[:2], dtype=torch.bool)
             mask[:, :len(fixed)] = True
             known = Known(mask, values, mode)
-        x, logits = sample_joints(self.schedule, model.head, repeat_encoded(enc, r), shape, steps, generator, known)
+        x, logits = sample_joints(self.schedule, model.head, enc, shape, steps, generator, known)
         return x.reshape(b, r, SLOTS, 4), logits.argmax(-1).reshape(b, r, SLOTS)
 
     def predict(self, model, enc: Encoded, steps: int, generator=None) -> list[tuple[torch.Tensor, torch.Tensor]]:

@@ -19,7 +19,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from drive_core.rigging.features import Encoded, inverse_distance_features, sample_view_features
+from drive_core.rigging.features import (Encoded, inverse_distance_features, inverse_distance_weights,
+                                        sample_view_features)
 from drive_core.skeleton import GROUPS
 
 #: Candidate bones per point. Over 64 val rows of anime2400 the 8 nearest bones (by the
@@ -178,7 +179,8 @@ class SkinNet(nn.Module):
     log S_init (zero at initialisation, so an untrained net reproduces S_init).
 
     forward(features (N, C·(1+V)), candidates, groups (N, k) long into GROUPS, log_init (N, k))
-    -> logits (N, k)."""
+    -> logits (N, k); score_candidates(self.point(features) (N, width), candidates, groups,
+    log_init) is the same with the per-point projection already made (see PointProjection)."""
 
     def __init__(self, channels: int = 96, views: int = 4, width: int = 64, hidden: int = 32, k: int = K_CANDIDATES):
         super().__init__()
@@ -191,13 +193,41 @@ class SkinNet(nn.Module):
 
     def forward(self, features: torch.Tensor, candidates: Candidates, groups: torch.Tensor,
                 log_init: torch.Tensor) -> torch.Tensor:
+        return self.score_candidates(self.point(features), candidates, groups, log_init)
+
+    def score_candidates(self, point: torch.Tensor, candidates: Candidates, groups: torch.Tensor,
+                         log_init: torch.Tensor) -> torch.Tensor:
         c = candidates
         geometry = torch.cat([
             c.offset * GEOMETRY_SCALE, c.joint_offset * GEOMETRY_SCALE, c.distance[..., None] * GEOMETRY_SCALE,
             (c.distance - c.distance[:, :1])[..., None] * GEOMETRY_SCALE, c.direction,
             F.one_hot(groups.long(), len(GROUPS)).float(), log_init.clamp_min(-20.0)[..., None] / 10.0], dim=-1)
-        h = self.point(features)[:, None, :] + self.candidate(geometry)
+        h = point[:, None, :] + self.candidate(geometry)
         return log_init + self.score(h).squeeze(-1)
+
+
+class PointProjection:
+    """SkinNet's per-point projection `model.point(point_features(enc, points, uv))` of one
+    character (B = 1), rearranged by linearity: the projection's weights are applied once to the
+    encoded points' features (P, C) and to the view maps, and each point then interpolates
+    `width`-channel rows instead of C·(1 + V)-channel ones (inverse-distance weights and bilinear
+    sampling are linear in what they interpolate). The same values up to float rounding.
+
+    __call__(points (N, 3) canonical, uv (V, N, 2)) -> (N, width)."""
+
+    def __init__(self, model: SkinNet, enc: Encoded):
+        linear, self.norm = model.point
+        c, v = enc.point_features.shape[-1], enc.view_maps.shape[1]
+        weight = linear.weight  # (width, C·(1 + V)): the carried features' C columns, then each view's C
+        self.points, self.bias = enc.points, linear.bias
+        self.table = enc.point_features[0] @ weight[:, :c].T  # (P, width)
+        self.maps = torch.einsum("ovc,vchw->vohw", weight[:, c:].reshape(-1, v, c), enc.view_maps[0])
+
+    def __call__(self, points: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
+        index, w = inverse_distance_weights(points[None], self.points)
+        carried = F.embedding_bag(index[0], self.table, per_sample_weights=w[0], mode="sum")
+        views = F.grid_sample(self.maps, uv[:, :, None, :], align_corners=False, padding_mode="border")
+        return self.norm(carried + views.sum(0)[..., 0].T + self.bias)
 
 
 def smoothness(weights: torch.Tensor, index: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
@@ -255,12 +285,13 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
     joints, groups = torch.as_tensor(joints).float(), torch.as_tensor(groups).long()
     points, uv = torch.as_tensor(points).float(), torch.as_tensor(uv).float()
     index, weight = [], []
+    project = PointProjection(model, enc)
     for s in range(0, len(points), chunk):
         p = points[s:s + chunk]
         c = nearest_bones(p, joints, parents, model.k)
-        features = point_features(enc, p[None], uv[None, :, s:s + chunk])[0]
         log_init = log_similarity(c.distance)
-        probs = torch.softmax(model(features, c, groups[c.index], log_init), dim=-1)
+        probs = torch.softmax(model.score_candidates(project(p, uv[:, s:s + chunk]), c, groups[c.index], log_init),
+                              dim=-1)
         j, w = top4(c.index, probs)
         index.append(j)
         weight.append(w)
