@@ -158,7 +158,7 @@ class RigJob:
 
     def __init__(self, load: Callable[[], Any] = load_rigger, wake: Callable[[], None] = lambda: None):
         self._load = callable_name(load)
-        self._wake = wake
+        self.wake = wake
         self._process: RigProcess | None = None
         self._stages: tuple[str, ...] = ()  # the rigger's, once the process is ready
         self._replies: SimpleQueue = SimpleQueue()  # (process, final message) of the run in flight
@@ -234,7 +234,7 @@ class RigJob:
             self.progress = (self._stages[after] if after < len(self._stages) else "done", fraction)
         else:
             self._replies.put((process, message))
-        self._wake()
+        self.wake()
 
     def _finish(self, message: tuple) -> RigDone | None:
         """The main thread's part of a final message: the RigDone it makes, if any."""
