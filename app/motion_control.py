@@ -148,7 +148,7 @@ class MotionControl:
             self.bake(self.last_clip, play=self._resume)
         self.playback.advance(seconds)
         if self._stream is not None:
-            self._stream.play_head = self.playback.frame
+            self._stream.play_head, self._stream.playing = self.playback.frame, self.playback.playing
         doc = state.document
         self.base_matrices = self.playback.matrices(doc.orientation if doc is not None else None)
         sk = self.document.overlay_skeleton()

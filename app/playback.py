@@ -31,10 +31,11 @@ from drive_core.rig import Rig
 from drive_core.resources import asset_path
 
 SPEED_RANGE = (0.25, 2.0)
-#: Seconds of clip the spring simulation keeps ahead of the play head at full speed...
+#: Seconds of clip the spring simulation keeps ahead of a playing play head at full speed...
 LEAD_S = 4.0
-#: ...and its rest between chunks beyond that, seconds.
-PACE_S = 0.03
+#: ...beyond which it runs only this many times faster than the clip plays (resting between
+#: chunks), leaving the cores to the window; a paused clip is simulated at full speed.
+PACE = 2.0
 
 
 def bundled_clips() -> list[Path]:
@@ -104,13 +105,13 @@ class StreamedClip:
 class ClipStream:
     """One motion file being put on a rig on a worker (`run`); `clip` is set once it is
     retargeted (its first frame ready), and `cancel` stops the simulation between chunks.
-    play_head: the frame shown (the studio sets it): more than LEAD_S of the clip ahead of it,
-    the worker rests PACE_S between chunks, leaving the cores to the window."""
+    play_head, playing: the frame shown and whether it plays (the studio sets them), for pacing
+    the simulation (LEAD_S, PACE)."""
 
     def __init__(self, rig: Rig, path: str | os.PathLike):
         self.rig, self.path = rig, Path(path)
         self.clip: StreamedClip | None = None
-        self.play_head = 0
+        self.play_head, self.playing = 0, False
         self._cancelled = threading.Event()
 
     def cancel(self) -> None:
@@ -126,14 +127,17 @@ class ClipStream:
             raise DriveFormatError(self.path, f"cannot retarget onto the rig: {exc}") from None
         clip = StreamedClip(self.path, motion, self.rig)
         colliders = body_colliders(self.rig.skeleton, self.rig.skin.points if self.rig.skin is not None else None)
+        started = time.perf_counter()
         for start, rotations in simulate_chunks(motion, self.rig.skeleton, self.rig.springs, colliders=colliders):
             if self._cancelled.is_set():
                 return None
             clip.add(start, rotations)
             if self.clip is None:
                 self.clip = clip
-            ahead = (clip.ready - self.play_head) % clip.frames / clip.fps  # (the play head loops)
-            time.sleep(PACE_S if ahead > LEAD_S else 0.0)  # sleep(0) still lets the window thread run
+            ahead = (clip.ready - self.play_head) / clip.fps
+            rest = len(rotations) / clip.fps / PACE - (time.perf_counter() - started)
+            time.sleep(max(rest, 0.0) if self.playing and ahead > LEAD_S else 0.0)  # sleep(0): the window's turn
+            started = time.perf_counter()
         return clip
 
 
