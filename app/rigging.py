@@ -135,14 +135,6 @@ class RigProcess:
         if self._proc.poll() is None:
             self._proc.kill()
 
-    def close(self) -> None:
-        """Let the child exit once it has nothing left to do (it reads the end of its input)."""
-        with self._send_lock:
-            try:
-                self._proc.stdin.close()
-            except OSError:
-                pass
-
 
 class RigJob:
     """One prediction at a time, in a rigging process kept between runs.
