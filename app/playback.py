@@ -21,14 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from drive_core.animation.colliders import body_colliders
-from drive_core.animation.retarget import retarget
 from drive_core.animation.springs import simulate_chunks
-from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.motion_file import read_motion
 from drive_core.motion import Motion
 from drive_core.pose import skeleton_motion, skinning_matrices, skinning_matrices_in_frame
 from drive_core.rig import Rig
 from drive_core.resources import asset_path
+from drive_core.workflows.character import retargeted_clip
 
 SPEED_RANGE = (0.25, 2.0)
 #: Seconds of clip the spring simulation keeps ahead of a playing play head at full speed...
@@ -120,11 +118,7 @@ class ClipStream:
     def run(self) -> StreamedClip | None:
         """Read, retarget, then simulate chunk by chunk. Raises DriveError for a bad or
         incompatible file. Returns the clip (None when cancelled)."""
-        source = read_motion(self.path)
-        try:
-            motion = retarget(source, self.rig.skeleton).motion
-        except DriveValueError as exc:
-            raise DriveFormatError(self.path, f"cannot retarget onto the rig: {exc}") from None
+        motion = retargeted_clip(self.rig.skeleton, self.path)
         clip = StreamedClip(self.path, motion, self.rig)
         colliders = body_colliders(self.rig.skeleton, self.rig.skin.points if self.rig.skin is not None else None)
         started = time.perf_counter()

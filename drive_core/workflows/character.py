@@ -132,18 +132,24 @@ def _mesh_character(input_path: str | os.PathLike, rig_path: str | os.PathLike |
     return Character(g, rig.skeleton.transformed(m), SkinWeights(g.means, index, weight), turned_springs(rig.springs, m))
 
 
-def clip_for_rig(skeleton: Skeleton, bvh_path: str | os.PathLike, fps: float | None = None,
-                 in_place: bool = False, points: np.ndarray | None = None, springs: dict | None = None) -> Motion:
-    """The BVH at `bvh_path` retargeted onto `skeleton` (+Y up), with spring bones for the hair
-    and cloth joints, resampled to `fps` (None: the clip's own rate). A Motion over the
-    skeleton's joints. points: (N, 3) the rig's skinned points at rest, to fit the body
-    colliders' radii to the character (default: radii from its height). springs: per-chain
-    SpringParams (Rig.springs; the others use their group's defaults)."""
-
-    source = read_motion(bvh_path)
+def retargeted_clip(skeleton: Skeleton, clip_path: str | os.PathLike, in_place: bool = False) -> Motion:
+    """The clip (BVH or VRM Animation) at `clip_path` retargeted onto `skeleton` (+Y up), its
+    secondary joints not yet simulated. A bad file or one that cannot drive the rig raises
+    DriveFormatError naming it."""
+    source = read_motion(clip_path)
     try:
-        motion = retarget(source, skeleton, in_place=in_place).motion
+        return retarget(source, skeleton, in_place=in_place).motion
     except DriveValueError as exc:
-        raise DriveFormatError(bvh_path, f"cannot retarget onto the rig: {exc}") from None
+        raise DriveFormatError(clip_path, f"cannot retarget onto the rig: {exc}") from None
+
+
+def clip_for_rig(skeleton: Skeleton, clip_path: str | os.PathLike, fps: float | None = None,
+                 in_place: bool = False, points: np.ndarray | None = None, springs: dict | None = None) -> Motion:
+    """The clip (BVH or VRM Animation) at `clip_path` retargeted onto `skeleton` (+Y up), with
+    spring bones for the hair and cloth joints, resampled to `fps` (None: the clip's own rate).
+    A Motion over the skeleton's joints. points: (N, 3) the rig's skinned points at rest, to fit
+    the body colliders' radii to the character (default: radii from its height). springs:
+    per-chain SpringParams (Rig.springs; the others use their group's defaults)."""
+    motion = retargeted_clip(skeleton, clip_path, in_place)
     motion = simulate(motion, skeleton, springs, colliders=body_colliders(skeleton, points))
     return motion if fps is None else motion.resampled(fps)
