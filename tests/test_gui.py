@@ -302,3 +302,33 @@ def test_a_long_clip_plays_while_its_springs_are_simulated_and_loops(tmp_path):
     assert report["poses_while_simulating"] >= 3 and report["frames_while_simulating"] >= 3  # it played meanwhile
     assert report["ready_after"] == report["frames"]
     assert report["loop"]["wrapped"] and report["loop"]["playing"]
+
+
+@pytest.mark.slow  # rigs the 40k-splat demo twice with the shipped models, then cancels a third run
+@pytest.mark.timeout(930)  # the scenario's own limit, and then some
+def test_rigging_the_demo_in_the_studio_arrives_and_cancel_keeps_the_document():
+    """Predict and Re-sample rig the demo in the rigging process while the UI idles; Cancel in
+    the middle of the rigger's work stops it and leaves the rig as it was. The timings are
+    printed, not asserted (bench/studio_rig.py compares them with `drive rig`)."""
+    out = ARTIFACTS / "gui"
+    (out / "rig_timing.json").unlink(missing_ok=True)
+    proc = run_scenario("rig_timing", str(out), timeout=900.0)
+    report = json.loads((out / "rig_timing.json").read_text())
+    print(next(line for line in proc.stdout.splitlines() if "rig_timing {" in line))
+
+    assert report["splats"] == 40_000 and report["error_after_load"] is None
+    from drive_core.rigging.rigger import STAGES
+
+    for seed, run in enumerate(report["runs"]):
+        assert run["busy_after_click"] and run["rig"] and run["error"] is None, run
+        assert run["seed"] == seed and run["body_joints"] == 25 and run["joints"] > 25
+        assert run["skin_points"] == run["splats"] == 40_000 and run["skin_points_are_original_means"]
+        assert run["weights_sum_to_1"] and set(run["stage_s"]) == set(STAGES)
+        seen = [s for s in run["stages_seen"] if s in STAGES]  # fast stages may finish between frames
+        assert len(set(seen)) >= 3 and seen == sorted(seen, key=STAGES.index)
+        assert run["splat_renders"] == 0  # nothing in view changed while rigging: the splats were not re-rendered
+    assert report["runs"][0]["load_s"] > 0 and report["runs"][1]["load_s"] == 0  # the models load once
+    cancel = report["cancel"]
+    assert report["busy_before_cancel"] and report["cancelled_during"] in ("body joints", "other joints")
+    assert cancel == {**cancel, "cancel_calls": 1, "same_rig": True, "same_revision": True, "same_info": True,
+                      "status": "Rigging cancelled", "error": None, "busy": False}
