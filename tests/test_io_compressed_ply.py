@@ -1,14 +1,14 @@
 """PlayCanvas compressed PLY: bit layout on hand-packed words, round trips within quantisation
-through the test encoder, detection by load_gaussians, and bad input."""
+through the library's encoder, detection by load_gaussians, and bad input."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from compressed_ply_encoder import encode_compressed_ply
+from drive_core.io.compressed_ply import encode_compressed_ply
 from drive_core.errors import DriveFormatError
-from drive_core.io import load_gaussians, read_compressed_ply
+from drive_core.io import load_gaussians, read_compressed_ply, save_gaussians
 from drive_core.sh import SH_C0
 from test_io_ply import random_gaussians
 
@@ -98,6 +98,19 @@ def test_round_trip_within_quantisation(tmp_path, degree, chunk_colors, byte_ord
     assert dots.min() > 0.9999
     if degree:
         assert np.all(np.abs(back.sh[:, 1:] - g.sh[:, 1:]) <= 4 / 256 + 1e-6)
+
+
+def test_saved_by_name_and_read_back_within_quantisation(tmp_path):
+    """save_gaussians writes a compressed PLY for a name ending .compressed.ply (as `drive
+    convert` does), in the splats' order, and a plain .ply stays lossless."""
+    g = random_gaussians(n=300, degree=2, normals=False, seed=3)
+    save_gaussians(tmp_path / "c.compressed.ply", g)
+    save_gaussians(tmp_path / "c.ply", g)
+    assert b"element chunk 2" in (tmp_path / "c.compressed.ply").read_bytes()[:2000]
+    back = load_gaussians(tmp_path / "c.compressed.ply")
+    span = np.ptp(g.means, axis=0)
+    assert np.all(np.abs(back.means - g.means) <= span / 1023 + 1e-5)  # 10 bits at worst, per chunk
+    np.testing.assert_array_equal(load_gaussians(tmp_path / "c.ply").means, g.means)
 
 
 def bad(tmp_path, data: bytes, name: str = "squeezed.ply") -> str:

@@ -15,7 +15,7 @@ import trimesh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from compressed_ply_encoder import encode_compressed_ply
+from drive_core.io.compressed_ply import encode_compressed_ply
 from drive_core.errors import DriveError, DriveFormatError
 from drive_core.gaussians import Gaussians
 from drive_core.io import load_gaussians, mesh_to_gaussians, read_compressed_ply, read_ply, read_splat, write_ply

@@ -14,7 +14,8 @@ import os
 
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.gaussians import Gaussians
-from drive_core.io.compressed_ply import decode_compressed_ply, is_compressed_ply, read_compressed_ply
+from drive_core.io.compressed_ply import (decode_compressed_ply, is_compressed_ply, read_compressed_ply,
+                                         write_compressed_ply)
 from drive_core.io.gltf_document import read_gltf
 from drive_core.io.gltf_splats import declares_splats, gaussians_from_document, splat_primitives, write_gltf_splats
 from drive_core.io.mesh import MESH_EXTENSIONS, MeshSplats, mesh_to_gaussians
@@ -25,14 +26,15 @@ from drive_core.io.spz import read_spz, write_spz
 
 __all__ = [
     "MeshSplats", "load_gaussians", "save_gaussians", "mesh_to_gaussians", "read_ply", "write_ply",
-    "read_splat", "write_splat", "read_compressed_ply", "read_spz", "write_spz", "read_sog", "write_sog",
+    "read_splat", "write_splat", "read_compressed_ply", "write_compressed_ply", "read_spz", "write_spz", "read_sog",
+    "write_sog",
     "SPLAT_EXTENSIONS", "SAVE_EXTENSIONS", "declares_splats",
 ]
 
 #: Extensions of splat files `load_gaussians` reads (besides meshes and SOG folders).
 SPLAT_EXTENSIONS = (".ply", ".splat", ".spz", ".sog", ".glb", ".gltf")
-#: Extensions `save_gaussians` writes.
-SAVE_EXTENSIONS = (".ply", ".splat", ".spz", ".sog", ".glb")
+#: Extensions `save_gaussians` writes (".compressed.ply": a name ending so).
+SAVE_EXTENSIONS = (".ply", ".compressed.ply", ".splat", ".spz", ".sog", ".glb")
 _GLTF_EXTENSIONS = (".glb", ".gltf", ".vrm")
 
 _MESH_OPTIONS = ("n_splats", "seed")
@@ -78,10 +80,13 @@ def load_gaussians(path: str | os.PathLike, **opts) -> Gaussians:
 
 
 def save_gaussians(path: str | os.PathLike, g: Gaussians, spz_version: int = 3) -> None:
-    """Write `g` atomically as an INRIA PLY (.ply, lossless), a .splat (SH degree 0 only), an SPZ
-    (.spz, of `spz_version`), a zipped SOG (.sog) or a KHR_gaussian_splatting GLB (.glb)."""
+    """Write `g` atomically as an INRIA PLY (.ply, lossless), a PlayCanvas compressed PLY (a name
+    ending .compressed.ply), a .splat (SH degree 0 only), an SPZ (.spz, of `spz_version`), a
+    zipped SOG (.sog) or a KHR_gaussian_splatting GLB (.glb)."""
     ext = os.path.splitext(os.fspath(path))[1].lower()
-    if ext == ".ply":
+    if os.fspath(path).lower().endswith(".compressed.ply"):
+        write_compressed_ply(path, g)
+    elif ext == ".ply":
         write_ply(path, g)
     elif ext == ".splat":
         write_splat(path, g)

@@ -1,4 +1,4 @@
-"""PlayCanvas / SuperSplat compressed PLY (read only).
+"""PlayCanvas / SuperSplat compressed PLY, read and written.
 
 Layout, as PlayCanvas' engine and splat-transform read and write it:
 * element `chunk`, one row per 256 splats (the last one may be partial), float properties
@@ -24,6 +24,7 @@ import os
 
 import numpy as np
 
+from drive_core.atomic import write_atomic
 from drive_core.errors import DriveFormatError
 from drive_core.gaussians import Gaussians
 from drive_core.io.ply import PlyHeader, read_file_bytes, read_ply_elements, read_ply_header
@@ -158,3 +159,79 @@ def decode_compressed_ply(data: bytes, header: PlyHeader, path) -> Gaussians:
         opacity_logits=byte_opacity_logits(color_w & np.uint32(0xFF)),
         sh=sh,
     )
+
+
+# ----------------------------------------------------------------------------- writing
+def _to_unorm(t: np.ndarray, bits: int) -> np.ndarray:
+    top = (1 << bits) - 1
+    return np.clip(np.floor(t * top + 0.5), 0, top).astype(np.uint64)
+
+
+def _normalise(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    span = hi - lo
+    return np.where(span > 1e-5, (x - lo) / np.where(span > 1e-5, span, 1.0), 0.0)
+
+
+def _pack111011(t: np.ndarray) -> np.ndarray:
+    return (_to_unorm(t[:, 0], 11) << 21) | (_to_unorm(t[:, 1], 10) << 11) | _to_unorm(t[:, 2], 11)
+
+
+def _pack_rotation(q: np.ndarray) -> np.ndarray:
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    which = np.argmax(np.abs(q), axis=1)
+    q = np.where(q[np.arange(len(q)), which][:, None] < 0, -q, q)
+    word = which.astype(np.uint64)
+    for slot in range(4):
+        pass_through = which != slot
+        value = _to_unorm(q[:, slot] / np.sqrt(2.0) + 0.5, 10)
+        word = np.where(pass_through, (word << 10) | value, word)
+    return word
+
+
+def encode_compressed_ply(g: Gaussians, chunk_colors: bool = True, byte_order: str = "<") -> bytes:
+    """Bytes of a compressed PLY holding `g`, in its own splat order (a chunk is 256 consecutive
+    splats, so spatially ordered inputs quantise finer); SH rest bands go to an `sh` element.
+    chunk_colors=False writes the older layout without per-chunk colour ranges."""
+    n = len(g)
+    n_chunks = -(-n // CHUNK_SIZE)
+    idx = np.arange(n) // CHUNK_SIZE
+    means = g.means.astype(np.float64)
+    scales = np.clip(g.log_scales.astype(np.float64), -20, 20)
+    rgb = g.sh[:, 0, :].astype(np.float64) * SH_C0 + 0.5
+    table, pos, sc, col = [], np.zeros((n, 3)), np.zeros((n, 3)), rgb.copy()
+    for c in range(n_chunks):
+        sel = idx == c
+        row = []
+        for values, out in ((means, pos), (scales, sc)):
+            lo, hi = values[sel].min(0), values[sel].max(0)
+            out[sel] = _normalise(values[sel], lo, hi)
+            row += [lo, hi]
+        if chunk_colors:
+            lo, hi = rgb[sel].min(0), rgb[sel].max(0)
+            col[sel] = _normalise(rgb[sel], lo, hi)
+            row += [lo, hi]
+        table.append(np.concatenate(row))
+    alpha = _to_unorm(g.opacities.astype(np.float64), 8)
+    color_word = (_to_unorm(col[:, 0], 8) << 24) | (_to_unorm(col[:, 1], 8) << 16) | (_to_unorm(col[:, 2], 8) << 8) | alpha
+    words = np.stack([_pack111011(pos), _pack_rotation(g.quats.astype(np.float64)),
+                      _pack111011(sc), color_word], axis=1).astype(np.uint32)
+
+    chunk_props = list(CHUNK_BOUNDS + (CHUNK_COLORS if chunk_colors else ()))
+    fmt = "binary_little_endian" if byte_order == "<" else "binary_big_endian"
+    head = ["ply", f"format {fmt} 1.0", "comment DRiVE Studio", f"element chunk {n_chunks}"]
+    head += [f"property float {p}" for p in chunk_props]
+    head += [f"element vertex {n}"] + [f"property uint {p}" for p in
+                                      PACKED]
+    k = g.sh.shape[1]
+    body = [np.asarray(table).astype(byte_order + "f4").tobytes(), words.astype(byte_order + "u4").tobytes()]
+    if k > 1:
+        rest = g.sh[:, 1:, :].astype(np.float64).transpose(0, 2, 1).reshape(n, 3 * (k - 1))  # channel-major
+        head += [f"element sh {n}"] + [f"property uchar f_rest_{i}" for i in range(3 * (k - 1))]
+        body.append(np.clip(np.trunc((rest / 8.0 + 0.5) * 256.0), 0, 255).astype(np.uint8).tobytes())
+    head += ["end_header", ""]
+    return "\n".join(head).encode("ascii") + b"".join(body)
+
+
+def write_compressed_ply(path: str | os.PathLike, g: Gaussians) -> None:
+    """Write `g` atomically as a compressed PLY (see `encode_compressed_ply`)."""
+    write_atomic(path, [encode_compressed_ply(g)])
