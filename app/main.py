@@ -14,6 +14,7 @@ from imgui_bundle import hello_imgui, imgui
 
 from app.preferences import layout_path
 from app.studio import Studio
+from drive_core.atomic import exit_on_sigterm
 
 WINDOW_SIZE = (1280, 720)
 SIDE_PANEL_RATIO = 0.22  # of the window width
@@ -131,6 +132,7 @@ def _report(studio: Studio) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    exit_on_sigterm()  # SIGTERM cleans up (temporary files, the rigging process) as Ctrl-C does
     args = parse_args(argv)
     smoke = args.frames is not None
     studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig,

@@ -308,7 +308,9 @@ def motion_panel(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeDi
 
 
 def _clip_library(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeDialogs") -> None:
-    busy = motion.baking
+    """The clips, greyed out only while a picked clip is read and retargeted (while its springs
+    are simulated another clip can be picked), and the simulation's progress."""
+    busy = motion.loading
     imgui.separator_text("Clips")
     imgui.begin_disabled(busy)
     current = motion.current_clip()
@@ -334,6 +336,8 @@ def _clip_library(motion: "MotionControl", files: "WorkFiles", dialogs: "NativeD
             dialogs.add_clips()
     if busy:
         imgui.progress_bar(-imgui.get_time(), (-1.0, 0.0), f"baking {Path(motion.baking_label).name}...")
+    elif motion.baking and motion.progress is not None:
+        imgui.progress_bar(motion.progress, (-1.0, 0.0), f"simulating {motion.progress:.0%}")
 
 
 def _transport(motion: "MotionControl") -> None:
