@@ -54,14 +54,13 @@ def density_clusters(positions: np.ndarray, distance: float) -> tuple[np.ndarray
     if len(positions) == 0:
         return np.zeros((0, 3)), []
     tree = cKDTree(positions)
-    neighbours = tree.query_ball_point(positions, distance)
-    density = np.array([len(n) for n in neighbours])
+    density = tree.query_ball_point(positions, distance, return_length=True)
     unused = np.ones(len(positions), dtype=bool)
     centres, members = [], []
     for seed in np.argsort(-density, kind="stable"):
         if not unused[seed]:
             continue
-        near = np.array(neighbours[seed])
+        near = np.array(tree.query_ball_point(positions[seed], distance, return_sorted=True), dtype=np.int64)
         centre = positions[near[unused[near]]].mean(axis=0)
         around = np.array(tree.query_ball_point(centre, distance), dtype=np.int64)
         around = around[unused[around]]

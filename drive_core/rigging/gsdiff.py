@@ -132,11 +132,28 @@ class Block(nn.Module):
         """h (B·R, J, W) tokens of R samples per character, memory (B, M, W) one per character
         (R = 1 in training): the cross-attention takes each character's R·J tokens as one query
         set, so its keys and values are projected once per character, not once per sample."""
-        x = self.n1(h)
-        h = h + self.self_attn(x, x, x, need_weights=False)[0]
+        h = h + attention(self.self_attn, self.n1(h))
         q = self.n2(h).reshape(memory.shape[0], -1, h.shape[-1])
-        h = h + self.cross_attn(q, memory, memory, need_weights=False)[0].reshape(h.shape)
+        h = h + attention(self.cross_attn, q, memory).reshape(h.shape)
         return h + self.mlp(self.n3(h))
+
+
+def attention(layer: nn.MultiheadAttention, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:
+    """`layer(x, memory, memory)[0]` (memory None: x itself), batch first, no masks or dropout, up to
+    float rounding: x (B, N, W), memory (B, M, W) -> (B, N, W). The weights are the layer's; the
+    attention itself is one fused scaled_dot_product_attention (faster on a CPU than the layer's
+    own self-attention path)."""
+    b, n, w = x.shape
+    heads = layer.num_heads
+    if memory is None:
+        q, k, v = F.linear(x, layer.in_proj_weight, layer.in_proj_bias).reshape(b, n, 3, heads, -1).permute(2, 0, 3, 1, 4)
+    else:
+        w_q, w_kv = layer.in_proj_weight.split([w, 2 * w])
+        b_q, b_kv = layer.in_proj_bias.split([w, 2 * w])
+        q = F.linear(x, w_q, b_q).reshape(b, n, heads, -1).transpose(1, 2)
+        k, v = F.linear(memory, w_kv, b_kv).reshape(b, memory.shape[1], 2, heads, -1).permute(2, 0, 3, 1, 4)
+    out = F.scaled_dot_product_attention(q, k, v)
+    return layer.out_proj(out.transpose(1, 2).reshape(b, n, w))
 
 
 class ConditionTokens(nn.Module):
