@@ -1,6 +1,8 @@
 #version 430
 // Stage 1: per splat, once per frame: optional LBS, view transform, EWA projection, SH colour,
-// culling and a depth key. Visible splats append (key, index) for the sort.
+// culling and a depth key (ascending keys: near to far). Visible splats append (key, index) for
+// the sort and widen the screen rectangle the splats cover. With a level-of-detail budget only the
+// splats ranked below it are prepared, their covariances scaled by u_lod_scale².
 // Defines: SH_COEFFS (1/4/9/16), KEY_BITS (16, 24 or 32). Numpy twin: drive_core/render/twin.py.
 
 layout(local_size_x = 128) in;
@@ -22,6 +24,8 @@ DRAW_COMMAND_BUFFER(5);
 layout(std430, binding = 6) readonly buffer Bones { mat4 bones[]; };       // skinning matrices
 layout(std430, binding = 7) readonly buffer SkinIndex { ivec4 skin_index[]; };
 layout(std430, binding = 8) readonly buffer SkinWeight { vec4 skin_weight[]; };
+SCREEN_BOUNDS_BUFFER(9);
+layout(std430, binding = 10) readonly buffer LodRank { uint lod_rank[]; };  // (N,) a permutation
 
 uniform uint u_count;
 uniform mat4 u_view;           // world -> view (camera looks down -Z, +Y up)
@@ -33,6 +37,8 @@ uniform vec2 u_tan_half_fov;   // tan(fov_x / 2), tan(fov_y / 2)
 uniform float u_near;
 uniform vec2 u_key_depth_range;  // depths mapped onto the key range (KEY_BITS < 32)
 uniform bool u_use_lbs;
+uniform uint u_budget;         // splats with lod_rank < u_budget are drawn (u_count: all)
+uniform float u_lod_scale;     // standard deviations times this (1 without a budget)
 
 vec3 sh_coeff(uint splat, uint k) {
     uint base = (splat * uint(SH_COEFFS) + k) * 3u;
@@ -43,23 +49,24 @@ vec3 sh_coeff(uint splat, uint k) {
 
 uint depth_key(float depth) {
 #if KEY_BITS == 32
-    return 0xFFFFFFFFu - floatBitsToUint(depth);  // positive floats order like their bits
+    return floatBitsToUint(depth);  // positive floats order like their bits
 #else
     float t = clamp((depth - u_key_depth_range.x) / (u_key_depth_range.y - u_key_depth_range.x), 0.0, 1.0);
     const float key_max = float((1u << KEY_BITS) - 1u);
-    return uint((1.0 - t) * key_max + 0.5);  // far splats first: ascending keys = back to front
+    return uint(t * key_max + 0.5);  // near splats first: ascending keys = front to back
 #endif
 }
 
 void main() {
     uint i = gl_GlobalInvocationID.x;
     if (i >= u_count) return;
+    if (u_budget < u_count && lod_rank[i] >= u_budget) return;
     Splat s = splats[i];
     vec3 mean = s.mean_opacity.xyz;
     float opacity = s.mean_opacity.w;
     mat3 cov = mat3(s.cov_a.x, s.cov_a.y, s.cov_a.z,
                     s.cov_a.y, s.cov_a.w, s.cov_b.x,
-                    s.cov_a.z, s.cov_b.x, s.cov_b.y);
+                    s.cov_a.z, s.cov_b.x, s.cov_b.y) * (u_lod_scale * u_lod_scale);
     mat3 a3 = mat3(1.0);
     if (u_use_lbs) {  // the LBS hook: A = Σ w_k M_k; identity when no rig is bound
         ivec4 bi = skin_index[i];
@@ -109,6 +116,13 @@ void main() {
     p.color_minor = vec4(sh_color(i, dir), k * sqrt(lambda_minor));
     p.major_axis = vec4(axis * k * sqrt(lambda_major), k, 0.0);
     prepared[i] = p;
+
+    ivec2 lo = ivec2(floor(max(center - radius, vec2(0.0))));
+    ivec2 hi = ivec2(ceil(min(center + radius, u_viewport)));
+    atomicMin(bounds[0], lo.x);
+    atomicMin(bounds[1], lo.y);
+    atomicMax(bounds[2], hi.x);
+    atomicMax(bounds[3], hi.y);
 
     uint slot = atomicAdd(instance_count, 1u);
     keys[slot] = depth_key(depth);

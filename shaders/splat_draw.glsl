@@ -1,13 +1,15 @@
 #version 430
-// Stage 3: one quad (4 vertices, 6 indices) per sorted, prepared splat, in a single indexed draw
-// (gather_sorted.comp put the splats in draw order and wrote the index count); premultiplied
-// back-to-front blending. One big draw instead of instancing: CPU rasterisers (llvmpipe) pay a
+// Stage 3: one quad (4 vertices, 6 indices) per prepared splat, in one indexed draw a chunk of
+// the sorted splats (draw_chunks.comp wrote the chunks' commands, cull_chunk.comp their indices); premultiplied front-to-back blending (C += (1 - A)·α·c, A += (1 - A)·α) into the
+// accumulation target, whose depth buffer rejects pixels that are already opaque
+// (splat_resolve.glsl); splats hidden behind opaque tiles have degenerate indices
+// (cull_chunk.comp). Indexed draws instead of instancing: CPU rasterisers (llvmpipe) pay a
 // fixed cost per instance that this avoids.
 // Define VERTEX_SHADER or FRAGMENT_SHADER.
 
 #ifdef VERTEX_SHADER
 #include "splat_layout.glsl"
-layout(std430, binding = 6) readonly buffer Sorted { PreparedSplat sorted_splats[]; };  // draw order
+layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
 
 uniform vec2 u_viewport;
 
@@ -15,13 +17,14 @@ out vec2 v_axes;            // offset from the centre in standard deviations alo
 flat out vec4 v_color;      // rgb, opacity
 
 void main() {
-    PreparedSplat p = sorted_splats[gl_VertexID >> 2];
+    PreparedSplat p = prepared[gl_VertexID >> 2];
     int c = gl_VertexID & 3;
     vec2 corner = vec2(float(c & 1), float(c >> 1)) * 2.0 - 1.0;
     vec2 major = p.major_axis.xy;
     vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
     vec2 offset = corner.x * major + corner.y * minor;
     vec2 pixel = p.center_depth_radius.xy + offset;
+    // depth 0.5: behind the opaque marks (depth 0), in front of the cleared depth (1)
     gl_Position = vec4(2.0 * pixel.x / u_viewport.x - 1.0, 1.0 - 2.0 * pixel.y / u_viewport.y, 0.0, 1.0);
     // The quad spans k standard deviations along each principal axis of the 2D covariance, where
     // the conic is diagonal: dᵀ C d = |(u/σ_major, v/σ_minor)|² (k from prepare.comp).

@@ -1,5 +1,5 @@
 // Buffer layouts shared by the prepare, sort and draw stages. Python packs the same layout in
-// drive_core/render/splat_buffers.py.
+// drive_core/render/splat_renderer.py (pack_splats).
 
 // A prepared (projected) splat: written by prepare.comp, read by splat_draw.glsl.
 struct PreparedSplat {
@@ -14,3 +14,8 @@ struct PreparedSplat {
     layout(std430, binding = binding_point) buffer DrawCommand { \
         uint vertex_count; uint instance_count; uint first_vertex; uint base_instance; \
     }
+
+// Pixel rectangle (x right, y down) the visible splats' 3-sigma squares cover, clipped to the
+// viewport; prepare.comp widens it with atomics from (INT_MAX, INT_MAX, INT_MIN, INT_MIN).
+#define SCREEN_BOUNDS_BUFFER(binding_point) \
+    layout(std430, binding = binding_point) buffer ScreenBounds { int bounds[4]; }  /* x0 y0 x1 y1 */

@@ -101,14 +101,14 @@ def test_gpu_radix_sort_equals_stable_argsort(gl_ctx, n, bits):
     np.testing.assert_array_equal(sorted_keys, keys[expected])
 
 
-def test_gpu_and_cpu_sort_give_the_same_draw_order_back_to_front(gl_ctx):
+def test_gpu_and_cpu_sort_give_the_same_draw_order_front_to_back(gl_ctx):
     g = random_gaussians(5000, seed=3, sh_coeffs=1)
     gpu, image_gpu = gpu_prepare(gl_ctx, g, CAMERA, sort="gpu")
     cpu, image_cpu = gpu_prepare(gl_ctx, g, CAMERA, sort="cpu")
     # equal 16-bit keys may come from the visibility pass in any order; compare the depth sequence
     np.testing.assert_allclose(gpu["depth"][gpu["order"]], cpu["depth"][cpu["order"]], rtol=1e-3, atol=1e-3)
     depths = gpu["depth"][gpu["order"]]
-    assert np.all(np.diff(depths) <= 1e-3 * np.ptp(depths))  # far to near
+    assert np.all(np.diff(depths) >= -1e-3 * np.ptp(depths))  # near to far
     assert np.abs(image_gpu - image_cpu).max() < 0.02
 
 

@@ -1,4 +1,6 @@
-"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (instanced quads).
+"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (quads,
+front to back, in chunks; pixels that became opaque are skipped by the following chunks) ->
+composite over the caller's framebuffer.
 
 Per frame the CPU uploads only uniforms (and bone matrices when a rig is bound); the splats
 live on the GPU from `set_gaussians` on. See docs/method.md#renderer and the shaders in shaders/.
@@ -14,12 +16,16 @@ import numpy as np
 
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
+from drive_core.render.accumulation import MAX_CULL_TILES, OPAQUE_TILE, AccumulationTarget
 from drive_core.render.camera import Camera
 from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
 from drive_core.render.shader_loader import compute_shader, program, set_uniforms
 
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
 PREPARE_GROUP = 128   # local_size_x of prepare.comp
+SPLATS_PER_CHUNK = 6250  # about this many splats a draw chunk; pixels opaque after one are skipped by the next
+MIN_CHUNKS, MAX_CHUNKS = 8, 32  # MAX_CHUNKS: at most the local size of draw_chunks.comp
+LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
 
 
 @dataclass(frozen=True)
@@ -47,27 +53,63 @@ def pack_splats(g: Gaussians) -> np.ndarray:
     return out
 
 
+EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31)], dtype=np.int32).tobytes()
+
+
+def draw_chunks(count: int) -> int:
+    """How many chunks to draw `count` splats in: more for more splats (finer culling), each
+    chunk costing a few passes over the covered pixels."""
+    return min(MAX_CHUNKS, max(MIN_CHUNKS, count // SPLATS_PER_CHUNK))
+
+
+def chunk_growth(chunks: int) -> float:
+    """Ratio of consecutive chunk lengths: the front chunk is about 3% of the splats for 8 chunks,
+    0.5% for 32 (most pixels become opaque in the first few percent)."""
+    return 1.0 + 3.2 / chunks
+
+
+def lod_ranks(n: int) -> np.ndarray:
+    """(n,) uint32: each splat's place in the level-of-detail order, a seeded permutation, so any
+    budget draws a uniform random subset and a larger budget a superset of a smaller one's."""
+    ranks = np.empty(n, dtype=np.uint32)
+    ranks[np.random.default_rng(LOD_SEED).permutation(n)] = np.arange(n, dtype=np.uint32)
+    return ranks
+
+
+def lod_scale(count: int, drawn: int) -> float:
+    """Factor on the standard deviations of `drawn` of `count` splats: the cube root of
+    count / drawn keeps the volume they fill (1 when every splat is drawn)."""
+    return (count / drawn) ** (1.0 / 3.0)
+
+
 class SplatRenderer:
     """Renders one `Gaussians` set into the currently bound framebuffer of `ctx`.
 
     sort: "gpu" (compute radix sort) or "cpu" (read keys back, numpy argsort, upload order).
     key_bits: depth key precision, 16 (2 radix passes; depth quantised over the set's depth
         span in this view) or 32 (4 passes; exact float order).
+    skip_opaque: between draw chunks, stop blending pixels whose accumulated alpha reached
+        accumulation.OPAQUE_ALPHA (False: blend every fragment, the exact image).
     """
 
-    def __init__(self, ctx: moderngl.Context, sort: str = "gpu", key_bits: int = 16):
+    def __init__(self, ctx: moderngl.Context, sort: str = "gpu", key_bits: int = 16, skip_opaque: bool = True):
         if sort not in ("gpu", "cpu"):
             raise DriveValueError(f"sort must be 'gpu' or 'cpu', got {sort!r}")
         self.ctx = ctx
         self.sort_mode = sort
         self.key_bits = key_bits
+        self.skip_opaque = skip_opaque
         self.count = 0
         self.sh_coeffs = 0
         self._prepare: moderngl.ComputeShader | None = None
         self._draw = program(ctx, "splat_draw.glsl")
-        self._gather = compute_shader(ctx, "gather_sorted.comp")
+        self._cull = compute_shader(ctx, "cull_chunk.comp", {"TILE": OPAQUE_TILE, "MAX_CULL_TILES": MAX_CULL_TILES})
+        self._chunker = compute_shader(ctx, "draw_chunks.comp")
         self._quads: moderngl.VertexArray | None = None
-        self._elements_command = ctx.buffer(reserve=20)
+        self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
+        self._chunk_groups = ctx.buffer(reserve=16 * MAX_CHUNKS)
+        self._bounds = ctx.buffer(reserve=16)
+        self._accumulation = AccumulationTarget(ctx)
         self._sorter = GpuRadixSort(ctx, 1, key_bits)
         self._command = ctx.buffer(reserve=16)
         self._buffers: dict[str, moderngl.Buffer] = {}
@@ -95,16 +137,14 @@ class SplatRenderer:
             "splats": self.ctx.buffer(pack_splats(g).tobytes()),
             "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
             "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
-            "sorted": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
             "keys": self.ctx.buffer(reserve=4 * n),
             "values": self.ctx.buffer(reserve=4 * n),
             "skin_index": self.ctx.buffer(reserve=16),
             "skin_weight": self.ctx.buffer(reserve=16),
+            "lod_rank": self.ctx.buffer(lod_ranks(n).tobytes()),
         }
         self._sorter.reserve(n)
-        quad = np.array([0, 1, 2, 2, 1, 3], dtype=np.uint32)
-        indices = quad[None, :] + 4 * np.arange(n, dtype=np.uint32)[:, None]  # (N, 6): two triangles a splat
-        self._buffers["indices"] = self.ctx.buffer(indices.tobytes())
+        self._buffers["indices"] = self.ctx.buffer(reserve=4 * 6 * n)  # cull_chunk.comp writes them
         if self._quads is not None:
             self._quads.release()
         self._quads = self.ctx.vertex_array(self._draw, [], index_buffer=self._buffers["indices"], index_element_size=4)
@@ -156,25 +196,37 @@ class SplatRenderer:
             self._bones.write(data)
 
     # ------------------------------------------------------------------ frame
-    def render(self, camera: Camera, measure: bool = False) -> FrameTimings:
-        """Draw the splats into the bound framebuffer (viewport = camera size). The caller clears it.
+    def render(self, camera: Camera, measure: bool = False, budget: int | None = None) -> FrameTimings:
+        """Draw the splats over the bound framebuffer (viewport = camera size), as back-to-front
+        blending onto it would. The caller clears it.
 
+        budget: level of detail while the camera or the pose moves: at most this many splats, a
+            fixed, spatially uniform subset (the same one every frame), each standard deviation
+            scaled by lod_scale(count, budget) so the subset covers what the whole set does.
+            None (or >= count): every splat, the full-quality image.
         With `measure`, the GPU is synchronised after each stage to time it (slower)."""
         if self.count == 0:
             raise DriveValueError("no Gaussians set")
+        if budget is not None and budget < 1:
+            raise DriveValueError(f"budget must be at least 1 splat, got {budget}")
         if self._skinned and self._max_joint >= self._bone_count:
             raise DriveValueError(f"skin uses joint {self._max_joint} but only {self._bone_count} bone matrices are set")
+        drawn = self.count if budget is None else min(budget, self.count)
+        framebuffer, viewport = self.ctx.fbo, self.ctx.viewport
         t0 = self._clock(measure)
-        self._run_prepare(camera)
+        self._accumulation.resize(camera.width, camera.height)
+        self._run_prepare(camera, drawn)
+        self._accumulation.clear(self._bounds)
         t1 = self._clock(measure)
         visible = -1
         if self.sort_mode == "gpu":
             self._sorter.sort(self._buffers["keys"], self._buffers["values"], self._command)
         else:
             visible = self._sort_on_cpu()
-        self._gather_sorted()
+        self._split_chunks()
         t2 = self._clock(measure)
         self._run_draw(camera)
+        self._accumulation.composite(framebuffer, viewport, self._bounds)
         t3 = self._clock(measure)
         if measure and visible < 0:
             visible = self.visible_count()
@@ -188,7 +240,8 @@ class SplatRenderer:
         """Read the last frame's prepare output back (tests and debugging).
 
         Returns center (N, 2) px, depth (N,), radius (N,), conic (N, 3), opacity (N,),
-        color (N, 3), visible (N,) bool, and the sorted draw order (visible,) of splat indices."""
+        color (N, 3), visible (N,) bool (drawn), and the sorted draw order (visible,) of splat
+        indices, near to far."""
         raw = np.frombuffer(self._buffers["prepared"].read(), dtype=np.float32).reshape(self.count, PREPARED_FLOATS)
         visible = self.visible_count()
         order = np.frombuffer(self._buffers["values"].read(size=4 * visible), dtype=np.uint32).copy()
@@ -205,15 +258,18 @@ class SplatRenderer:
             self.ctx.finish()
         return time.perf_counter()
 
-    def _run_prepare(self, camera: Camera) -> None:
+    def _run_prepare(self, camera: Camera, drawn: int) -> None:
         b = self._buffers
         self._command.write(np.array([4, 0, 0, 0], dtype=np.uint32).tobytes())
+        self._bounds.write(EMPTY_BOUNDS)
         for slot, name in enumerate(("splats", "sh", "prepared", "keys", "values")):
             b[name].bind_to_storage_buffer(slot)
         self._command.bind_to_storage_buffer(5)
         self._bones.bind_to_storage_buffer(6)
         b["skin_index"].bind_to_storage_buffer(7)
         b["skin_weight"].bind_to_storage_buffer(8)
+        self._bounds.bind_to_storage_buffer(9)
+        b["lod_rank"].bind_to_storage_buffer(10)
         p = self._prepare
         view = camera.view
         # depth span of the (posed) set's bounding sphere in this view, for quantised keys
@@ -230,6 +286,8 @@ class SplatRenderer:
             "u_near": camera.near,
             "u_key_depth_range": (center_depth - reach, center_depth + reach),
             "u_use_lbs": self._skinned,
+            "u_budget": drawn,
+            "u_lod_scale": lod_scale(self.count, drawn),
         }
         set_uniforms(p, **uniforms)
         p.run(-(-self.count // PREPARE_GROUP))
@@ -240,22 +298,37 @@ class SplatRenderer:
         sort_pairs_on_cpu(self._buffers["keys"], self._buffers["values"], visible)
         return visible
 
-    def _gather_sorted(self) -> None:
-        """Copy the prepared splats into draw order and write the draw's element count."""
-        self._buffers["prepared"].bind_to_storage_buffer(2)
-        self._buffers["values"].bind_to_storage_buffer(4)
+    @property
+    def _chunks(self) -> int:
+        return draw_chunks(self.count) if self.skip_opaque else 1
+
+    def _split_chunks(self) -> None:
+        """Write the draw chunks' commands and their cull passes' group counts."""
         self._command.bind_to_storage_buffer(5)
-        self._buffers["sorted"].bind_to_storage_buffer(6)
-        self._elements_command.bind_to_storage_buffer(7)
-        self._gather.run(max(1, -(-self.count // PREPARE_GROUP)))
+        self._chunk_commands.bind_to_storage_buffer(7)
+        self._chunk_groups.bind_to_storage_buffer(8)
+        set_uniforms(self._chunker, u_chunks=self._chunks, u_chunk_growth=chunk_growth(self._chunks))
+        self._chunker.run(1)
 
     def _run_draw(self, camera: Camera) -> None:
-        self._buffers["sorted"].bind_to_storage_buffer(6)
-        self._draw["u_viewport"] = (float(camera.width), float(camera.height))
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT)
-        self.ctx.enable_only(moderngl.BLEND)
-        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        self._quads.render_indirect(self._elements_command, mode=moderngl.TRIANGLES, count=1)
+        viewport = (float(camera.width), float(camera.height))
+        self._draw["u_viewport"] = viewport
+        set_uniforms(self._cull, u_viewport=viewport, u_tiles=self._accumulation.tile_grid)
+        barrier = moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
+        self.ctx.memory_barrier(barrier)
+        for chunk in range(self._chunks):
+            if chunk:
+                self._accumulation.mark_opaque(self._bounds)
+            self._buffers["prepared"].bind_to_storage_buffer(2)
+            self._buffers["values"].bind_to_storage_buffer(4)
+            self._chunk_commands.bind_to_storage_buffer(7)
+            self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
+            self._buffers["indices"].bind_to_storage_buffer(12)
+            set_uniforms(self._cull, u_chunk=chunk, u_cull=chunk > 0)
+            self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
+            self.ctx.memory_barrier(barrier)
+            self._accumulation.use_for_splats()
+            self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
 
     # ------------------------------------------------------------------ cleanup
     def _release_buffers(self) -> None:
@@ -265,7 +338,9 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._gather, self._quads, self._command, self._elements_command, self._bones):
+        for obj in (self._prepare, self._draw, self._cull, self._chunker, self._quads, self._command,
+                    self._chunk_commands, self._chunk_groups, self._bounds, self._bones):
             if obj is not None:
                 obj.release()
+        self._accumulation.release()
         self._sorter.release()
