@@ -83,28 +83,47 @@ def _segment_distances(points: torch.Tensor, joints: torch.Tensor, parents: torc
     parameter of each segment's nearest point a + t (b - a)).
 
     t = clip(u, 0, 1) with u = (p - a).(b - a) / |b - a|^2 (u = 0 for a zero-length segment); the
-    squared distance |w|^2 - 2 t w.(b - a) + t^2 |b - a|^2, w = p - a, is built from two (N, 3) x
-    (3, S) products (|w|^2 = |p|^2 - 2 p.a + |a|^2; float64 throughout against cancellation), so no
-    (N, S, 3) array is formed; the overshoot is max(u - 1, 0) |b - a|."""
+    squared distance |w|^2 - 2 t w.(b - a) + t^2 |b - a|^2, w = p - a, is built from two (N, 5) x
+    (5, S) products of augmented rows ((p, 1, |p|^2): w.(b - a) = p.(b - a) - a.(b - a) and |w|^2 =
+    |p|^2 - 2 p.a + |a|^2; float64 throughout against cancellation), so no (N, S, 3) array is
+    formed, and updated in place; the overshoot is max(u - 1, 0) |b - a|."""
     start, end = bone_segments(parents)
-    a, ab = joints[start], joints[end] - joints[start]
-    p64, a64, ab64 = points.double(), a.double(), ab.double()
-    length2 = (ab64 * ab64).sum(-1)
-    along = p64 @ ab64.T - (a64 * ab64).sum(-1)
-    w2 = (p64 * p64).sum(-1, keepdim=True) - 2.0 * p64 @ a64.T + (a64 * a64).sum(-1)
-    u = torch.where(length2 > 0, along / length2.clamp_min(1e-24), torch.zeros_like(along))
+    a, ab = joints[start].double(), (joints[end] - joints[start]).double()
+    p = points.double()
+    rows = torch.cat([p, torch.ones(len(p), 1, dtype=p.dtype), (p * p).sum(-1, keepdim=True)], dim=1)
+    length2 = (ab * ab).sum(-1)
+    zero = torch.zeros(len(ab), 1, dtype=ab.dtype)
+    along = rows @ torch.cat([ab, -(a * ab).sum(-1, keepdim=True), zero], dim=1).T
+    squared = rows @ torch.cat([-2.0 * a, (a * a).sum(-1, keepdim=True), torch.ones_like(zero)], dim=1).T
+    u = along * torch.where(length2 > 0, 1.0 / length2.clamp_min(1e-24), 0.0)
     t = u.clamp(0.0, 1.0)
-    distance = (w2 - 2.0 * t * along + t * t * length2).clamp_min(0.0).sqrt()
+    correction = (t * length2).sub_(along, alpha=2.0).mul_(t)  # t^2 |b - a|^2 - 2 t w.(b - a)
+    distance = squared.add_(correction).clamp_min_(0.0).sqrt_()
     if overshoot:
-        distance = distance + overshoot * (u - 1.0).clamp_min(0.0) * length2.sqrt()
+        distance.add_(u.sub_(1.0).clamp_min_(0.0).mul_(length2.sqrt()), alpha=overshoot)
     return start, end, distance.float(), t.float()
 
 
-def _per_joint_min(start: torch.Tensor, values: torch.Tensor, joints: int) -> torch.Tensor:
-    """values (N, S) over segments owned by start (S,) -> (N, joints) minimum per owning joint."""
-    out = torch.full((len(values), joints), torch.inf if values.is_floating_point() else values.shape[1],
-                     dtype=values.dtype)
-    return out.scatter_reduce(1, start.expand_as(values), values, "amin")
+def _per_joint_nearest(start: torch.Tensor, values: torch.Tensor, joints: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """values (N, S) over segments owned by start (S,) (every joint owns one at least, see
+    bone_segments) -> (minimum (N, joints) per owning joint, segment (N, joints) long: the
+    lowest-numbered segment reaching it). One column per joint, then the joints' second, third,
+    ... segments folded in, rank after rank (a joint has as many as it has children)."""
+    owner = start.numpy()
+    order = np.argsort(owner, kind="stable")  # by owner, then segment number
+    first_of_owner = np.searchsorted(owner[order], np.arange(joints))
+    rank = np.arange(len(order)) - first_of_owner[owner[order]]
+    first = torch.from_numpy(order[rank == 0])
+    minimum = values[:, first]
+    segment = first.expand(len(values), -1).clone()
+    for r in range(1, int(rank.max(initial=0)) + 1):
+        segs = order[rank == r]
+        cols, segs = torch.from_numpy(owner[segs]), torch.from_numpy(segs)
+        candidate, current = values[:, segs], minimum[:, cols]
+        closer = candidate < current
+        minimum[:, cols] = torch.where(closer, candidate, current)
+        segment[:, cols] = torch.where(closer, segs, segment[:, cols])
+    return minimum, segment
 
 
 def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
@@ -114,7 +133,7 @@ def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Te
     OVERSHOOT_WEIGHT)."""
     points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
     start, _, distance, _ = _segment_distances(points, joints, parents, overshoot)
-    return _per_joint_min(start, distance, len(joints))
+    return _per_joint_nearest(start, distance, len(joints))[0]
 
 
 def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
@@ -123,11 +142,7 @@ def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Ten
     of a skeleton joints (J, 3), parents (J,)."""
     points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
     start, end, seg_distance, t = _segment_distances(points, joints, parents, OVERSHOOT_WEIGHT)
-    distance = _per_joint_min(start, seg_distance, len(joints))
-    # each joint's nearest segment: the lowest-numbered segment reaching the joint's minimum
-    segment = torch.arange(seg_distance.shape[1]).expand_as(seg_distance)
-    reaches = seg_distance <= distance.gather(1, start.expand_as(seg_distance))
-    best = _per_joint_min(start, torch.where(reaches, segment, seg_distance.shape[1]), len(joints))
+    distance, best = _per_joint_nearest(start, seg_distance, len(joints))
     d, index = torch.topk(distance, min(k, len(joints)), dim=1, largest=False)
     seg = best.gather(1, index)
     a, ab = joints[start[seg]], joints[end[seg]] - joints[start[seg]]
