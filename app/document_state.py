@@ -6,15 +6,23 @@ Edits run the editor's named edit (`AppState.edit`, app/editing.py); a refused o
 in the popup and the work goes on. The studio is told (the callbacks) when the selection should be
 revealed in the Outliner, when the rig was replaced (a new file, a loaded or predicted rig: the
 clip and the pose preview go) and when undo or redo moved the history (the gizmo lets go).
+A whole new skeleton (the density slider's re-decoding, joints re-sampled around the kept ones)
+goes in as one undo step (`replace_skeleton`, `accept_resampled`).
 """
 
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from typing import Callable
 
-from app.state import AppState
+import numpy as np
+
+from app.rig_worker import PredictedRig
+from app.state import AppState, RigInfo, RigRequest
 from drive_core.errors import DriveError
+from drive_core.rig import SkinWeights
+from drive_core.skeleton import Skeleton
 
 EDIT_ERROR = "Cannot edit the rig"
 
@@ -62,6 +70,43 @@ class DocumentState:
             self.state.report_error(str(exc))
             return
         self.rig_replaced()
+
+    def replace_skeleton(self, skeleton: Skeleton, label: str, skin: SkinWeights | None = None,
+                         merge: bool = False) -> None:
+        """The editor's `replace_skeleton` (one undo step, file frame); the status names the step."""
+        editor = self.state.editor
+        before = editor.revision
+        editor.replace_skeleton(skeleton, label, skin, merge)
+        if editor.revision != before:
+            self.state.status = label
+        self._check_selection()
+
+    def accept_resampled(self, request: RigRequest, predicted: PredictedRig, load_seconds: float = 0.0) -> bool:
+        """Put in a rig re-sampled around `request.keep` (the file-frame skeleton it kept;
+        `predicted` is in the studio frame of `request`) as one undo step: the kept joints (every
+        joint outside the `request.resample` groups) exactly where they were in the file's frame,
+        the skin over the file's means, the samples in rig_info. A result for a file no longer open
+        or a skeleton edited meanwhile is discarded (returns False, nothing changes)."""
+        state = self.state
+        if not state.is_current(request) or state.editor is None or state.editor.skeleton is not request.keep:
+            what = "file that is no longer open" if not state.is_current(request) else "skeleton edited meanwhile"
+            state.status = f"Discarded the joints re-sampled for a {what}"
+            return False
+        to_file = np.linalg.inv(request.orientation)
+        kept = [n for n, g in zip(request.keep.names, request.keep.groups) if g not in request.resample]
+        skeleton = _with_positions_of(predicted.rig.skeleton.transformed(to_file), request.keep, kept)
+        samples = predicted.samples
+        if samples is not None:
+            samples = samples.in_frame(to_file)
+            if samples.kept is not None:
+                samples = replace(samples, kept=_with_positions_of(samples.kept, request.keep, samples.kept.names))
+        skin = SkinWeights(state.document.original.means, predicted.rig.skin.joint_index,
+                           predicted.rig.skin.joint_weight)
+        groups = " and ".join(request.resample)
+        self.replace_skeleton(skeleton, f"Re-sample {groups} (seed {request.seed})", skin)
+        state.rig_info = RigInfo(request.steps, request.seed, dict(predicted.timings), predicted.warnings,
+                                 load_seconds, request.predictor, samples)
+        return True
 
     def save_rig(self, path: str | os.PathLike) -> None:
         """Write the current rig (NAME.rig.json + .rig.npz); a failure shows the error popup."""
@@ -150,3 +195,11 @@ class DocumentState:
         sk = self.skeleton()
         if self.selected_joint is not None and (sk is None or self.selected_joint >= len(sk)):
             self.selected_joint = None
+
+
+def _with_positions_of(skeleton: Skeleton, reference: Skeleton, names) -> Skeleton:
+    """`skeleton` with the joints named `names` at their positions in `reference` (bit for bit)."""
+    positions = skeleton.positions.copy()
+    for name in names:
+        positions[skeleton.index(name)] = reference.positions[reference.index(name)]
+    return Skeleton(skeleton.names, skeleton.parents, positions, skeleton.groups)

@@ -14,6 +14,9 @@ Edits that change positions, structure or groups leave the skin weights of the p
 (re-indexed to the new joint order) and mark them stale; `set_skin` installs recomputed weights
 (not an undo step: undo returns to the skin that went with the earlier state).
 
+`replace_skeleton` puts in a whole new skeleton (re-decoded at another density, or re-sampled
+around the kept joints) as one step, with its own skin or the old one carried over by name.
+
 Spring settings are the rig's own (`Rig.springs`, written to rig files): SpringParams keyed by
 the name of a chain's first joint (`find_chains`), the key `SpringRig` and `simulate` read, with
 gravity_dir in the file's frame. They follow renames and structural edits to the chain that now
@@ -417,6 +420,34 @@ class RigEditor:
         state = self._rebuilt([sk.names[k] for k in keep], parents, sk.positions[keep], [sk.groups[k] for k in keep],
                               weights_to, carry)
         self._commit(f"Delete {sk.names[j]}", state)
+
+    def replace_skeleton(self, skeleton: Skeleton, label: str, skin: SkinWeights | None = None,
+                         merge: bool = False) -> None:
+        """Make `skeleton` (file frame) the rig's as one undo step `label` (none when nothing
+        changes): with `skin` (weights computed for it), else the current weights carried over by
+        joint name (a joint that is gone gives its weights to its nearest ancestor still there)
+        and marked stale. Spring settings follow their chains. merge: fold into the last step when
+        it has this label and nothing was undone since (a slider dragged: one step)."""
+        self._no_drag()
+        old = self.skeleton
+        if skin is None and old.names == skeleton.names and old.groups == skeleton.groups \
+                and np.array_equal(old.parents, skeleton.parents) and np.array_equal(old.positions, skeleton.positions):
+            return
+        stale = skin is None
+        if stale and self.rig.skin is not None:
+            new_index = {n: i for i, n in enumerate(skeleton.names)}
+            remap = np.zeros(len(old), dtype=np.int32)
+            for j in range(len(old)):
+                k = j
+                while k >= 0 and old.names[k] not in new_index:
+                    k = int(old.parents[k])
+                remap[j] = new_index[old.names[k]] if k >= 0 else 0
+            skin = _merged(self.rig.skin.points, remap[self.rig.skin.joint_index], self.rig.skin.joint_weight)
+        state = _State(Rig(skeleton, skin, self.rig.source, _rekey(self.rig.springs, old, skeleton, {})), stale)
+        if merge and self._undo and self._undo[-1][0] == label and not self._redo:
+            self._set(state)
+        else:
+            self._commit(label, state)
 
     # ------------------------------------------------------------------ internals
     def _joint(self, joint) -> int:

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING
 from imgui_bundle import hello_imgui, imgui
 
 from app.playback import SPEED_RANGE
-from app.rig_prediction import STEPS_RANGE
+from app.rig_prediction import DENSITY_GROUPS, GROUP_SLIDERS, PREDICTOR_LABELS, STEPS_RANGE
+from app.rig_worker import PREDICTORS
 from app.rigging import LOADING_STAGE
 from app.state import AXES
 
@@ -181,8 +182,9 @@ def _label_width(label: str) -> float:
 
 def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSettings",
               dialogs: "NativeDialogs") -> None:
-    """Predict a rig for the shown splats (sampling steps, seed, Predict / Re-sample / Cancel,
-    progress, per-stage times, warnings), show or hide the skeleton overlay, save the rig."""
+    """Predict a rig for the shown splats (sampling steps, seed, predictor, Predict / Re-sample /
+    Cancel, progress, per-stage times, warnings), steer its secondary joints (density,
+    re-sampling a group), show or hide the skeleton overlay, save the rig."""
     state = document.state
     busy = job.busy
     imgui.begin_disabled(state.document is None)
@@ -196,6 +198,14 @@ def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSe
     imgui.set_next_item_width(_label_width("Sampling steps"))
     _, seed = imgui.input_int("Seed", job.seed)
     job.seed = max(0, seed)
+    imgui.set_next_item_width(_label_width("Sampling steps"))
+    if imgui.begin_combo("Predictor", PREDICTOR_LABELS[job.predictor]):
+        for name in PREDICTORS:
+            if imgui.selectable(PREDICTOR_LABELS[name], name == job.predictor)[0]:
+                job.predictor = name
+        imgui.end_combo()
+    imgui.set_item_tooltip("What predicts the hair and cloth joints: GSDiff (48 diffusion samples and their "
+                           "consensus) or the regression baseline (one pass)")
     if imgui.button("Predict"):
         job.predict()
     imgui.set_item_tooltip("Rig the splats as shown (orientation included)")
@@ -221,6 +231,7 @@ def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSe
     info = state.rig_info
     if info is not None and state.rig is not None:
         _rig_report(info)
+    _secondary_joints(job, document)
     imgui.separator_text("Display")
     _, settings.show_skeleton = imgui.checkbox("Show skeleton", settings.show_skeleton)
     imgui.same_line()
@@ -253,6 +264,62 @@ def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSe
             dialogs.save_rig(document.typed_save.strip())
         imgui.end_disabled()
     imgui.end_disabled()
+
+
+def _secondary_joints(job: "RigPrediction", document: "DocumentState") -> None:
+    """The density sliders (one for every group, one per group under "Per group") re-decoding the
+    rig's secondary samples, and Re-sample hair / cloth / the selected joint's group."""
+    imgui.separator_text("Secondary joints")
+    source = job.density_source()
+    regression = source is not None and source.info.predictor == "regression"
+    imgui.begin_disabled(source is None or regression)
+    _density_slider(job, "Density", None)
+    if regression:
+        why = "The regression baseline's joints all have p = 1: density does not change them"
+    elif source is None:
+        why = "Predict a rig first: only a rig predicted here has the samples to re-decode"
+    else:
+        why = ("Fewer (left) or more (right) hair and cloth joints from the same samples, without the model; "
+               "0.5: the expected-IoU choice. Joints edited by hand stay")
+    imgui.set_item_tooltip(why)
+    if imgui.tree_node("Per group"):
+        for group in GROUP_SLIDERS:
+            _density_slider(job, group.capitalize(), group)
+            imgui.set_item_tooltip(why)
+        imgui.tree_pop()
+    imgui.end_disabled()
+    sk = document.skeleton()
+    if sk is not None:
+        counts = ", ".join(f"{sum(g == group for g in sk.groups)} {group}" for group in DENSITY_GROUPS)
+        imgui.text_disabled(counts + (f"; re-decoded in {job.redecode_ms:.0f} ms" if job.redecode_ms else ""))
+    imgui.begin_disabled(job.busy or sk is None)
+    for i, group in enumerate(GROUP_SLIDERS):
+        if i:
+            imgui.same_line()
+        if imgui.button(f"Re-sample {group}"):
+            job.resample_group(group)
+        imgui.set_item_tooltip(f"New {group} joints (next seed); every other joint stays exactly where it is")
+    joint = document.selected_joint
+    selected = sk.groups[joint] if sk is not None and joint is not None and joint < len(sk) else "body"
+    imgui.begin_disabled(selected == "body")
+    if imgui.button("Re-sample selected group"):
+        job.resample_group(selected)
+    imgui.set_item_tooltip("New joints for the selected joint's group (hair, cloth or accessory)")
+    imgui.end_disabled()
+    imgui.end_disabled()
+
+
+def _density_slider(job: "RigPrediction", label: str, group: str | None) -> None:
+    """One density slider: each change re-decodes; a whole drag is one undo step."""
+    key = group or ""
+    value = job.density.overall if group is None else job.density.of(group)
+    imgui.set_next_item_width(_label_width("Sampling steps"))
+    changed, value = imgui.slider_float(label, value, 0.0, 1.0, "%.2f", flags=imgui.SliderFlags_.always_clamp)
+    if changed:
+        job.set_density(value, group, merge=job.density_held == key)
+        job.density_held = key
+    if not imgui.is_item_active() and job.density_held == key:
+        job.density_held = None
 
 
 def _rig_report(info) -> None:

@@ -9,12 +9,17 @@ stdin, replies on a private copy of its stdout (stdout itself is pointed at stde
 library's print cannot break the stream).
 
 Requests:
-    ("rig", gaussians, options)          gaussians: `gaussians_arrays`; options: Rigger.rig keywords
+    ("rig", gaussians, options)          gaussians: `gaussians_arrays`; options: Rigger.rig keywords,
+                                         "keep" as `skeleton_arrays`, and "predictor" (PREDICTORS)
 Replies, in order:
-    ("ready", stages)                    the models are loaded; stages: the rigger's STAGES
+    ("ready", stages)                    the default predictor is loaded; stages: the rigger's STAGES
     ("progress", stage, fraction)        after each stage of a run
-    ("rigged", rig)                      a run's result: `rig_arrays`
-    ("failed", message)                  a run's error, or the models' (the child then exits)
+    ("rigged", rig)                      a run's result: `rig_arrays`, its secondary samples included
+    ("failed", message)                  a run's error, or the models' (the child exits when the
+                                         default predictor's models fail to load)
+
+The child keeps one rigger per predictor asked for: the default one loaded at start, another one
+the first time a request names it.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import signal
 import sys
 import traceback
 from dataclasses import dataclass
-from typing import Any, BinaryIO, Callable
+from typing import TYPE_CHECKING, Any, BinaryIO, Callable
 
 import numpy as np
 
@@ -36,17 +41,24 @@ from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import Skeleton
 
+if TYPE_CHECKING:
+    from drive_core.rigging.decoding import SecondarySamples
+
 OUT_OF_MEMORY = "out of memory while rigging (close other programs or rig fewer splats)"
+#: The secondary-joint predictors (Rigger.from_pretrained(secondary=...)), the default first.
+PREDICTORS = ("gsdiff", "regression")
 
 
 @dataclass(frozen=True)
 class PredictedRig:
     """A run's result back in the studio: rig (skinning the requested Gaussians' means, in
-    order), seconds per stage, the rigger's warnings."""
+    order), seconds per stage, the rigger's warnings, and the secondary samples behind the rig
+    (decoding into the rig's frame; None from a rigger that keeps none)."""
 
     rig: Rig
     timings: dict[str, float]
     warnings: tuple[str, ...]
+    samples: SecondarySamples | None = None
 
 
 def worker_threads() -> int:
@@ -57,11 +69,12 @@ def worker_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def load_rigger():
-    """The shipped Rigger with `worker_threads()` torch threads."""
+def load_rigger(predictor: str = PREDICTORS[0]):
+    """The shipped Rigger with `worker_threads()` torch threads and `predictor` (PREDICTORS)
+    for the secondary joints."""
     from drive_core.rigging.rigger import Rigger
 
-    return Rigger.from_pretrained(threads=worker_threads())
+    return Rigger.from_pretrained(threads=worker_threads(), secondary=predictor)
 
 
 def callable_name(fn: Callable) -> str:
@@ -87,20 +100,59 @@ def gaussians_arrays(g: Gaussians) -> dict[str, np.ndarray]:
             "sh": g.sh}
 
 
-def rig_arrays(rig: Rig, timings: dict[str, float], warnings) -> dict:
-    """A rig with its skin as plain values: the skin's points are left out (they are the
-    requested means)."""
-    sk, skin = rig.skeleton, rig.skin
-    return {"names": list(sk.names), "parents": sk.parents, "positions": sk.positions, "groups": list(sk.groups),
-            "joint_index": skin.joint_index, "joint_weight": skin.joint_weight,
-            "timings": {k: float(v) for k, v in timings.items()}, "warnings": [str(w) for w in warnings]}
+def skeleton_arrays(sk: Skeleton) -> dict:
+    return {"names": list(sk.names), "parents": sk.parents, "positions": sk.positions, "groups": list(sk.groups)}
+
+
+def arrays_skeleton(arrays: dict) -> Skeleton:
+    """`skeleton_arrays` back into a Skeleton (checked by its constructor)."""
+    return Skeleton(tuple(arrays["names"]), arrays["parents"], arrays["positions"], tuple(arrays["groups"]))
+
+
+def samples_arrays(samples: SecondarySamples) -> dict:
+    """SecondarySamples as plain arrays (its Clusters' four arrays, its kept joints as
+    `skeleton_arrays` or None)."""
+    c = samples.clusters
+    return {"slots": samples.slots, "slot_groups": samples.slot_groups, "centres": c.centres, "p": c.p,
+            "cluster_groups": c.groups, "chosen": c.chosen, "body": samples.body, "points": samples.points,
+            "flow": samples.flow, "to_output": samples.to_output,
+            "kept": None if samples.kept is None else skeleton_arrays(samples.kept)}
+
+
+def arrays_samples(arrays: dict) -> SecondarySamples:
+    """`samples_arrays` back into SecondarySamples."""
+    from drive_core.rigging.consensus import Clusters
+    from drive_core.rigging.decoding import SecondarySamples
+
+    kept = None if arrays["kept"] is None else arrays_skeleton(arrays["kept"])
+    clusters = Clusters(arrays["centres"], arrays["p"], arrays["cluster_groups"], arrays["chosen"])
+    return SecondarySamples(arrays["slots"], arrays["slot_groups"], clusters, arrays["body"], arrays["points"],
+                            arrays["flow"], arrays["to_output"], kept)
+
+
+def rig_arrays(rig: Rig, timings: dict[str, float], warnings, samples: SecondarySamples | None = None) -> dict:
+    """A rig with its skin and secondary samples as plain values: the skin's points are left
+    out (they are the requested means)."""
+    return {**skeleton_arrays(rig.skeleton), "joint_index": rig.skin.joint_index,
+            "joint_weight": rig.skin.joint_weight, "timings": {k: float(v) for k, v in timings.items()},
+            "warnings": [str(w) for w in warnings], "samples": None if samples is None else samples_arrays(samples)}
 
 
 def predicted_rig(arrays: dict, points: np.ndarray) -> PredictedRig:
     """`rig_arrays` back into a Rig skinning `points` (N, 3), checked by the Rig's own constructors."""
-    skeleton = Skeleton(tuple(arrays["names"]), arrays["parents"], arrays["positions"], tuple(arrays["groups"]))
     skin = SkinWeights(points, arrays["joint_index"], arrays["joint_weight"])
-    return PredictedRig(Rig(skeleton, skin), dict(arrays["timings"]), tuple(arrays["warnings"]))
+    samples = None if arrays["samples"] is None else arrays_samples(arrays["samples"])
+    return PredictedRig(Rig(arrays_skeleton(arrays), skin), dict(arrays["timings"]), tuple(arrays["warnings"]),
+                        samples)
+
+
+def rig_options(steps: int, seed: int, predictor: str, keep: Skeleton | None, resample: tuple[str, ...]) -> dict:
+    """A request's options: Rigger.rig's keywords (keep and resample only when joints are kept)
+    and the predictor."""
+    options = {"steps": steps or None, "seed": seed, "predictor": predictor}
+    if keep is not None:
+        options.update(keep=skeleton_arrays(keep), resample=tuple(resample))
+    return options
 
 
 def write_message(stream: BinaryIO, message: tuple) -> None:
@@ -117,11 +169,13 @@ def read_message(stream: BinaryIO) -> tuple:
 
 
 # ---------------------------------------------------------------------------------- child
-def serve(load: Callable[[], Any], requests: BinaryIO, replies: BinaryIO) -> int:
-    """Load the rigger, then rig each request until `requests` ends. Returns the exit status."""
+def serve(load: Callable[[str], Any], requests: BinaryIO, replies: BinaryIO) -> int:
+    """Load the default predictor's rigger (`load(predictor)`), then rig each request until
+    `requests` ends, loading another predictor's rigger the first time a request names it.
+    Returns the exit status."""
     send = lambda *message: write_message(replies, message)  # noqa: E731
     try:
-        rigger = load()
+        riggers = {PREDICTORS[0]: load(PREDICTORS[0])}
     except DriveError as exc:
         send("failed", str(exc))
         return 2
@@ -136,9 +190,15 @@ def serve(load: Callable[[], Any], requests: BinaryIO, replies: BinaryIO) -> int
             _, arrays, options = read_message(requests)
         except EOFError:
             return 0
+        predictor = options.pop("predictor", PREDICTORS[0])
+        if "keep" in options:
+            options["keep"] = arrays_skeleton(options["keep"])
         try:
-            result = rigger.rig(Gaussians(**arrays), progress=lambda stage, fraction: send("progress", stage, fraction),
-                                **options)
+            if predictor not in riggers:
+                riggers[predictor] = load(predictor)
+            result = riggers[predictor].rig(Gaussians(**arrays),
+                                            progress=lambda stage, fraction: send("progress", stage, fraction),
+                                            **options)
         except DriveError as exc:
             send("failed", str(exc))
         except MemoryError:
@@ -147,13 +207,14 @@ def serve(load: Callable[[], Any], requests: BinaryIO, replies: BinaryIO) -> int
             traceback.print_exc()
             send("failed", f"{type(exc).__name__}: {exc}")
         else:
-            send("rigged", rig_arrays(result.rig, result.timings, result.warnings))
+            send("rigged", rig_arrays(result.rig, result.timings, result.warnings, getattr(result, "samples", None)))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m app.rig_worker", description=__doc__.splitlines()[0])
     parser.add_argument("--load", required=True, metavar="MODULE:CALLABLE",
-                        help="what returns the rigger, e.g. app.rig_worker:load_rigger (the shipped models)")
+                        help="what returns the rigger of a predictor (PREDICTORS), e.g. "
+                        "app.rig_worker:load_rigger (the shipped models)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C in the studio's terminal is the studio's to handle
     replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")

@@ -23,7 +23,7 @@ from queue import Empty, SimpleQueue
 from typing import Any, Callable
 
 from app.rig_worker import (PredictedRig, callable_name, gaussians_arrays, load_rigger, predicted_rig, read_message,
-                             write_message)
+                             rig_options, write_message)
 from app.state import RigRequest
 
 LOADING_STAGE = "loading models"
@@ -139,16 +139,19 @@ class RigProcess:
 class RigJob:
     """One prediction at a time, in a rigging process kept between runs.
 
-    load: a module-level callable returning an object with `rig(gaussians, steps=, seed=,
-    progress=) -> RigResult` (default: the shipped Rigger); the child imports and calls it
-    when it starts, and a new child tries again after a failed load.
+    load: a module-level callable taking a predictor name (app.rig_worker.PREDICTORS) and
+    returning an object with `rig(gaussians, steps=, seed=, progress=[, keep=, resample=]) ->
+    RigResult` (default: the shipped Rigger); the child imports it and calls it for the default
+    predictor when it starts (a new child tries again after a failed load), for another one when
+    a request first names it. A request's `keep` (file frame) goes to the rigger in the frame of
+    its Gaussians.
     wake: called (from another thread) when the child reports something, so an idle UI draws
     the next frame at once.
     progress: (stage, fraction) of the run in flight: the stage running now (LOADING_STAGE while
     the process starts and loads the models) and the fraction of the stages done.
     """
 
-    def __init__(self, load: Callable[[], Any] = load_rigger, wake: Callable[[], None] = lambda: None):
+    def __init__(self, load: Callable[[str], Any] = load_rigger, wake: Callable[[], None] = lambda: None):
         self._load = callable_name(load)
         self.wake = wake
         self._process: RigProcess | None = None
@@ -176,7 +179,8 @@ class RigJob:
             self._spawn()
         self.request, self._cancelled, self._started = request, False, time.perf_counter()
         self.progress = (self._stages[0], 0.0) if self._stages else (LOADING_STAGE, 0.0)
-        options = {"steps": request.steps or None, "seed": request.seed}
+        keep = None if request.keep is None else request.keep.transformed(request.orientation)
+        options = rig_options(request.steps, request.seed, request.predictor, keep, request.resample)
         self._process.send(("rig", gaussians_arrays(request.gaussians), options))
         return True
 

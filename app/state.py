@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import os
 
@@ -28,6 +29,7 @@ import numpy as np
 
 from app.editing import RigEditor
 from app.project import Project, SourceInfo, clear_recovery, save_project
+from app.rig_worker import PREDICTORS
 from drive_core.workflows.character import skin_for
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
@@ -35,6 +37,9 @@ from drive_core.io import load_gaussians
 from drive_core.rig import Rig, SkinWeights, read_rig, write_rig
 from drive_core.rotation import axis_angle_matrix
 from drive_core.skeleton import Skeleton
+
+if TYPE_CHECKING:
+    from drive_core.rigging.decoding import SecondarySamples
 
 AXES = {"X": (1.0, 0.0, 0.0), "Y": (0.0, 1.0, 0.0), "Z": (0.0, 0.0, 1.0)}
 
@@ -78,25 +83,34 @@ class Document:
 @dataclass(frozen=True)
 class RigRequest:
     """One rig prediction: the shown Gaussians (studio frame) of document `serial` under
-    `orientation` (its file -> studio rotation at the start), with the sampler's steps and seed."""
+    `orientation` (its file -> studio rotation at the start), with the sampler's steps and seed,
+    the secondary-joint predictor (PREDICTORS), and for a re-sample the skeleton
+    to keep (file frame) with the `resample` groups sampled anew around it."""
 
     serial: int
     orientation: np.ndarray
     gaussians: Gaussians
     steps: int
     seed: int
+    predictor: str = PREDICTORS[0]
+    keep: Skeleton | None = None
+    resample: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
 class RigInfo:
-    """How the current (predicted) rig was made: seconds per stage, the rigger's warnings, and
-    the seconds spent loading the models first (0 when they were loaded already)."""
+    """How the current (predicted) rig was made: seconds per stage, the rigger's warnings, the
+    seconds spent loading the models first (0 when they were loaded already), the secondary
+    predictor, and the secondary samples behind the rig (file frame; None: none kept), which
+    re-decode at another density without the model."""
 
     steps: int
     seed: int
     timings: dict[str, float] = field(default_factory=dict)
     warnings: tuple[str, ...] = ()
     load_seconds: float = 0.0
+    predictor: str = PREDICTORS[0]
+    samples: SecondarySamples | None = None
 
 
 class AppState:
@@ -175,12 +189,15 @@ class AppState:
         self.status = f"Rig {path.name}: {len(rig.skeleton)} joints skinning {len(rig.skin):,} splats"
 
     # ------------------------------------------------------------------ predicted rigs
-    def rig_request(self, steps: int, seed: int) -> RigRequest:
-        """What to hand the rigger for the document as shown now; raises DriveValueError with no document."""
+    def rig_request(self, steps: int, seed: int, predictor: str = PREDICTORS[0], keep: Skeleton | None = None,
+                    resample: tuple[str, ...] = ()) -> RigRequest:
+        """What to hand the rigger for the document as shown now (keep: file frame); raises
+        DriveValueError with no document."""
         if self.document is None:
             raise DriveValueError("open the splats before predicting their rig")
         doc = self.document
-        return RigRequest(self.document_serial, doc.orientation.copy(), doc.gaussians, int(steps), int(seed))
+        return RigRequest(self.document_serial, doc.orientation.copy(), doc.gaussians, int(steps), int(seed),
+                          predictor, keep, tuple(resample))
 
     def is_current(self, request: RigRequest) -> bool:
         """Whether `request`'s file is still the open document (turning it does not matter: the
@@ -188,11 +205,13 @@ class AppState:
         return self.document is not None and request.serial == self.document_serial
 
     def accept_predicted_rig(self, request: RigRequest, rig: Rig, timings: dict[str, float] | None = None,
-                             warnings=(), load_seconds: float = 0.0) -> bool:
+                             warnings=(), load_seconds: float = 0.0,
+                             samples: SecondarySamples | None = None) -> bool:
         """Make `rig` (predicted for `request.gaussians`, in the studio's frame, skinning them in
         order) the document's rig, mapped back to the file's frame with the inverse of
-        `request.orientation` and skinning `document.original`. A result for a file no longer
-        open is discarded (returns False, nothing changes)."""
+        `request.orientation` and skinning `document.original`; its secondary `samples` (studio
+        frame) go to rig_info in the file's frame. A result for a file no longer open is
+        discarded (returns False, nothing changes)."""
         if not self.is_current(request):
             self.status = "Discarded a rig predicted for a file that is no longer open"
             return False
@@ -202,7 +221,8 @@ class AppState:
                                   f"not the document's {len(doc.original):,} splats")
         to_file = np.linalg.inv(request.orientation)
         skin = SkinWeights(doc.original.means, rig.skin.joint_index, rig.skin.joint_weight)
-        info = RigInfo(request.steps, request.seed, dict(timings or {}), tuple(warnings), load_seconds)
+        info = RigInfo(request.steps, request.seed, dict(timings or {}), tuple(warnings), load_seconds,
+                       request.predictor, None if samples is None else samples.in_frame(to_file))
         self._install(RigEditor(Rig(rig.skeleton.transformed(to_file), skin, source=str(doc.source))), None, info)
         self.status = (f"Predicted a rig (seed {request.seed}): {len(self.rig.skeleton)} joints skinning "
                        f"{len(skin):,} splats in {sum(self.rig_info.timings.values()):.2f} s")

@@ -186,7 +186,10 @@ def test_a_result_for_a_file_no_longer_open_is_discarded():
 
 class FakeRigger:
     """Fails for seed 1; seed 2 waits at its first stage until cancelled (it runs in the rigging
-    process, which imports it from here)."""
+    process, which imports it from here, and makes one per predictor)."""
+
+    def __init__(self, predictor: str):
+        self.predictor = predictor
 
     def rig(self, gaussians, steps, seed, progress):
         from drive_core.errors import DriveError
@@ -292,3 +295,238 @@ def test_document_state_selects_edits_and_tells_the_studio(tmp_path):
     doc.select(head)
     doc.rig_replaced()
     assert doc.selected_joint is None and heard[-1] == "rig"
+
+
+# ---------------------------------------------------------------------- density and re-sampling (no model)
+#: Hand-made consensus clusters: six hair (p 1, .9, .75, .5, .25, .1) and three cloth (p .95, .6,
+#: .3). The expected-IoU choice keeps p >= 0.5 (tau0 = 0.5); below D = 0.5 the threshold is
+#: 0.5 + 0.5 (1 - 2D), above it 1 - D (docs/method.md), so (hair, cloth) kept:
+#: D 0 -> (1, 0); 0.2 (tau .8) -> (2, 1); 0.5 -> (4, 2); 0.8 (tau .2) -> (5, 3); 1 -> (6, 3).
+HAIR_P, CLOTH_P = (1.0, 0.9, 0.75, 0.5, 0.25, 0.1), (0.95, 0.6, 0.3)
+SECONDARY_BY_DENSITY = {0.0: (1, 0), 0.2: (2, 1), 0.5: (4, 2), 0.8: (5, 3), 1.0: (6, 3)}
+
+
+def hand_made_samples():
+    """(character Gaussians (file frame), SecondarySamples decoding into the file frame): the
+    synthetic character's body joints, the clusters above near its head and hips."""
+    from drive_core.data.synthetic import generate_character
+    from drive_core.rigging.consensus import Clusters
+    from drive_core.rigging.decoding import SecondarySamples
+    from drive_core.skeleton import BODY_JOINTS
+
+    character = generate_character(11, n_splats=400)
+    sk = character.skeleton
+    body = sk.positions[[sk.index(n) for n in BODY_JOINTS]].astype(np.float32)
+    head, hips = body[BODY_JOINTS.index("J_Bip_C_Head")], body[0]
+    hair = head + np.array([[0.08 * i - 0.2, -0.05, -0.1] for i in range(len(HAIR_P))])
+    cloth = hips + np.array([[0.1 * i - 0.1, -0.1, 0.12] for i in range(len(CLOTH_P))])
+    n = len(HAIR_P) + len(CLOTH_P)
+    clusters = Clusters(np.vstack([hair, cloth]), np.array(HAIR_P + CLOTH_P), np.array([0] * 6 + [1] * 3),
+                        np.ones(n, bool)).subset(np.ones(n, bool))  # the expected-IoU choice made
+    assert clusters.chosen.tolist() == [p >= 0.5 for p in HAIR_P + CLOTH_P]
+    points = character.gaussians.means[:300].astype(np.float32)
+    flow = np.tile(np.float32([0.0, 0.05, 0.0]), (len(points), 1))  # toward the parent: up
+    return character.gaussians, SecondarySamples(np.zeros((1, 4, 4), np.float32), np.zeros((1, 4), np.int64),
+                                                 clusters, body, points, flow, np.eye(4))
+
+
+def nearest_skin(skeleton, means):
+    from drive_core.rig import SkinWeights
+
+    index = np.zeros((len(means), 4), np.int32)
+    index[:, 0] = np.linalg.norm(means[:, None] - skeleton.positions[None], axis=2).argmin(axis=1)
+    weight = np.zeros((len(means), 4), np.float32)
+    weight[:, 0] = 1.0
+    return SkinWeights(means, index, weight)
+
+
+class FinishedJob:
+    """A RigJob stand-in whose run has finished with `done` (a RigDone), handed over once."""
+
+    def __init__(self):
+        self.done, self.request, self.busy, self.cancelling, self.started = None, None, False, False, []
+
+    def start(self, request):
+        self.started.append(request)
+        return True
+
+    def poll(self):
+        done, self.done = self.done, None
+        return done
+
+
+def predicted(state, prediction, request, samples_studio, seed_shift=0.0):
+    """Hand `prediction` the rig a rigger would return for `request`: its samples (studio frame)
+    decoded at the default density, skinned to the nearest joint."""
+    from app.rig_worker import PredictedRig
+    from app.rigging import RigDone, RigOutcome
+    from drive_core.rig import Rig
+    from drive_core.rigging.decoding import decode
+
+    skeleton = decode(samples_studio)
+    rig = Rig(skeleton, nearest_skin(skeleton, request.gaussians.means))
+    prediction.job.done = RigDone(RigOutcome(request, PredictedRig(rig, {"bones": 0.01}, (), samples_studio), False),
+                                  None, 0.1)
+    prediction.take_result()
+
+
+def secondary_counts(skeleton):
+    return skeleton.groups.count("hair"), skeleton.groups.count("cloth")
+
+
+def density_studio(rotate=True):
+    from app.document_state import DocumentState
+    from app.rig_prediction import RigPrediction
+
+    g, samples = hand_made_samples()
+    state = AppState()
+    state.open_document(Path("c.ply"), g)
+    if rotate:
+        state.rotate("X", 90)
+        state.rotate("Y", 90)
+    doc = DocumentState(state, reveal=lambda j: None, rig_replaced=lambda: None, history_moved=lambda: None)
+    prediction = RigPrediction(doc)
+    prediction.job = FinishedJob()
+    request = state.rig_request(0, 0)
+    predicted(state, prediction, request, samples.in_frame(state.document.orientation))
+    return state, doc, prediction, samples
+
+
+def test_the_density_slider_redecodes_the_cached_samples_one_undo_step_per_drag():
+    from drive_core.rigging.decoding import decode
+
+    state, doc, prediction, samples = density_studio()
+    assert state.rig_info.samples is not None and prediction.density_source() is not None
+    predicted_rig = state.rig
+    assert secondary_counts(state.rig.skeleton) == SECONDARY_BY_DENSITY[0.5]
+    # the samples came back to the file's frame: they decode where the rig is
+    np.testing.assert_allclose(decode(state.rig_info.samples).positions, state.rig.skeleton.positions, atol=1e-5)
+    history = []
+    for density, counts in SECONDARY_BY_DENSITY.items():
+        prediction.set_density(density)
+        assert secondary_counts(state.rig.skeleton) == counts, density
+        assert prediction.redecode_ms is not None and "re-decoded in" in state.status
+        history.append(state.rig)
+    # each change is one step, the skin carried over (indices valid) and stale until recomputed
+    assert state.editor.skin_stale and state.rig.skin.joint_index.max() < len(state.rig.skeleton)
+    np.testing.assert_allclose(state.rig.skin.joint_weight.sum(axis=1), 1.0, atol=1e-6)
+    assert state.skin_request() is not None
+    for before in reversed(history[:-1]):
+        assert doc.undo_label() == "Secondary density"
+        doc.undo()
+        assert state.rig.skeleton is before.skeleton
+        prediction.take_result()  # the sliders follow the history
+    doc.undo()  # back to the prediction itself
+    assert state.rig is predicted_rig and prediction.density.overall == 0.0  # the last step undone
+    prediction.take_result()
+    assert prediction.density.overall == 0.5
+    # a drag (changes merged into one step) from 0.5 to 0 and to 1 is one undo step
+    for density in (0.3, 0.1, 0.0, 1.0):
+        prediction.set_density(density, merge=density != 0.3)
+    assert secondary_counts(state.rig.skeleton) == SECONDARY_BY_DENSITY[1.0]
+    doc.undo()
+    assert state.rig is predicted_rig
+    prediction.take_result()  # a frame: the sliders back at 0.5
+    # per group: hair strict, cloth as it was
+    prediction.set_density(0.0, "hair")
+    assert secondary_counts(state.rig.skeleton) == (1, 2)
+    assert prediction.density.of("hair") == 0.0 and prediction.density.of("cloth") == 0.5
+
+
+def test_joints_edited_by_hand_stay_through_every_density_change():
+    state, doc, prediction, _ = density_studio()
+    sk = state.rig.skeleton
+    hair = next(i for i, g in enumerate(sk.groups) if g == "hair")
+    name = sk.names[hair]
+    target = sk.positions[hair] + np.float32([0.0, 0.0, 0.05])
+    doc.edit("move", hair, target)
+    head = sk.index("J_Bip_C_Head")
+    doc.edit("move", head, sk.positions[head] + np.float32([0.01, 0.0, 0.0]))
+    moved_head = state.rig.skeleton.positions[head].copy()
+    for density in (0.0, 1.0, 0.2, 0.8):
+        prediction.set_density(density)
+        out = state.rig.skeleton
+        np.testing.assert_array_equal(out.positions[out.index(name)], target)
+        np.testing.assert_array_equal(out.positions[out.index("J_Bip_C_Head")], moved_head)
+        hair_kept = 1 if density < 0.5 else 0  # the edited joint is kept besides the decoded ones
+        assert out.groups.count("hair") >= SECONDARY_BY_DENSITY[density][0]
+        assert out.groups.count("hair") <= SECONDARY_BY_DENSITY[density][0] + hair_kept + 1
+    # the counts still move with density
+    prediction.set_density(0.0)
+    low = len(state.rig.skeleton)
+    prediction.set_density(1.0)
+    assert len(state.rig.skeleton) > low
+
+
+def test_no_density_for_a_loaded_rig_or_the_regression_baseline(tmp_path):
+    from app.state import RigInfo
+
+    state, doc, prediction, _ = density_studio(rotate=False)
+    info = state.rig_info
+    state.rig_info = RigInfo(info.steps, info.seed, predictor="regression", samples=info.samples)
+    assert prediction.density_source().info.predictor == "gsdiff"  # what made the rig, not the panel's field
+    state.save_rig(tmp_path / "c.rig.json")
+    doc.load_rig(tmp_path / "c.rig.json")
+    revision = state.rig_revision
+    prediction.take_result()
+    assert prediction.density_source() is None
+    prediction.set_density(0.0)
+    assert state.rig_revision == revision
+
+
+def test_resampling_hair_keeps_every_other_joint_bit_identical_as_one_undo_step():
+    from dataclasses import replace
+
+    from app.rig_worker import PredictedRig
+    from app.rigging import RigDone, RigOutcome
+    from drive_core.rig import Rig
+    from drive_core.rigging.decoding import decode
+
+    state, doc, prediction, samples = density_studio()
+    before, info_before = state.rig, state.rig_info
+    prediction.resample_group("hair")
+    (request,) = prediction.job.started
+    assert request.keep is before.skeleton and request.resample == ("hair",) and request.seed == 1
+    # what the rigger returns (studio frame): the kept joints, two new hair joints
+    keep_studio = request.keep.transformed(request.orientation)
+    kept, _ = keep_studio.subset(np.array([g != "hair" for g in keep_studio.groups]))
+    head = kept.positions[kept.index("J_Bip_C_Head")]
+    new_hair = replace(samples.clusters, centres=samples.clusters.centres[:2] + 0.01, p=np.ones(2),
+                       groups=np.zeros(2, np.int64), chosen=np.ones(2, bool))
+    studio = replace(samples.in_frame(request.orientation), clusters=new_hair).with_kept(kept, ("hair",))
+    skeleton = decode(studio)
+    assert skeleton.groups.count("hair") == 2 and head is not None
+    rig = Rig(skeleton, nearest_skin(skeleton, request.gaussians.means))
+    prediction.job.done = RigDone(RigOutcome(request, PredictedRig(rig, {}, (), studio), False), None, 0.1)
+    prediction.take_result()
+
+    after = state.rig.skeleton
+    assert after.groups.count("hair") == 2 and state.rig_info.seed == 1 and not state.editor.skin_stale
+    for j, (name, group) in enumerate(zip(before.skeleton.names, before.skeleton.groups)):
+        if group != "hair":  # bit for bit, in the file's frame, although the rigger worked turned
+            i = after.index(name)
+            assert after.positions[i].tobytes() == before.skeleton.positions[j].tobytes(), name
+            assert after.groups[i] == group
+    assert doc.undo_label() == "Re-sample hair (seed 1)"
+    # the density slider now re-decodes the new hair only, the cloth kept as it is
+    prediction.set_density(0.0)
+    assert secondary_counts(state.rig.skeleton) == (2, 2)
+    doc.undo()
+    doc.undo()
+    assert state.rig.skeleton is before.skeleton
+    prediction.take_result()
+    assert state.rig_info is info_before  # the samples of the rig shown
+    prediction.set_density(1.0)
+    assert secondary_counts(state.rig.skeleton) == SECONDARY_BY_DENSITY[1.0]
+
+
+def test_a_resample_for_a_skeleton_edited_meanwhile_is_discarded():
+    from app.rig_worker import PredictedRig
+
+    state, doc, prediction, samples = density_studio(rotate=False)
+    prediction.resample_group("cloth")
+    (request,) = prediction.job.started
+    doc.edit("move", 0, state.rig.skeleton.positions[0] + 0.01)  # the user goes on editing
+    edited = state.rig
+    assert not doc.accept_resampled(request, PredictedRig(edited, {}, ()))
+    assert state.rig is edited and "edited meanwhile" in state.status
