@@ -211,6 +211,50 @@ def test_delete_hangs_children_from_the_grandparent_and_gives_it_the_weights():
     assert ed.undo() == "Delete J_Bip_L_LowerArm" and len(ed.skeleton) == 28
 
 
+def test_replace_skeleton_is_one_step_carrying_weights_by_name_to_surviving_ancestors():
+    """A re-decoded skeleton: the hair chain's last two joints gone, a new strand, the joints in
+    another order. Weights of a joint still there follow its name; those of a joint gone go to
+    its nearest ancestor still there (Hair1_02 and _03 -> Hair1_01)."""
+    ed = make_editor()
+    ed.set_spring_params(25, SpringParams(stiffness=0.3))
+    before, rig = named_weights(ed.rig), ed.rig
+    old = ed.skeleton
+    head = old.index("J_Bip_C_Head")
+    names = ("J_Sec_Hair2_01",) + BODY_JOINTS + ("J_Sec_Hair1_01",)
+    parents = [None] + [None if p < 0 else old.names[p] for p in BODY_PARENTS] + [old.names[head]]
+    parents[0] = old.names[head]
+    positions = np.vstack([[0.05, 1.6, -0.1], old.positions[:25], old.positions[25:26] + 0.01])
+    new = Skeleton.from_parent_names(names, parents, positions, ("hair",) + ("body",) * 25 + ("hair",))
+    ed.replace_skeleton(new, "Secondary density")
+    assert ed.skeleton is new and ed.skin_stale and ed.undo_label() == "Secondary density"
+    expected = []
+    for row in before:
+        row = dict(row)
+        for gone in HAIR[1:]:
+            moved = row.pop(gone, 0.0)
+            if moved:
+                row[HAIR[0]] = row.get(HAIR[0], 0.0) + moved
+        expected.append(row)
+    assert any(HAIR[2] in row for row in before)
+    assert_same_weights(named_weights(ed.rig), expected)
+    assert ed.rig.springs == {HAIR[0]: SpringParams(stiffness=0.3)}  # the chain root is still there
+    # the same skeleton again: no step; merged changes of one slider drag: one step
+    revision = ed.revision
+    ed.replace_skeleton(new, "Secondary density")
+    assert ed.revision == revision
+    ed.replace_skeleton(old, "Secondary density", merge=True)
+    ed.replace_skeleton(new, "Secondary density", merge=True)
+    assert ed.skeleton is new
+    assert ed.undo() == "Secondary density" and ed.rig is rig and not ed.skin_stale
+    # with its own skin (a re-sampled rig): not stale
+    skin = nearest_two_skin(new, seed=1)
+    ed.replace_skeleton(new, "Re-sample hair", skin)
+    assert ed.rig.skin is skin and not ed.skin_stale and ed.undo() == "Re-sample hair"
+    ed.begin_drag(0)
+    with pytest.raises(DriveValueError, match="dragging"):
+        ed.replace_skeleton(new, "Secondary density")
+
+
 def test_insert_in_bone_at_the_midpoint_and_add_child_with_unique_names():
     ed = make_editor()
     hand = J("J_Bip_L_Hand")

@@ -1,6 +1,7 @@
 """The rigging process (app/rig_worker.py) behind the studio's RigJob, with stand-in riggers
 that the child imports from here: the rig comes back exactly, stages are followed, errors are
-one line, a failed model load is tried again by a new process."""
+one line, a failed model load is tried again by a new process; the secondary samples come back
+whole, and a request picks its predictor and its kept joints."""
 
 from __future__ import annotations
 
@@ -41,6 +42,9 @@ def expected_rig(g: Gaussians, seed: int) -> Rig:
 class SplatChainRigger:
     """Reports two stages, then returns `expected_rig`; steps 13 is refused."""
 
+    def __init__(self, predictor: str):
+        self.predictor = predictor
+
     def rig(self, gaussians, steps, seed, progress):
         if steps == 13:
             raise DriveValueError("13 sampling steps are unlucky")
@@ -51,8 +55,41 @@ class SplatChainRigger:
 
 
 
-def broken_models():
+def broken_models(predictor: str):
     raise DriveValueError("models/body.pt: missing model file")
+
+
+def stand_in_samples(kept: Skeleton | None = None):
+    """Secondary samples with every field distinct (so a mixed-up field shows)."""
+    from drive_core.rigging.consensus import Clusters
+    from drive_core.rigging.decoding import SecondarySamples
+
+    rng = np.random.default_rng(7)
+    clusters = Clusters(rng.normal(size=(5, 3)), np.array([1.0, 0.75, 0.5, 0.25, 0.125]),
+                        np.array([0, 1, 0, 2, 1]), np.array([True, True, True, False, False]))
+    to_output = np.eye(4)
+    to_output[:3, 3] = (0.5, 0.25, 0.125)
+    return SecondarySamples(rng.normal(size=(3, 6, 4)).astype(np.float32), rng.integers(0, 3, (3, 6)), clusters,
+                            rng.normal(size=(25, 3)).astype(np.float32), rng.normal(size=(9, 3)).astype(np.float32),
+                            rng.normal(size=(9, 3)).astype(np.float32), to_output, kept)
+
+
+class KeepingRigger:
+    """One per predictor: the rig is the kept joints as given (or `expected_rig`), the warnings
+    name the predictor and what was re-sampled, the samples are `stand_in_samples(keep)`; the
+    regression predictor fails to load."""
+
+    def __init__(self, predictor: str):
+        if predictor == "regression":
+            raise DriveValueError("baselines/regression.pt: missing model file")
+        self.predictor = predictor
+
+    def rig(self, gaussians, steps, seed, progress, keep=None, resample=()):
+        rig = expected_rig(gaussians, seed)
+        if keep is not None:
+            rig = Rig(keep, SkinWeights(gaussians.means, rig.skin.joint_index, rig.skin.joint_weight))
+        return SimpleNamespace(rig=rig, timings={}, warnings=[self.predictor, ",".join(resample)],
+                               samples=stand_in_samples(keep))
 
 
 def finish(job: RigJob):
@@ -109,5 +146,43 @@ def test_a_failed_model_load_is_one_line_and_the_next_run_tries_again():
             done = finish(job)
             assert done.outcome is None and done.error == "models/body.pt: missing model file"
             assert not job.busy
+    finally:
+        job.shutdown()
+
+
+def test_samples_come_back_whole_and_a_request_picks_its_predictor_and_kept_joints():
+    from app.rig_worker import PREDICTORS
+
+    state = AppState()
+    g = blob()
+    state.open_document(Path("chain.ply"), g)
+    state.rotate("X", 90)
+    keep = Skeleton(("root", "spine", "hair"), np.array([-1, 0, 1]), g.means[:3], ("body", "body", "hair"))  # file
+    job = RigJob(load=KeepingRigger)
+    try:
+        assert job.start(state.rig_request(0, 3, PREDICTORS[0], keep, ("cloth",)))
+        done = finish(job)
+        assert done.error is None
+        result = done.outcome.result
+        assert result.warnings == ("gsdiff", "cloth")
+        # the kept joints reached the rigger in the frame of the Gaussians it rigged
+        np.testing.assert_allclose(result.rig.skeleton.positions, keep.transformed(state.document.orientation).positions,
+                                   atol=1e-6)
+        want, got = stand_in_samples(result.rig.skeleton), result.samples
+        for field in ("slots", "slot_groups", "body", "points", "flow", "to_output"):
+            np.testing.assert_array_equal(getattr(got, field), getattr(want, field))
+            assert getattr(got, field).dtype == getattr(want, field).dtype, field
+        for field in ("centres", "p", "groups", "chosen"):
+            np.testing.assert_array_equal(getattr(got.clusters, field), getattr(want.clusters, field))
+        assert got.kept.names == keep.names and got.kept.groups == keep.groups
+        np.testing.assert_array_equal(got.kept.positions, result.rig.skeleton.positions)
+
+        # another predictor is loaded in the same process when first asked for; its failure is one line
+        assert job.start(state.rig_request(0, 0, "regression"))
+        failed = finish(job)
+        assert failed.error == "baselines/regression.pt: missing model file"
+        assert job.start(state.rig_request(0, 4))  # the default predictor still there
+        again = finish(job)
+        assert again.error is None and again.outcome.load_seconds == 0.0 and again.outcome.result.samples.kept is None
     finally:
         job.shutdown()
