@@ -72,16 +72,23 @@ class Density:
 @dataclass(frozen=True)
 class Decoded:
     """One skeleton put in from secondary samples: info (the prediction's RigInfo, its samples
-    included), the density it was decoded at, and `previous`, that skeleton as `redecode`
-    compares against: the joints the samples did not place (kept by hand or by a re-sample)
-    moved NOT_DECODED_OFFSET along +Y, so a later re-decoding keeps them again."""
+    included), the density it was decoded at, the skeleton as put in, and `previous`, that
+    skeleton as `redecode` compares against: the joints the samples did not place (kept by hand
+    or by a re-sample) moved NOT_DECODED_OFFSET along +Y, so a later re-decoding keeps them again."""
 
     info: RigInfo
     density: Density
+    skeleton: Skeleton
     previous: Skeleton
 
     @cached_property
     def keys(self) -> set:
+        """joint_keys of the skeleton as put in."""
+        return joint_keys(self.skeleton)
+
+    @cached_property
+    def decoded_keys(self) -> set:
+        """joint_keys of `previous`."""
         return joint_keys(self.previous)
 
 
@@ -125,7 +132,7 @@ class SecondaryDecodes:
         off = [n for n in {*kept, *hand_kept} if n in skeleton.names and skeleton.groups[skeleton.index(n)] != "body"]
         if replace_latest and self._decoded:
             self._decoded.pop()
-        self._decoded.append(Decoded(info, density, not_decoded(skeleton, off)))
+        self._decoded.append(Decoded(info, density, skeleton, not_decoded(skeleton, off)))
         del self._decoded[:-DECODES_KEPT]
         self._added += 1
 
@@ -153,7 +160,7 @@ class SecondaryDecodes:
             return None
         current = editor.skeleton
         skeleton = redecode(current, came_from.previous, came_from.info.samples, density.mapping())
-        hand_kept = {n for n, _, g, _ in joint_keys(current) - came_from.keys if g != "body"}
+        hand_kept = {n for n, _, g, _ in joint_keys(current) - came_from.decoded_keys if g != "body"}
         return skeleton, came_from, hand_kept
 
     def is_latest(self, decoded: Decoded) -> bool:

@@ -490,18 +490,17 @@ def test_resampling_hair_keeps_every_other_joint_bit_identical_as_one_undo_step(
     # what the rigger returns (studio frame): the kept joints, two new hair joints
     keep_studio = request.keep.transformed(request.orientation)
     kept, _ = keep_studio.subset(np.array([g != "hair" for g in keep_studio.groups]))
-    head = kept.positions[kept.index("J_Bip_C_Head")]
-    new_hair = replace(samples.clusters, centres=samples.clusters.centres[:2] + 0.01, p=np.ones(2),
-                       groups=np.zeros(2, np.int64), chosen=np.ones(2, bool))
+    new_hair = replace(samples.clusters, centres=samples.clusters.centres[:1] + 0.01, p=np.ones(1),
+                       groups=np.zeros(1, np.int64), chosen=np.ones(1, bool))  # fewer than the cloth joints
     studio = replace(samples.in_frame(request.orientation), clusters=new_hair).with_kept(kept, ("hair",))
     skeleton = decode(studio)
-    assert skeleton.groups.count("hair") == 2 and head is not None
+    assert skeleton.groups.count("hair") == 1
     rig = Rig(skeleton, nearest_skin(skeleton, request.gaussians.means))
     prediction.job.done = RigDone(RigOutcome(request, PredictedRig(rig, {}, (), studio), False), None, 0.1)
     prediction.take_result()
 
     after = state.rig.skeleton
-    assert after.groups.count("hair") == 2 and state.rig_info.seed == 1 and not state.editor.skin_stale
+    assert after.groups.count("hair") == 1 and state.rig_info.seed == 1 and not state.editor.skin_stale
     for j, (name, group) in enumerate(zip(before.skeleton.names, before.skeleton.groups)):
         if group != "hair":  # bit for bit, in the file's frame, although the rigger worked turned
             i = after.index(name)
@@ -510,7 +509,9 @@ def test_resampling_hair_keeps_every_other_joint_bit_identical_as_one_undo_step(
     assert doc.undo_label() == "Re-sample hair (seed 1)"
     # the density slider now re-decodes the new hair only, the cloth kept as it is
     prediction.set_density(0.0)
-    assert secondary_counts(state.rig.skeleton) == (2, 2)
+    assert secondary_counts(state.rig.skeleton) == (1, 2) and state.rig_info.seed == 1
+    prediction.set_density(1.0)
+    assert secondary_counts(state.rig.skeleton) == (1, 2)  # no other hair was sampled: the same skeleton
     doc.undo()
     doc.undo()
     assert state.rig.skeleton is before.skeleton
