@@ -3,7 +3,8 @@
 // prepared splat's 4 vertices, or for a splat whose drawn ellipse lies on opaque tiles only
 // (opaque_tiles.comp: nothing behind them shows) six copies of one vertex, a degenerate triangle
 // pair the rasteriser drops at once. Dispatched indirectly with the chunk's group count
-// (draw_chunks.comp).
+// (draw_chunks.comp). A frame drawn in one chunk goes back to front instead, straight onto the
+// caller's framebuffer.
 
 layout(local_size_x = 128) in;
 
@@ -20,6 +21,7 @@ layout(std430, binding = 11) readonly buffer OpaqueTiles { uint opaque_tiles[]; 
 layout(std430, binding = 12) writeonly buffer Indices { uint indices[]; };             // 6 a sorted splat
 
 uniform uint u_chunk;
+uniform bool u_reverse;   // one chunk drawn back to front: sorted position i goes to slot count-1-i
 uniform bool u_cull;      // opaque_tiles is up to date (not before the first chunk)
 uniform vec2 u_viewport;
 uniform ivec2 u_tiles;    // columns, rows of TILE x TILE pixels
@@ -44,7 +46,7 @@ void main() {
     uint i = first + gl_GlobalInvocationID.x;
     if (gl_GlobalInvocationID.x >= chunks[u_chunk].count / 6u) return;
     uint splat = order[i];
-    uint base = 6u * i;
+    uint base = 6u * (u_reverse ? chunks[u_chunk].count / 6u - 1u - gl_GlobalInvocationID.x : i);
     if (u_cull && hidden(prepared[splat].center_depth_radius.xy, length(prepared[splat].major_axis.xy))) {
         for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * order[first];
         return;

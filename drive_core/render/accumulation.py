@@ -13,7 +13,6 @@ from drive_core.render.shader_loader import compute_shader, program, set_uniform
 #: at most (1 - OPAQUE_ALPHA) times its colour, a quarter of a grey level.
 OPAQUE_ALPHA = 1.0 - 1.0 / 1024.0
 ACCUMULATION_DTYPE = "f4"
-MARK_PIXELS = True
 OPAQUE_TILE = 8       # pixels on a side of the tiles the draw culls splats on
 MAX_CULL_TILES = 16   # splats over more tiles than this are drawn without looking
 
@@ -76,11 +75,10 @@ class AccumulationTarget:
     def mark_opaque(self, bounds: moderngl.Buffer) -> None:
         """Write depth 0 where the accumulated alpha reached OPAQUE_ALPHA, and `opaque_tiles`
         (columns x rows uint32, 1 where every pixel of the tile did)."""
-        if MARK_PIXELS:
-            self._mark_fbo.use()
-            self.ctx.enable_only(moderngl.DEPTH_TEST)
-            self.ctx.depth_func = "1"
-            self._draw_resolve(0, bounds)
+        self._mark_fbo.use()
+        self.ctx.enable_only(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "1"
+        self._draw_resolve(0, bounds)
         self.opaque_tiles.bind_to_storage_buffer(11)
         self._tiles.run(-(-self.tile_grid[0] // 8), -(-self.tile_grid[1] // 8))
         self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)

@@ -1,6 +1,10 @@
-"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (quads,
-front to back, in chunks; pixels that became opaque are skipped by the following chunks) ->
-composite over the caller's framebuffer.
+"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (quads).
+
+Where many splats pile up on few pixels the draw goes front to back into the renderer's own
+accumulation target in chunks, the following chunks skipping pixels and splats that became
+opaque, and the result is composited over the caller's framebuffer; otherwise in one chunk,
+back to front straight onto it. Both give the image back-to-front blending onto the
+framebuffer gives.
 
 Per frame the CPU uploads only uniforms (and bone matrices when a rig is bound); the splats
 live on the GPU from `set_gaussians` on. See docs/method.md#renderer and the shaders in shaders/.
@@ -24,18 +28,21 @@ from drive_core.render.shader_loader import compute_shader, program, set_uniform
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
 PREPARE_GROUP = 128   # local_size_x of prepare.comp
 SPLATS_PER_CHUNK = 6250  # about this many splats a draw chunk; pixels opaque after one are skipped by the next
-MIN_CHUNKS, MAX_CHUNKS = 8, 32  # MAX_CHUNKS: at most the local size of draw_chunks.comp
+MAX_CHUNKS = 32          # at most the local size of draw_chunks.comp
+CHUNK_PIXELS = 300_000  # pixels the passes between chunks may read a frame (covered rectangle x chunks)
 LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
 
 
 @dataclass(frozen=True)
 class FrameTimings:
-    """Milliseconds spent in each stage; measured only when `render(..., measure=True)`."""
+    """Milliseconds spent in each stage, measured only when `render(..., measure=True)`; the draw
+    chunks of the frame always."""
 
     prepare_ms: float = 0.0
     sort_ms: float = 0.0
     draw_ms: float = 0.0
     visible: int = -1
+    chunks: int = 1  # draw chunks: 1 back to front onto the framebuffer, more front to back
 
     @property
     def total_ms(self) -> float:
@@ -53,19 +60,22 @@ def pack_splats(g: Gaussians) -> np.ndarray:
     return out
 
 
+DRAW_INPUT_BARRIER = moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
 EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31)], dtype=np.int32).tobytes()
 
 
-def draw_chunks(count: int) -> int:
-    """How many chunks to draw `count` splats in: more for more splats (finer culling), each
-    chunk costing a few passes over the covered pixels."""
-    return min(MAX_CHUNKS, max(MIN_CHUNKS, count // SPLATS_PER_CHUNK))
+def draw_chunks(visible: int, covered_pixels: int) -> int:
+    """How many chunks to draw `visible` splats covering a `covered_pixels` rectangle in: more for
+    more splats (finer culling), fewer for a larger rectangle (each chunk after the first costs
+    passes over it)."""
+    by_pixels = CHUNK_PIXELS // max(covered_pixels, 1)
+    return int(max(1, min(MAX_CHUNKS, visible // SPLATS_PER_CHUNK, by_pixels)))
 
 
 def chunk_growth(chunks: int) -> float:
     """Ratio of consecutive chunk lengths: the front chunk is about 3% of the splats for 8 chunks,
     0.5% for 32 (most pixels become opaque in the first few percent)."""
-    return 1.0 + 3.2 / chunks
+    return 1.0 + 3.2 / max(chunks, 2)
 
 
 def lod_ranks(n: int) -> np.ndarray:
@@ -214,23 +224,27 @@ class SplatRenderer:
         drawn = self.count if budget is None else min(budget, self.count)
         framebuffer, viewport = self.ctx.fbo, self.ctx.viewport
         t0 = self._clock(measure)
-        self._accumulation.resize(camera.width, camera.height)
         self._run_prepare(camera, drawn)
-        self._accumulation.clear(self._bounds)
         t1 = self._clock(measure)
         visible = -1
         if self.sort_mode == "gpu":
             self._sorter.sort(self._buffers["keys"], self._buffers["values"], self._command)
         else:
             visible = self._sort_on_cpu()
-        self._split_chunks()
+        chunks = self._chunk_count()
+        self._split_chunks(chunks)
         t2 = self._clock(measure)
-        self._run_draw(camera)
-        self._accumulation.composite(framebuffer, viewport, self._bounds)
+        if chunks > 1:
+            self._accumulation.resize(camera.width, camera.height)
+            self._accumulation.clear(self._bounds)
+            self._draw_front_to_back(camera, chunks)
+            self._accumulation.composite(framebuffer, viewport, self._bounds)
+        else:
+            self._draw_back_to_front(camera)
         t3 = self._clock(measure)
         if measure and visible < 0:
             visible = self.visible_count()
-        return FrameTimings(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), visible)
+        return FrameTimings(1e3 * (t1 - t0), 1e3 * (t2 - t1), 1e3 * (t3 - t2), visible, chunks)
 
     def visible_count(self) -> int:
         """Splats that passed culling in the last frame (reads 4 bytes back)."""
@@ -298,35 +312,54 @@ class SplatRenderer:
         sort_pairs_on_cpu(self._buffers["keys"], self._buffers["values"], visible)
         return visible
 
-    @property
-    def _chunks(self) -> int:
-        return draw_chunks(self.count) if self.skip_opaque else 1
+    def _chunk_count(self) -> int:
+        """Chunks for this frame, from the visible count and the covered rectangle (24 bytes read back)."""
+        if not self.skip_opaque:
+            return 1
+        visible = int(np.frombuffer(self._command.read(size=8), dtype=np.uint32)[1])
+        x0, y0, x1, y1 = np.frombuffer(self._bounds.read(), dtype=np.int32).astype(np.int64)
+        return draw_chunks(visible, max(0, x1 - x0) * max(0, y1 - y0))
 
-    def _split_chunks(self) -> None:
+    def _split_chunks(self, chunks: int) -> None:
         """Write the draw chunks' commands and their cull passes' group counts."""
         self._command.bind_to_storage_buffer(5)
         self._chunk_commands.bind_to_storage_buffer(7)
         self._chunk_groups.bind_to_storage_buffer(8)
-        set_uniforms(self._chunker, u_chunks=self._chunks, u_chunk_growth=chunk_growth(self._chunks))
+        set_uniforms(self._chunker, u_chunks=chunks, u_chunk_growth=chunk_growth(chunks))
         self._chunker.run(1)
 
-    def _run_draw(self, camera: Camera) -> None:
+    def _cull_chunk(self, chunk: int, reverse: bool = False) -> None:
+        """Write one chunk's indices (culling against the opaque tiles after the first chunk)."""
+        self._buffers["prepared"].bind_to_storage_buffer(2)
+        self._buffers["values"].bind_to_storage_buffer(4)
+        self._chunk_commands.bind_to_storage_buffer(7)
+        if chunk:
+            self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
+        self._buffers["indices"].bind_to_storage_buffer(12)
+        set_uniforms(self._cull, u_chunk=chunk, u_cull=chunk > 0, u_reverse=reverse)
+        self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
+        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
+
+    def _draw_back_to_front(self, camera: Camera) -> None:
+        """The whole sorted list as one chunk, reversed, blended onto the bound framebuffer."""
+        self._draw["u_viewport"] = (float(camera.width), float(camera.height))
+        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
+        self._cull_chunk(0, reverse=True)
+        self.ctx.enable_only(moderngl.BLEND)
+        self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
+        self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=0)
+
+    def _draw_front_to_back(self, camera: Camera, chunks: int) -> None:
+        """The sorted list in `chunks` chunks into the accumulation target, marking opaque pixels
+        and tiles between them."""
         viewport = (float(camera.width), float(camera.height))
         self._draw["u_viewport"] = viewport
         set_uniforms(self._cull, u_viewport=viewport, u_tiles=self._accumulation.tile_grid)
-        barrier = moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
-        self.ctx.memory_barrier(barrier)
-        for chunk in range(self._chunks):
+        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
+        for chunk in range(chunks):
             if chunk:
                 self._accumulation.mark_opaque(self._bounds)
-            self._buffers["prepared"].bind_to_storage_buffer(2)
-            self._buffers["values"].bind_to_storage_buffer(4)
-            self._chunk_commands.bind_to_storage_buffer(7)
-            self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
-            self._buffers["indices"].bind_to_storage_buffer(12)
-            set_uniforms(self._cull, u_chunk=chunk, u_cull=chunk > 0)
-            self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
-            self.ctx.memory_barrier(barrier)
+            self._cull_chunk(chunk)
             self._accumulation.use_for_splats()
             self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
 
