@@ -4,9 +4,10 @@
   (LBS + projection + SH; the same pass without skinning beside it) vs the numpy twin of the LBS
   alone (drive_core.animation.lbs.skin_gaussians: means, covariances, SH);
 * the spring-bone cost per frame for the character's hair and cloth chains;
-* end-to-end `drive animate` frames per second at 1280x720 (walk clip, orbit camera).
+* end-to-end `drive animate` frames per second at 1280x720 (walk clip, orbit camera) for a
+  character of --animate-splats splats.
 
-    .venv/bin/python bench/animate.py [--sizes 100000 500000 1000000] [--frames 10]
+    .venv/bin/python bench/animate.py [--sizes 100000 500000 1000000] [--frames 10] [--animate-splats 20000]
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=[100_000, 500_000, 1_000_000])
     parser.add_argument("--frames", type=int, default=10)
+    parser.add_argument("--animate-splats", type=int, default=20_000)
     args = parser.parse_args()
     ctx = shared_headless_context()
     result = {"renderer": ctx.info["GL_RENDERER"], "machine": platform.machine(), "lbs": []}
@@ -93,7 +95,7 @@ def main() -> None:
         result["lbs"].append(lbs_case(ctx, character, bones, args.frames))
         print(json.dumps(result["lbs"][-1]), flush=True)
 
-    character = generate_character(seed=2, n_splats=20_000)
+    character = generate_character(seed=2, n_splats=args.animate_splats)
     motion = retarget(read_bvh(WALK), character.skeleton).motion
     secondary = sum(g != "body" for g in character.skeleton.groups)
     t0 = time.perf_counter()

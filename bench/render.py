@@ -1,7 +1,10 @@
 """Renderer benchmark. Prints JSON:
 
 * median frame time split into prepare / sort / draw while the camera orbits the demo figure
-  sampled at 100k, 500k and 1M splats (1280x720);
+  sampled at 100k, 500k and 1M splats (1280x720), the draw chunks used (1: back to front onto
+  the framebuffer; more: front to back, skipping what opaque pixels hide; see
+  drive_core/render/splat_renderer.py), and the frame time with that skipping off
+  (`skip_opaque=False`, every fragment blended);
 * GPU radix sort vs CPU argsort (read-back + argsort + upload) in the same frames;
 * the GLSL prepare stage vs its numpy twin;
 * ours vs the baseline method of common Python OpenGL viewers (bench/baseline_viewer.py) on the
@@ -48,11 +51,11 @@ def median_frame_ms(ctx, target: OffscreenTarget, draw, cameras) -> float:
     return float(np.median(frames))
 
 
-def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> tuple[dict, np.ndarray]:
+def time_renderer(ctx, g, cameras, sort: str, float_color: bool, skip_opaque: bool = True) -> tuple[dict, np.ndarray]:
     """Median stage times (synchronised per stage) and median unsynchronised frame time, and the
     image from the first camera."""
     cam0 = cameras[0]
-    renderer = SplatRenderer(ctx, sort=sort)
+    renderer = SplatRenderer(ctx, sort=sort, skip_opaque=skip_opaque)
     target = OffscreenTarget(ctx, cam0.width, cam0.height, float_color=float_color)
     renderer.set_gaussians(g)
     try:
@@ -73,6 +76,7 @@ def time_renderer(ctx, g, cameras, sort: str, float_color: bool) -> tuple[dict, 
         "sort_ms": float(np.median([s.sort_ms for s in stages])),
         "draw_ms": float(np.median([s.draw_ms for s in stages])),
         "visible": int(np.median([s.visible for s in stages])),
+        "chunks": int(np.median([s.chunks for s in stages])),
     }, image
 
 
@@ -137,10 +141,12 @@ def main() -> None:
         cameras = orbit_cameras(g, args.frames, args.width, args.height)
         gpu, _ = time_renderer(ctx, g, cameras, "gpu", float_color=False)
         cpu, _ = time_renderer(ctx, g, cameras, "cpu", float_color=False)
+        every_fragment, _ = time_renderer(ctx, g, cameras, "gpu", float_color=False, skip_opaque=False)
         result["scenes"].append({
             "splats": n,
             "gpu_sort": gpu,
             "cpu_sort": cpu,
+            "skip_opaque_off_frame_ms": every_fragment["frame_ms"],
             "sort_speedup_gpu_vs_cpu": cpu["sort_ms"] / gpu["sort_ms"],
             "numpy_prepare_ms": time_numpy_prepare(g, cameras[0]),
         })
