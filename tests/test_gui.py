@@ -332,3 +332,41 @@ def test_rigging_the_demo_in_the_studio_arrives_and_cancel_keeps_the_document():
     assert report["busy_before_cancel"] and report["cancelled_during"] in ("body joints", "other joints")
     assert cancel == {**cancel, "cancel_calls": 1, "same_rig": True, "same_revision": True, "same_info": True,
                       "status": "Rigging cancelled", "error": None, "busy": False}
+
+
+@pytest.mark.slow  # rigs a small character with the shipped models twice (Predict, Re-sample hair): ~1.5 min
+@pytest.mark.timeout(630)  # the scenario's own limit, and then some
+def test_the_density_slider_redecodes_undoes_and_resampling_hair_keeps_the_rest(tmp_path):
+    """Dragging the Rig panel's Density slider low then high re-decodes the predicted rig's
+    samples (fewer, then more secondary joints), Ctrl+Z undoes one whole drag at a time, and
+    Re-sample hair leaves every other joint bit-identical. The re-decoding times are printed."""
+    from drive_core.data.synthetic import generate_character
+
+    splats = tmp_path / "character.ply"
+    save_gaussians(splats, generate_character(11, n_splats=3000).gaussians)
+    out = ARTIFACTS / "gui"
+    (out / "rig_density.json").unlink(missing_ok=True)
+    proc = run_scenario("rig_density", str(splats), str(out), timeout=600.0)
+    report = json.loads((out / "rig_density.json").read_text())
+    print(next(line for line in proc.stdout.splitlines() if "rig_density {" in line))
+
+    predicted, low, high = report["predicted"], report["low"], report["high"]
+    assert report["samples"] and predicted["error"] is None and predicted["body"] == 25
+    assert predicted["density"] == 0.5 and low["density"] < 0.3 and high["density"] > 0.7
+    secondary = {k: report[k]["joints"] - 25 for k in ("predicted", "low", "high")}
+    assert secondary["low"] < secondary["predicted"] < secondary["high"]  # monotone in density
+    assert low["body"] == high["body"] == 25 and low["changes"] >= 1 and high["changes"] >= 1
+    assert low["undo_label"] == high["undo_label"] == "Secondary density"
+    # one drag is one undo step: Ctrl+Z brings back the skeleton before it, then the prediction
+    assert report["undo_once"]["is_low_skeleton"] and report["undo_once"]["density"] == low["density"]
+    assert report["undo_twice"]["is_predicted"] and report["undo_twice"]["density"] == 0.5
+    assert report["undo_twice"]["joints"] == predicted["joints"]
+    # Re-sample hair: new hair, every other joint exactly as it was (position bits, group, parent)
+    resampled = report["resampled"]
+    assert report["busy_after_resample_click"] and resampled["error"] is None
+    assert resampled["undo_label"] == "Re-sample hair (seed 1)" and resampled["seed"] == 1
+    before, after = report["before_resample"], report["after_resample"]
+    kept = {n: v for n, v in before.items() if v[1] != "hair"}
+    assert kept and all(after.get(n) == v for n, v in kept.items())
+    assert {n for n, v in after.items() if v[1] != "hair"} == set(kept)
+    assert len(report["redecode_ms"]) >= 2 and all(ms > 0 for ms in report["redecode_ms"])
