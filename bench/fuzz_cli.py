@@ -233,8 +233,9 @@ def run_case(argv: list[str], names: list[str], timeout: float) -> tuple[str, st
         return "timeout", ""
     except SystemExit as exc:
         status = exc.code
-    except BaseException:  # noqa: BLE001 - the point is to catch whatever escapes
-        return "traceback", traceback.format_exc(limit=-3)
+    except BaseException as exc:  # noqa: BLE001 - the point is to catch whatever escapes
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return "traceback", f"{type(exc).__name__}: {str(exc)[:200]} at {where.filename}:{where.lineno}"
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
     lines = [line for line in err.getvalue().splitlines() if not line.startswith("drive: warning:")]

@@ -22,7 +22,7 @@ import numpy as np
 
 from drive_core.errors import DriveFormatError, DriveValueError
 from drive_core.atomic import write_atomic, write_atomic_files
-from drive_core.files import read_file_bytes
+from drive_core.files import read_file_bytes, read_referenced_file
 from drive_core.npz import content_digest, read_npz
 from drive_core.skeleton import GROUPS, Skeleton
 from drive_core.spring_params import SpringParams
@@ -282,9 +282,13 @@ def _read_skin(path: Path, name, digest) -> SkinWeights:
     if digest is not None and not isinstance(digest, str):
         raise DriveFormatError(path, '"skin_sha256" must be a hex string')
     skin_path = path.with_name(name)
-    if not skin_path.exists() and not skin_path.is_symlink():
+    try:
+        missing = not skin_path.exists() and not skin_path.is_symlink()
+    except OSError:
+        raise DriveFormatError(path, '"skin" is not a usable file name') from None
+    if missing:
         raise DriveFormatError(path, f"the skin file it names, {name}, is missing")
-    data = read_file_bytes(skin_path)
+    data = read_referenced_file(path, name, "skin")
     if digest is not None and content_digest(data) != digest.lower():
         raise DriveFormatError(skin_path, f"does not belong to {path.name}: it was written by another save "
                                           "(an interrupted save, or a file copied over it)")

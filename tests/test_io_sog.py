@@ -248,7 +248,10 @@ def test_texture_bomb_is_not_decoded(tmp_path):
 def test_folder_without_files(tmp_path):
     (tmp_path / "sog").mkdir()
     (tmp_path / "sog" / "meta.json").write_bytes((FIXTURES / "donut_4k_sog" / "meta.json").read_bytes())
-    assert "missing" in bad(tmp_path / "sog" / "meta.json")
+    assert "texture: cannot read 'means_l.webp': no such file" in bad(tmp_path / "sog" / "meta.json")
+    for name in ("means_l.webp", "means_u.webp"):  # a link out of the folder is refused, not followed
+        (tmp_path / "sog" / name).symlink_to(FIXTURES / "donut_4k_sog" / name)
+    assert "lies outside the file's folder" in bad(tmp_path / "sog" / "meta.json")
 
 
 SEED = (FIXTURES / "donut_4k.sog").read_bytes()

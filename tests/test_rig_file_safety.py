@@ -196,8 +196,16 @@ def test_device_files_behind_a_path_are_refused_not_read_forever(tmp_path, devic
     write_rig(tmp_path / "s.rig.json", small_rig())
     (tmp_path / "s.rig.npz").unlink()
     (tmp_path / "s.rig.npz").symlink_to(device)
-    with pytest.raises(DriveFormatError, match="s.rig.npz: not a regular file"):
+    with pytest.raises(DriveFormatError, match="s.rig.json: skin: 's.rig.npz' (lies outside|is not a regular file)"):
         read_rig(tmp_path / "s.rig.json")
+
+
+def test_a_skin_name_no_file_system_takes_is_one_line(tmp_path):
+    write_rig(tmp_path / "r.rig.json", small_rig())
+    doc = json.loads((tmp_path / "r.rig.json").read_text())
+    (tmp_path / "r.rig.json").write_text(json.dumps({**doc, "skin": "x" * 5000 + ".npz"}))
+    with pytest.raises(DriveFormatError, match='r.rig.json: "skin" is not a usable file name'):
+        read_rig(tmp_path / "r.rig.json")
 
 
 def test_a_frame_time_no_clip_has_is_refused_with_the_line(tmp_path):

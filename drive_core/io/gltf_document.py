@@ -24,7 +24,7 @@ from urllib.parse import unquote
 import numpy as np
 
 from drive_core.errors import DriveFormatError
-from drive_core.files import read_file_bytes
+from drive_core.files import read_file_bytes, read_referenced_file
 from drive_core.io.gltf_compression import (DRACO_EXTENSION, MESHOPT_EXTENSIONS, decode_draco, decode_meshopt_view,
                                             draco_extension, is_fallback, meshopt_extension)
 
@@ -106,19 +106,7 @@ def read_reference(path: Path, uri: str, what: str, limit: int) -> bytes:
             return base64.b64decode(payload, validate=True)
         except ValueError:
             raise DriveFormatError(path, f"{what}: the data URI is not valid base64") from None
-    folder = path.parent.resolve()
-    source = (folder / unquote(uri)).resolve()
-    if not source.is_relative_to(folder):
-        raise DriveFormatError(path, f"{what}: {uri!r} lies outside the file's folder")
-    if not source.exists():
-        raise DriveFormatError(path, f"{what}: cannot read {uri!r}: no such file")
-    if not source.is_file():
-        raise DriveFormatError(path, f"{what}: {uri!r} is not a regular file in the file's folder")
-    try:
-        with open(source, "rb") as f:
-            return f.read(limit)
-    except OSError as exc:
-        raise DriveFormatError(path, f"{what}: cannot read {uri!r}: {exc.strerror or exc}") from None
+    return read_referenced_file(path, unquote(uri), what, limit)
 
 
 def _buffer_bytes(path: Path, gltf, index: int, buffer) -> bytes | None:

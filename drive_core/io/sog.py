@@ -33,6 +33,7 @@ import numpy as np
 
 from drive_core.atomic import write_atomic
 from drive_core.errors import DriveFormatError, DriveValueError
+from drive_core.files import read_referenced_file
 from drive_core.gaussians import Gaussians
 from drive_core.io.ply import check_writable
 from drive_core.io.splat import byte_opacity_logits
@@ -79,14 +80,7 @@ class _Source:
                 return self.zip.read(info)
             except (zipfile.BadZipFile, zlib.error, OSError, EOFError, NotImplementedError) as exc:
                 raise DriveFormatError(self.path, f"cannot read {name!r} from the archive: {exc}") from None
-        source = self.folder / name
-        if not source.is_file():
-            raise DriveFormatError(self.path, f"{name!r} is missing from {self.folder}")
-        try:
-            with open(source, "rb") as f:
-                data = f.read(limit + 1)
-        except OSError as exc:
-            raise DriveFormatError(self.path, f"cannot read {name!r}: {exc.strerror or exc}") from None
+        data = read_referenced_file(self.folder / self.meta_name, name, "texture", limit + 1)
         if len(data) > limit:
             raise DriveFormatError(self.path, f"{name!r} is larger than {limit} bytes")
         return data
