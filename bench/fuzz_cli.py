@@ -1,6 +1,6 @@
 """CLI fuzzing of every reader. Prints JSON.
 
-For each reader (PLY, .splat, glTF/GLB/VRM, BVH, rig files) it writes --cases files, each a
+For each reader (PLY, .splat, SPZ, SOG, glTF/GLB/VRM, BVH, rig files) it writes --cases files, each a
 valid seed changed by one mutator, and runs the `drive` command that reads it (in this process,
 through `drive_core.cli.main`, so thousands of cases take minutes, not hours), each under a time
 limit (--timeout, SIGALRM) and the process under an address-space limit (--memory-gb), and
@@ -20,7 +20,7 @@ replaced by extreme values; and the hostile ones: the input (or a file it refers
 /dev/zero or /dev/urandom, glTF buffer and image uris outside the folder (relative, absolute,
 %-encoded, file:), oversized data: URIs, header counts of 1e11.
 
-    .venv/bin/python bench/fuzz_cli.py [--cases 2000] [--readers ply splat gltf bvh rig] [--seed 0]
+    .venv/bin/python bench/fuzz_cli.py [--cases 2000] [--readers ply splat spz sog gltf bvh rig] [--seed 0]
 """
 
 from __future__ import annotations
@@ -75,11 +75,14 @@ def seeds(folder: Path) -> dict[str, list[Path]]:
     from skinned_gltf_builder import build, write_glb, write_gltf
     from test_io_ply import random_gaussians
 
-    from drive_core.io import write_ply, write_splat
+    from drive_core.io import write_ply, write_sog, write_splat, write_spz
 
     files = write_rigged_character(folder, n_splats=300)
     write_ply(folder / "seed.ply", random_gaussians(n=8, degree=1))
     write_splat(folder / "seed.splat", random_gaussians(n=8, degree=0))
+    for version in (2, 3):
+        write_spz(folder / f"seed_v{version}.spz", random_gaussians(n=40, degree=version - 1), version)
+    write_sog(folder / "seed.sog", random_gaussians(n=40, degree=1))
     (folder / "gltf").mkdir()
     glb = write_glb(folder / "gltf" / "seed.glb", build())
     gltf = write_gltf(folder / "gltf" / "seed.gltf", build(), embedded=False)
@@ -87,6 +90,8 @@ def seeds(folder: Path) -> dict[str, list[Path]]:
     return {
         "ply": [folder / "seed.ply", files.splats],
         "splat": [folder / "seed.splat"],
+        "spz": [folder / "seed_v2.spz", folder / "seed_v3.spz"],
+        "sog": [folder / "seed.sog"],
         "gltf": [glb, gltf, embedded],
         "bvh": [REPO / "assets" / "motions" / "walk.bvh", REPO / "assets" / "motions" / "wave.bvh"],
         "rig": [files.splat_rig],
@@ -208,7 +213,7 @@ def command(reader: str, path: Path, work: Path, rig: Path, case: int) -> list[s
     """The `drive` arguments that read `path`: glTF files alternate between `import` (skeleton
     and weights) and `info` (the mesh sampled with its materials' colours)."""
     walk = str(REPO / "assets" / "motions" / "walk.bvh")
-    if reader in ("ply", "splat") or (reader == "gltf" and case % 2):
+    if reader in ("ply", "splat", "spz", "sog") or (reader == "gltf" and case % 2):
         return ["info", str(path)]
     if reader == "gltf":
         return ["import", str(path), "-o", str(work / "out.rig.json")]
@@ -255,7 +260,7 @@ def run_case(argv: list[str], names: list[str], timeout: float) -> tuple[str, st
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=2000)
-    ap.add_argument("--readers", nargs="+", default=["ply", "splat", "gltf", "bvh", "rig"])
+    ap.add_argument("--readers", nargs="+", default=["ply", "splat", "spz", "sog", "gltf", "bvh", "rig"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--timeout", type=float, default=20.0)
     ap.add_argument("--memory-gb", type=float, default=8.0)
