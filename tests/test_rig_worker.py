@@ -166,8 +166,8 @@ def test_samples_come_back_whole_and_a_request_picks_its_predictor_and_kept_join
         result = done.outcome.result
         assert result.warnings == ("gsdiff", "cloth")
         # the kept joints reached the rigger in the frame of the Gaussians it rigged
-        np.testing.assert_allclose(result.rig.skeleton.positions, keep.transformed(state.document.orientation).positions,
-                                   atol=1e-6)
+        turned = keep.transformed(state.document.orientation)
+        np.testing.assert_allclose(result.rig.skeleton.positions, turned.positions, atol=1e-6)
         want, got = stand_in_samples(result.rig.skeleton), result.samples
         for field in ("slots", "slot_groups", "body", "points", "flow", "to_output"):
             np.testing.assert_array_equal(getattr(got, field), getattr(want, field))

@@ -54,8 +54,8 @@ def main(splats: Path, out: Path) -> None:
 
     def joint_keys(sk) -> dict:
         """name -> [position bytes as hex, group, parent name]: compared bit for bit by the test."""
-        return {n: [sk.positions[i].tobytes().hex(), sk.groups[i], None if sk.parents[i] < 0 else sk.names[sk.parents[i]]]
-                for i, n in enumerate(sk.names)}
+        parents = [None if p < 0 else sk.names[p] for p in sk.parents]
+        return {n: [sk.positions[i].tobytes().hex(), sk.groups[i], parents[i]] for i, n in enumerate(sk.names)}
 
     def wait_for_rig(ctx, revision: int, what: str) -> None:
         wait_until(ctx, lambda: not studio.prediction.busy and (studio.state.rig_revision != revision
