@@ -96,7 +96,6 @@ class AccumulationTarget:
         bounds.bind_to_storage_buffer(9)
         if which != 2:  # the clear writes the texture it would read
             self._color.use(location=0)
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.TEXTURE_FETCH_BARRIER_BIT)
         self._quads[which].render(mode=moderngl.TRIANGLE_STRIP, vertices=4)
 
     def _release_targets(self) -> None:

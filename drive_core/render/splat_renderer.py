@@ -152,6 +152,7 @@ class SplatRenderer:
             "skin_index": self.ctx.buffer(reserve=16),
             "skin_weight": self.ctx.buffer(reserve=16),
             "lod_rank": self.ctx.buffer(lod_ranks(n).tobytes()),
+            "clips": self.ctx.buffer(reserve=16 * n),  # cull_chunk.comp writes them
         }
         self._sorter.reserve(n)
         self._buffers["indices"] = self.ctx.buffer(reserve=4 * 6 * n)  # cull_chunk.comp writes them
@@ -336,6 +337,7 @@ class SplatRenderer:
         if chunk:
             self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
         self._buffers["indices"].bind_to_storage_buffer(12)
+        self._buffers["clips"].bind_to_storage_buffer(13)
         set_uniforms(self._cull, u_chunk=chunk, u_cull=chunk > 0, u_reverse=reverse)
         self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
