@@ -10,8 +10,9 @@ import torch
 from drive_core.training.batches import BODY_MIRROR, make_batch, mirror_batch
 from drive_core.rigging.diffusion import NoiseSchedule
 from drive_core.rigging.features import Encoders, inverse_distance_features
-from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, merge_slots, pair_slots,
-                                       slot_targets, to_canonical, to_normalised)
+from drive_core.rigging.gsdiff import (BODY_COUNT, SLOTS, Denoiser, DenoiserConfig, attention, merge_slots,
+                                       pair_slots, slot_targets, to_canonical, to_normalised)
+from drive_core.rigging.predictors import repeat_encoded
 from drive_core.rigging.inputs import view_coordinates
 from drive_core.training.trainset import canonical_order, load_trainset
 from drive_core.skeleton import BODY_JOINTS, Skeleton
@@ -139,6 +140,37 @@ def test_other_denoiser_is_permutation_equivariant():
         a, la = den(x, torch.tensor([500]), e)
         b, lb = den(x[:, perm], torch.tensor([500]), e)
     assert torch.allclose(a[:, perm], b, atol=1e-5) and torch.allclose(la[:, perm], lb, atol=1e-5)
+
+
+def test_attention_is_the_layers_own_multi_head_attention():
+    torch.manual_seed(2)
+    layer = torch.nn.MultiheadAttention(32, 4, batch_first=True).eval()
+    x, memory = torch.randn(3, 7, 32), torch.randn(3, 11, 32)
+    with torch.no_grad():
+        torch.testing.assert_close(attention(layer, x), layer(x, x, x, need_weights=False)[0], atol=1e-6, rtol=1e-5)
+        torch.testing.assert_close(attention(layer, x, memory), layer(x, memory, memory, need_weights=False)[0],
+                                   atol=1e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["body", "other"])
+def test_samples_sharing_one_encoding_match_a_repeated_encoding(kind):
+    """R samples of each of B characters given the B encodings once (as the sampler does) get what
+    they get from the encodings repeated R times (as training batches them)."""
+    torch.manual_seed(0)
+    enc = Encoders(channels=32)
+    den = Denoiser(DenoiserConfig(kind, width=32, layers=2, feature_channels=32)).eval()
+    torch.nn.init.normal_(den.out.weight)
+    b, r = 2, 3
+    e = enc(torch.rand(b, 128, 3), torch.rand(b, 128, 3), torch.randint(0, 255, (b, 4, 64, 64, 3), dtype=torch.uint8),
+            torch.rand(b, 4, 128, 2) * 2 - 1)
+    x = torch.randn(b * r, BODY_COUNT if kind == "body" else 10, 3 if kind == "body" else 4)
+    t = torch.tensor([900, 900, 900, 20, 20, 20])
+    with torch.no_grad():
+        shared, repeated = den(x, t, e), den(x, t, repeat_encoded(e, r))
+    if kind == "other":  # (v, group logits)
+        torch.testing.assert_close(shared[1], repeated[1], atol=1e-5, rtol=1e-5)
+        shared, repeated = shared[0], repeated[0]
+    torch.testing.assert_close(shared, repeated, atol=1e-5, rtol=1e-5)
 
 
 def test_local_condition_makes_the_denoiser_see_the_geometry_near_each_joint():

@@ -13,7 +13,8 @@ import torch
 from drive_core.metrics import skin_scores
 from drive_core.rigging.features import Encoders
 from drive_core.training.stages.skinning import SkinStage
-from drive_core.rigging.skinning import (SkinNet, bone_distances, candidate_targets, initial_weights, skin_loss,
+from drive_core.rigging.skinning import (OVERSHOOT_WEIGHT, PointProjection, SkinNet, bone_distances,
+                                         candidate_targets, initial_weights, nearest_bones, point_features, skin_loss,
                                          skin_points, smoothness, top4)
 
 torch.set_num_threads(1)
@@ -126,6 +127,72 @@ def test_skin_points_gives_valid_rows_for_points_beyond_the_sampled_ones():
                                             points[:10], point_uv[:, :10])
     assert small_index.max() < 3
     np.testing.assert_allclose(small_weight.sum(1), 1.0, atol=1e-5)
+
+
+def _skinning_distance_twin(points: np.ndarray, joints: np.ndarray, parents: np.ndarray):
+    """numpy twin of the skinning distance (float64, one point and segment at a time) -> (N, J)
+    distance of each point to each joint's bone, (N, J) the lowest-numbered segment reaching it
+    (bone_segments' numbering) and (N, J, 3) the nearest point of that segment."""
+    children = [[c for c in range(len(parents)) if parents[c] == j] for j in range(len(parents))]
+    segments = [(int(parents[c]), c) for c in range(len(parents)) if parents[c] >= 0]
+    segments += [(j, j) for j in range(len(parents)) if not children[j]]
+    out = np.full((len(points), len(joints)), np.inf)
+    best = np.zeros((len(points), len(joints)), dtype=np.int64)
+    foot = np.zeros((len(points), len(joints), 3))
+    for i, p in enumerate(points.astype(np.float64)):
+        for s, (a, b) in enumerate(segments):
+            pa, ab = p - joints[a], (joints[b] - joints[a]).astype(np.float64)
+            length2 = float(ab @ ab)
+            u = float(pa @ ab) / length2 if length2 > 0 else 0.0
+            t = min(max(u, 0.0), 1.0)
+            d = np.linalg.norm(pa - t * ab) + OVERSHOOT_WEIGHT * max(u - 1.0, 0.0) * np.sqrt(length2)
+            if d < out[i, a]:
+                out[i, a], best[i, a], foot[i, a] = d, s, joints[a] + t * ab
+    return out, best, foot
+
+
+def test_nearest_bones_match_a_numpy_twin_on_a_branching_skeleton():
+    """Hips with three children and a head with four (each joint's minimum over several segments),
+    leaves, points all around: the candidates are the k smallest twin distances, nearest first,
+    and each candidate's offset reaches the nearest point of the twin's nearest segment."""
+    gen = np.random.default_rng(3)
+    joints = np.array([[0, 0.5, 0], [0, 0.8, 0], [0.15, 0.45, 0], [-0.15, 0.45, 0], [0.15, 0.05, 0],
+                       [-0.15, 0.05, 0], [0, 0.95, 0], [0.05, 1.0, -0.05], [-0.05, 1.0, -0.05],
+                       [0.08, 0.9, -0.08], [-0.08, 0.9, -0.08], [0.1, 0.8, -0.1]], dtype=np.float32)
+    parents = np.array([-1, 0, 0, 0, 2, 3, 1, 6, 6, 6, 6, 9])
+    points = (gen.random((300, 3)) * [0.5, 1.1, 0.3] - [0.25, 0.0, 0.15]).astype(np.float32)
+    twin, segment, foot = _skinning_distance_twin(points, joints, parents)
+    assert set(segment[:, 0]) == {0, 1, 2} and len(set(segment[:, 6])) == 4  # several segments compete
+    c = nearest_bones(torch.from_numpy(points), torch.from_numpy(joints), torch.from_numpy(parents), k=5)
+    order = np.argsort(twin, axis=1, kind="stable")[:, :5]
+    np.testing.assert_allclose(c.distance.numpy(), np.take_along_axis(twin, order, 1), atol=1e-5)
+    np.testing.assert_array_equal(c.index.numpy(), order)
+    rows = np.arange(len(points))[:, None]
+    np.testing.assert_allclose(c.offset.numpy(), foot[rows, order] - points[:, None], atol=1e-5)
+    np.testing.assert_allclose(c.joint_offset.numpy(), joints[order] - points[:, None], atol=1e-6)
+    torch.testing.assert_close(bone_distances(torch.from_numpy(points), torch.from_numpy(joints),
+                                              torch.from_numpy(parents), overshoot=OVERSHOOT_WEIGHT),
+                               torch.from_numpy(twin).float(), atol=1e-5, rtol=0)
+
+
+def test_point_projection_equals_the_projection_of_the_point_features():
+    """PointProjection rearranges SkinNet's per-point projection by linearity: it must give
+    net.point(point_features(...)) for any encoder output and points."""
+    gen = torch.Generator().manual_seed(1)
+    torch.manual_seed(1)
+    encoders = Encoders(channels=32).eval()
+    samples = torch.rand((1, 200, 3), generator=gen) - 0.5
+    with torch.no_grad():
+        enc = encoders(samples, torch.rand((1, 200, 3), generator=gen),
+                       torch.randint(0, 256, (1, 4, 64, 64, 3), generator=gen, dtype=torch.uint8),
+                       torch.rand((1, 4, 200, 2), generator=gen) * 2 - 1)
+        net = SkinNet(channels=32).eval()
+        torch.nn.init.normal_(net.point[0].weight, std=0.2, generator=gen)
+        torch.nn.init.normal_(net.point[0].bias, std=0.5, generator=gen)
+        points = torch.rand((500, 3), generator=gen) - 0.5
+        uv = torch.rand((4, 500, 2), generator=gen) * 2.4 - 1.2  # some outside the views (border padding)
+        direct = net.point(point_features(enc, points[None], uv[None])[0])
+        torch.testing.assert_close(PointProjection(net, enc)(points, uv), direct, atol=2e-5, rtol=1e-5)
 
 
 def test_s_init_l1_on_real_rows_is_well_below_uniform_weights():
