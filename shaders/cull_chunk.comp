@@ -53,15 +53,14 @@ void main() {
     if (gl_GlobalInvocationID.x >= chunks[u_chunk].count / 6u) return;
     uint splat = order[i];
     uint base = 6u * (u_reverse ? chunks[u_chunk].count / 6u - 1u - gl_GlobalInvocationID.x : i);
-    vec4 clip = vec4(1.0, 1.0, 0.0, 0.0);  // empty: draw the whole quad
     if (u_cull) {
-        clip = open_rect(prepared[splat].center_depth_radius.xy, length(prepared[splat].major_axis.xy));
+        vec4 clip = open_rect(prepared[splat].center_depth_radius.xy, length(prepared[splat].major_axis.xy));
         if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden
             for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * order[first];
             return;
         }
+        clips[splat] = clip;
     }
-    clips[splat] = clip;
     uint v = 4u * splat;
     indices[base] = v; indices[base + 1u] = v + 1u; indices[base + 2u] = v + 2u;
     indices[base + 3u] = v + 2u; indices[base + 4u] = v + 1u; indices[base + 5u] = v + 3u;

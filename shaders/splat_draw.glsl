@@ -10,9 +10,10 @@
 #ifdef VERTEX_SHADER
 #include "splat_layout.glsl"
 layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
-layout(std430, binding = 13) readonly buffer Clips { vec4 clips[]; };  // x0 y0 x1 y1 px; empty: none
+layout(std430, binding = 13) readonly buffer Clips { vec4 clips[]; };  // x0 y0 x1 y1 px
 
 uniform vec2 u_viewport;
+uniform bool u_clipped;     // clips hold this chunk's rectangles (cull_chunk.comp culled it)
 
 out vec2 v_axes;            // offset from the centre in standard deviations along the principal axes
 flat out vec4 v_color;      // rgb, opacity
@@ -20,15 +21,15 @@ flat out float v_extent;    // the quad's half-size in standard deviations (k)
 
 void main() {
     PreparedSplat p = prepared[gl_VertexID >> 2];
-    vec4 clip = clips[gl_VertexID >> 2];
     int c = gl_VertexID & 3;
     vec2 corner = vec2(float(c & 1), float(c >> 1)) * 2.0 - 1.0;
     vec2 major = p.major_axis.xy;
     vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
     vec2 offset = corner.x * major + corner.y * minor;
     vec2 axes = corner;
+    vec4 clip = u_clipped ? clips[gl_VertexID >> 2] : vec4(0.0);
     vec2 clip_size = clip.zw - clip.xy;
-    if (clip_size.x > 0.0 && clip_size.y > 0.0 && clip_size.x * clip_size.y < 4.0 * length(major) * p.color_minor.w) {
+    if (u_clipped && clip_size.x * clip_size.y < 4.0 * length(major) * p.color_minor.w) {
         // the part of the quad not behind opaque tiles, as an axis-aligned rectangle; the fragment
         // shader drops what lies outside the quad
         offset = mix(clip.xy, clip.zw, vec2(float(c & 1), float(c >> 1))) - p.center_depth_radius.xy;

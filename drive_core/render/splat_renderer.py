@@ -347,6 +347,7 @@ class SplatRenderer:
         self._draw["u_viewport"] = (float(camera.width), float(camera.height))
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
         self._cull_chunk(0, reverse=True)
+        self._draw["u_clipped"] = False
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=0)
@@ -362,6 +363,7 @@ class SplatRenderer:
             if chunk:
                 self._accumulation.mark_opaque(self._bounds)
             self._cull_chunk(chunk)
+            self._draw["u_clipped"] = chunk > 0
             self._accumulation.use_for_splats()
             self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
 
