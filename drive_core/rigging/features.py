@@ -58,6 +58,17 @@ def inverse_distance_features(query: torch.Tensor, points: torch.Tensor, feature
     return (gather_rows(features, idx) * w.unsqueeze(-1)).sum(dim=2)
 
 
+def mlp_in_place(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
+    """`layers(x)` for a stack of Linear and GELU layers; without grad the GELUs run in place (no
+    new array per activation: on a CPU a third of SkinNet's scoring time at 8192 points), so x
+    itself is overwritten when the first layer is a GELU."""
+    if torch.is_grad_enabled():
+        return layers(x)
+    for layer in layers:
+        x = torch.ops.aten.gelu_(x, approximate=layer.approximate) if isinstance(layer, nn.GELU) else layer(x)
+    return x
+
+
 class EdgeConv(nn.Module):
     """DGCNN edge convolution with a one-layer edge MLP: h_i = act(norm(max_j W·[x_i, x_j − x_i])).
 

@@ -37,7 +37,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from drive_core.rigging.features import Encoded, inverse_distance_features, view_tokens
+from drive_core.rigging.features import Encoded, inverse_distance_features, mlp_in_place, view_tokens
 
 CENTER = (0.0, 0.5, 0.0)
 BODY_COUNT = 25
@@ -135,7 +135,7 @@ class Block(nn.Module):
         h = h + attention(self.self_attn, self.n1(h))
         q = self.n2(h).reshape(memory.shape[0], -1, h.shape[-1])
         h = h + attention(self.cross_attn, q, memory).reshape(h.shape)
-        return h + self.mlp(self.n3(h))
+        return h + mlp_in_place(self.mlp, self.n3(h))
 
 
 def attention(layer: nn.MultiheadAttention, x: torch.Tensor, memory: torch.Tensor | None = None) -> torch.Tensor:

@@ -19,7 +19,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from drive_core.rigging.features import (Encoded, inverse_distance_features, inverse_distance_weights,
+from drive_core.rigging.features import (Encoded, inverse_distance_features, inverse_distance_weights, mlp_in_place,
                                         sample_view_features)
 from drive_core.skeleton import GROUPS
 
@@ -218,17 +218,7 @@ class SkinNet(nn.Module):
             (c.distance - c.distance[:, :1])[..., None] * GEOMETRY_SCALE, c.direction,
             F.one_hot(groups.long(), len(GROUPS)).float(), log_init.clamp_min(-20.0)[..., None] / 10.0], dim=-1)
         h = self.candidate(geometry).add_(point[:, None, :])
-        return log_init + _mlp_in_place(self.score, h).squeeze(-1)
-
-
-def _mlp_in_place(layers: nn.Sequential, x: torch.Tensor) -> torch.Tensor:
-    """`layers(x)` for a stack of Linear and GELU layers, without grad the GELUs applied in place
-    (no new (N, k, width) array per activation: three times faster on a CPU at N = 8192)."""
-    if torch.is_grad_enabled():
-        return layers(x)
-    for layer in layers:
-        x = torch.ops.aten.gelu_(x) if isinstance(layer, nn.GELU) else layer(x)
-    return x
+        return log_init + mlp_in_place(self.score, h).squeeze(-1)
 
 
 class PointProjection:
