@@ -4,11 +4,18 @@
   (drive_core.data.synthetic.generate_character) of 20k, 100k and 500k Gaussians, split by stage
   (orientation, views, sampling, encoders, body joints, other joints, bones, skinning of every
   Gaussian): the median of --repeats runs after one warm-up rig of a small character (GL context,
-  lazy torch set-up), which is reported apart. The character is generated here and saved as a
+  lazy torch set-up), which is reported apart. `cpu_s` and `stages_cpu_s` are the process's CPU
+  seconds (all its threads, the GL driver's included) over the same rigs: on a machine shared with
+  other jobs they vary far less than the wall times, most of all at --threads 1. The character is generated here and saved as a
   PLY; each size is rigged in its own process that loads it, so its peak RSS
   (resource.getrusage ru_maxrss) is its own: `input_rss_mb` is the peak before rigging
   (imports, models and the character loaded, warm-up done), `peak_rss_mb` the peak after and
   `rig_rss_mb` their difference. Model loading (`Rigger.from_pretrained`) is timed separately.
+  With --against REV the same file is also rigged by the code of git revision REV (exported to a
+  temporary folder, its own shipped models, run by this file's worker): both workers load and
+  warm up, then rig in turn, one rig each, --repeats times, so that a shared machine's load
+  falls on both alike; the revision's figures are under "against", and the load average
+  (os.getloadavg) before and after is reported.
 * the sampling-steps vs accuracy trade-off: for each of --steps-list on the first --rows
   characters of the test split of --data (the packed rows, canonical frame, height 1),
   GSDiff's body CD-J2J and IoU and all-joint IoU (drive_core.evaluation.benchmark, tolerance
@@ -16,13 +23,14 @@
   (encoders, body and other joints, bones; no view rendering, point sampling or skinning).
 
     .venv/bin/python bench/rig.py [--models DIR] [--threads 2] [--sizes 20000 100000 500000] [--repeats 3]
-                                  [--data data/anime2400] [--rows 16] [--steps-list 1 2 5 10 25]
+                                  [--data data/anime2400] [--rows 16] [--steps-list 1 2 5 10 25] [--against REV]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import resource
 import subprocess
@@ -42,8 +50,11 @@ def _rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def worker(path: str, models: str | None, threads: int, repeats: int, seed: int) -> dict:
-    """Time and measure rigging the character in the splat file `path` (runs in its own process)."""
+def worker(path: str, models: str | None, threads: int, seed: int) -> None:
+    """Rig the character in the splat file `path` in its own process: load the models and warm
+    up, print one JSON line ("ready"), then rig once per line read on stdin, printing each rig's
+    seconds and stage timings as a JSON line; at the end of stdin print the memory figures. Uses
+    only what every revision's Rigger has, so it also runs another revision's code (--against)."""
     import torch
 
     torch.set_num_threads(threads)
@@ -59,37 +70,106 @@ def worker(path: str, models: str | None, threads: int, repeats: int, seed: int)
     warmup_s = time.perf_counter() - t0
     g = load_gaussians(path)
     input_rss = _rss_mb()
-    totals, stages = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        result = rigger.rig(g, seed=seed)  # each model's default steps, as `drive rig` runs
-        totals.append(time.perf_counter() - t0)
-        stages.append(result.timings)
-    names = list(stages[0])
-    return {
-        "gaussians": len(g), "repeats": repeats, "steps": dict(DEFAULT_STEPS), "model_load_s": load_s, "warmup_rig_s": warmup_s,
-        "total_s": float(np.median(totals)),
-        "stages_s": {k: float(np.median([s.get(k, 0.0) for s in stages])) for k in names},
-        "joints": len(result.rig.skeleton), "input_rss_mb": input_rss, "peak_rss_mb": _rss_mb(),
-        "rig_rss_mb": _rss_mb() - input_rss,
-    }
+    _say({"ready": True, "gaussians": len(g), "steps": dict(DEFAULT_STEPS), "model_load_s": load_s,
+          "warmup_rig_s": warmup_s})
+    joints = None
+    for _ in sys.stdin:
+        cpu = {}
+        last = [time.process_time()]
+
+        def stage_cpu(stage: str, _fraction: float) -> None:
+            now = time.process_time()
+            cpu[stage] = cpu.get(stage, 0.0) + now - last[0]
+            last[0] = now
+
+        t0, c0 = time.perf_counter(), time.process_time()
+        result = rigger.rig(g, seed=seed, progress=stage_cpu)  # each model's default steps, as `drive rig` runs
+        joints = len(result.rig.skeleton)
+        _say({"total_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "stages_s": result.timings,
+              "stages_cpu_s": cpu})
+    _say({"joints": joints, "input_rss_mb": input_rss, "peak_rss_mb": _rss_mb(), "rig_rss_mb": _rss_mb() - input_rss})
 
 
-def run_size(n_splats: int, args) -> dict:
+def _say(entry: dict) -> None:
+    print(json.dumps(entry), flush=True)
+
+
+class _Worker:
+    """A worker process (see `worker`) over one splat file, run with the code in `code` (None: the
+    tree this file is in, whatever drive_core is installed)."""
+
+    def __init__(self, path: Path, args, code: Path | None = None):
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(path), "--threads", str(args.threads),
+               "--seed", str(args.seed)]
+        if args.models and code is None:
+            cmd += ["--models", args.models]
+        env = dict(os.environ, PYTHONPATH=str(code or REPO))
+        self.stderr = tempfile.TemporaryFile(mode="w+")  # not a pipe: a chatty worker cannot block on it
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr,
+                                     text=True, env=env, cwd=code)
+        self.header = self._read()
+        self.rigs: list[dict] = []
+
+    def _read(self) -> dict:
+        line = self.proc.stdout.readline()
+        if not line:
+            code = self.proc.wait()
+            self.stderr.seek(0)
+            err = self.stderr.read().strip().splitlines()
+            raise RuntimeError(err[-1] if err else f"worker exited with {code}")
+        return json.loads(line)
+
+    def rig(self) -> None:
+        self.proc.stdin.write("rig\n")
+        self.proc.stdin.flush()
+        self.rigs.append(self._read())
+
+    def finish(self) -> dict:
+        """The worker's figures: medians over its rigs, and its memory."""
+        self.proc.stdin.close()
+        tail = self._read()
+        self.proc.wait()
+        names = list(self.rigs[0]["stages_s"])
+
+        def stages(key: str) -> dict:
+            return {k: float(np.median([r[key].get(k, 0.0) for r in self.rigs])) for k in names}
+
+        out = {k: v for k, v in self.header.items() if k != "ready"}
+        out.update(repeats=len(self.rigs), total_s=float(np.median([r["total_s"] for r in self.rigs])),
+                   totals_s=[r["total_s"] for r in self.rigs], stages_s=stages("stages_s"),
+                   cpu_s=float(np.median([r["cpu_s"] for r in self.rigs])), stages_cpu_s=stages("stages_cpu_s"))
+        out.update(tail)
+        return out
+
+
+def run_size(n_splats: int, args, against: Path | None) -> dict:
     from drive_core.data.synthetic import generate_character
     from drive_core.io import save_gaussians
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / f"synthetic_{n_splats}.ply"
         save_gaussians(path, generate_character(args.seed, n_splats).gaussians)
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(path), "--threads", str(args.threads),
-               "--repeats", str(args.repeats), "--seed", str(args.seed)]
-        if args.models:
-            cmd += ["--models", args.models]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        return {"gaussians": n_splats, "error": proc.stderr.strip().splitlines()[-1:] or [f"exit {proc.returncode}"]}
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+        load_before = os.getloadavg()[0]
+        try:
+            workers = [_Worker(path, args)] + ([_Worker(path, args, against)] if against is not None else [])
+            for _ in range(args.repeats):
+                for w in workers:
+                    w.rig()
+            results = [w.finish() for w in workers]
+        except RuntimeError as exc:
+            return {"gaussians": n_splats, "error": str(exc)}
+    out = results[0]
+    if against is not None:
+        out["against"] = dict(results[1], revision=args.against)
+    out["load_average"] = [load_before, os.getloadavg()[0]]
+    return out
+
+
+def exported_revision(revision: str, folder: Path) -> Path:
+    """The files of git revision `revision` of this repository, written under `folder`."""
+    archive = subprocess.run(["git", "-C", str(REPO), "archive", revision], capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    return folder
 
 
 def steps_tradeoff(args) -> dict:
@@ -141,19 +221,23 @@ def main() -> None:
     parser.add_argument("--rows", type=int, default=16, help="test characters in the steps trade-off")
     parser.add_argument("--steps-list", type=int, nargs="*", default=[1, 2, 5, 10, 25])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--against", metavar="REV",
+                        help="also time git revision REV's rigger on the same files, in turn with this one")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker is not None:
-        print(json.dumps(worker(args.worker, args.models, args.threads, args.repeats, args.seed)))
+        worker(args.worker, args.models, args.threads, args.seed)
         return
 
     import torch
 
     result = {"machine": platform.machine(), "processor": platform.processor(), "python": platform.python_version(),
               "torch": torch.__version__, "threads": args.threads, "models": args.models or "shipped", "sizes": []}
-    for n in args.sizes:
-        result["sizes"].append(run_size(n, args))
-        print(json.dumps(result["sizes"][-1]), flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        against = exported_revision(args.against, Path(tmp)) if args.against else None
+        for n in args.sizes:
+            result["sizes"].append(run_size(n, args, against))
+            print(json.dumps(result["sizes"][-1]), flush=True)
     loads = [s["model_load_s"] for s in result["sizes"] if "model_load_s" in s]
     result["model_load_s"] = float(np.median(loads)) if loads else None
     result["steps_tradeoff"] = steps_tradeoff(args)

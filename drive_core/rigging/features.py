@@ -26,7 +26,8 @@ def knn(query: torch.Tensor, ref: torch.Tensor, k: int) -> tuple[torch.Tensor, t
             torch.is_grad_enabled() and (query.requires_grad or ref.requires_grad)):
         from scipy.spatial import cKDTree
 
-        out = [cKDTree(r.double().numpy()).query(q.double().numpy(), k=k) for q, r in zip(query, ref)]
+        workers = torch.get_num_threads()  # the same answer on any number of threads
+        out = [cKDTree(r.double().numpy()).query(q.double().numpy(), k=k, workers=workers) for q, r in zip(query, ref)]
         dist = torch.tensor(np.stack([d.reshape(len(d), k) for d, _ in out]), dtype=query.dtype)
         idx = torch.tensor(np.stack([i.reshape(len(i), k) for _, i in out]), dtype=torch.long)
         return dist, idx
