@@ -39,6 +39,7 @@ from drive_core.render.splat_renderer import SplatRenderer
 
 ANCHORS = Path(__file__).resolve().parents[2] / "shared" / "bench" / "anchors"
 _ANCHOR_TOTAL = re.compile(r"total ([0-9.]+) ms")
+SETTLE_SECONDS = 2.0  # before each run, for the previous program's processes (Xvfb) to go
 
 
 def capsule_cloud(n: int) -> Gaussians:
@@ -136,11 +137,14 @@ def main() -> None:
             ply = scratch / f"capsule_{n}.ply"
             write_ply(ply, capsule_cloud(n))
             ours, anchor = [], []
-            for _ in range(args.rounds):
+            for round_ in range(args.rounds):
+                runs = [lambda: ours.append(ours_median_ms(ply, args.frames, args.width, args.height))]
                 if not problem:
-                    anchor.append(anchor_median_ms(args.anchor_repo, python, ply, args.frames, args.width,
-                                                   args.height, scratch))
-                ours.append(ours_median_ms(ply, args.frames, args.width, args.height))
+                    runs.append(lambda: anchor.append(anchor_median_ms(
+                        args.anchor_repo, python, ply, args.frames, args.width, args.height, scratch)))
+                for run in runs[::-1] if round_ % 2 else runs:  # who goes first alternates too
+                    time.sleep(SETTLE_SECONDS)
+                    run()
             entry = {"splats": n, "ours_ms": ours, "ours_median_ms": float(np.median(ours))}
             if anchor:
                 entry |= {"anchor_ms": anchor, "anchor_median_ms": float(np.median(anchor)),
