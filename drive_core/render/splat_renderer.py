@@ -28,6 +28,7 @@ from drive_core.render.shader_loader import compute_shader, program, set_uniform
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
 PREPARE_GROUP = 128   # local_size_x of prepare.comp
 SPLATS_PER_CHUNK = 6250  # about this many splats a draw chunk; pixels opaque after one are skipped by the next
+MIN_CHUNKS = 4           # fewer would not pay for the accumulation target: one back-to-front draw instead
 MAX_CHUNKS = 32          # at most the local size of draw_chunks.comp
 CHUNK_PIXELS = 300_000  # pixels the passes between chunks may read a frame (covered rectangle x chunks)
 LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
@@ -68,8 +69,8 @@ def draw_chunks(visible: int, covered_pixels: int) -> int:
     """How many chunks to draw `visible` splats covering a `covered_pixels` rectangle in: more for
     more splats (finer culling), fewer for a larger rectangle (each chunk after the first costs
     passes over it)."""
-    by_pixels = CHUNK_PIXELS // max(covered_pixels, 1)
-    return int(max(1, min(MAX_CHUNKS, visible // SPLATS_PER_CHUNK, by_pixels)))
+    chunks = min(MAX_CHUNKS, visible // SPLATS_PER_CHUNK, CHUNK_PIXELS // max(covered_pixels, 1))
+    return int(chunks) if chunks >= MIN_CHUNKS else 1
 
 
 def chunk_growth(chunks: int) -> float:
@@ -98,8 +99,10 @@ class SplatRenderer:
     sort: "gpu" (compute radix sort) or "cpu" (read keys back, numpy argsort, upload order).
     key_bits: depth key precision, 16 (2 radix passes; depth quantised over the set's depth
         span in this view) or 32 (4 passes; exact float order).
-    skip_opaque: between draw chunks, stop blending pixels whose accumulated alpha reached
-        accumulation.OPAQUE_ALPHA (False: blend every fragment, the exact image).
+    skip_opaque: where many splats pile up on few pixels (draw_chunks), draw front to back in
+        chunks, skipping pixels whose accumulated alpha reached accumulation.OPAQUE_ALPHA and
+        splats over opaque tiles only; False: always one back-to-front draw, every fragment
+        blended (the reference image).
     """
 
     def __init__(self, ctx: moderngl.Context, sort: str = "gpu", key_bits: int = 16, skip_opaque: bool = True):
