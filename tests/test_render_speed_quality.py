@@ -99,7 +99,7 @@ def test_chunked_draw_matches_the_numpy_twin(gl_ctx, monkeypatch):
 
 
 def test_renderer_leaves_the_callers_framebuffer_and_viewport_bound(gl_ctx):
-    g = dense_cloud(20_000, seed=3)
+    g = dense_cloud(30_000, seed=3)
     cam = view(96, 64)
     renderer = SplatRenderer(gl_ctx)
     target = OffscreenTarget(gl_ctx, 128, 96)
