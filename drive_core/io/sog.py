@@ -59,7 +59,7 @@ class _Source:
             try:
                 self.zip = zipfile.ZipFile(path)
                 self.size = path.stat().st_size
-            except (OSError, zipfile.BadZipFile, ValueError, EOFError) as exc:
+            except (OSError, zipfile.BadZipFile, ValueError, EOFError, NotImplementedError) as exc:
                 raise DriveFormatError(path, f"not a SOG zip archive ({exc})") from None
             self.meta_name = "meta.json"
         else:
