@@ -123,6 +123,7 @@ void main() {
     atomicMin(bounds[1], lo.y);
     atomicMax(bounds[2], hi.x);
     atomicMax(bounds[3], hi.y);
+    atomicAdd(quad_pixels, uint(4.0 * length(p.major_axis.xy) * p.color_minor.w + 0.5));
 
     uint slot = atomicAdd(instance_count, 1u);
     keys[slot] = depth_key(depth);

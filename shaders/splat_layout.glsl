@@ -16,6 +16,7 @@ struct PreparedSplat {
     }
 
 // Pixel rectangle (x right, y down) the visible splats' 3-sigma squares cover, clipped to the
-// viewport; prepare.comp widens it with atomics from (INT_MAX, INT_MAX, INT_MIN, INT_MIN).
+// viewport, and the pixels their quads cover in all; prepare.comp widens the rectangle with
+// atomics from (INT_MAX, INT_MAX, INT_MIN, INT_MIN) and adds up the quads from 0.
 #define SCREEN_BOUNDS_BUFFER(binding_point) \
-    layout(std430, binding = binding_point) buffer ScreenBounds { int bounds[4]; }  /* x0 y0 x1 y1 */
+    layout(std430, binding = binding_point) buffer ScreenBounds { int bounds[4]; uint quad_pixels; }  /* x0 y0 x1 y1 */

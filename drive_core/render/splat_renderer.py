@@ -31,6 +31,7 @@ SPLATS_PER_CHUNK = 6250  # about this many splats a draw chunk; pixels opaque af
 MIN_CHUNKS = 4           # fewer would not pay for the accumulation target: one back-to-front draw instead
 MAX_CHUNKS = 32          # at most the local size of draw_chunks.comp
 CHUNK_PIXELS = 300_000  # pixels the passes between chunks may read a frame (covered rectangle x chunks)
+CHUNK_DEPTH = 100        # quad pixels per covered pixel below which skipping does not pay (surfaces)
 LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
 
 
@@ -62,13 +63,16 @@ def pack_splats(g: Gaussians) -> np.ndarray:
 
 
 DRAW_INPUT_BARRIER = moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
-EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31)], dtype=np.int32).tobytes()
+EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31), 0], dtype=np.int32).tobytes()
 
 
-def draw_chunks(visible: int, covered_pixels: int) -> int:
-    """How many chunks to draw `visible` splats covering a `covered_pixels` rectangle in: more for
-    more splats (finer culling), fewer for a larger rectangle (each chunk after the first costs
-    passes over it)."""
+def draw_chunks(visible: int, covered_pixels: int, quad_pixels: int) -> int:
+    """How many chunks to draw `visible` splats whose quads cover `quad_pixels` pixels over a
+    `covered_pixels` rectangle in: one where they lie fewer than CHUNK_DEPTH deep (a surface's
+    few layers: what opaque pixels hide is not worth the passes), else more for more splats
+    (finer culling), fewer for a larger rectangle (each chunk after the first costs passes over it)."""
+    if quad_pixels < CHUNK_DEPTH * covered_pixels:
+        return 1
     chunks = min(MAX_CHUNKS, visible // SPLATS_PER_CHUNK, CHUNK_PIXELS // max(covered_pixels, 1))
     return int(chunks) if chunks >= MIN_CHUNKS else 1
 
@@ -121,7 +125,7 @@ class SplatRenderer:
         self._quads: moderngl.VertexArray | None = None
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
         self._chunk_groups = ctx.buffer(reserve=16 * MAX_CHUNKS)
-        self._bounds = ctx.buffer(reserve=16)
+        self._bounds = ctx.buffer(reserve=20)
         self._accumulation = AccumulationTarget(ctx)
         self._sorter = GpuRadixSort(ctx, 1, key_bits)
         self._command = ctx.buffer(reserve=16)
@@ -317,12 +321,14 @@ class SplatRenderer:
         return visible
 
     def _chunk_count(self) -> int:
-        """Chunks for this frame, from the visible count and the covered rectangle (24 bytes read back)."""
+        """Chunks for this frame, from the visible count and the covered pixels (28 bytes read back)."""
         if not self.skip_opaque:
             return 1
         visible = int(np.frombuffer(self._command.read(size=8), dtype=np.uint32)[1])
-        x0, y0, x1, y1 = np.frombuffer(self._bounds.read(), dtype=np.int32).astype(np.int64)
-        return draw_chunks(visible, max(0, x1 - x0) * max(0, y1 - y0))
+        bounds = self._bounds.read()
+        x0, y0, x1, y1 = np.frombuffer(bounds[:16], dtype=np.int32).astype(np.int64)
+        quad_pixels = int(np.frombuffer(bounds[16:], dtype=np.uint32)[0])
+        return draw_chunks(visible, max(0, x1 - x0) * max(0, y1 - y0), quad_pixels)
 
     def _split_chunks(self, chunks: int) -> None:
         """Write the draw chunks' commands and their cull passes' group counts."""
