@@ -1,11 +1,10 @@
 #version 430
-// Before each draw chunk: write the chunk's indices in sorted order, two triangles of the
-// prepared splat's 4 vertices, or for a splat whose drawn ellipse lies on opaque tiles only
+// Before each draw chunk after the first: write the chunk's indices, two triangles of each sorted
+// splat's 4 vertices, or for a splat whose drawn ellipse lies on opaque tiles only
 // (opaque_tiles.comp: nothing behind them shows) six copies of one vertex, a degenerate triangle
 // pair the rasteriser drops at once; and each drawn splat's clip rectangle, the tiles it reaches
 // that are not opaque (splat_draw.glsl draws that rectangle instead when it is smaller). Dispatched indirectly with the chunk's group count
-// (draw_chunks.comp). A frame drawn in one chunk goes back to front instead, straight onto the
-// caller's framebuffer.
+// (draw_chunks.comp).
 
 layout(local_size_x = 128) in;
 
@@ -15,16 +14,13 @@ struct DrawElementsCommand {
     uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
 };
 
-layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
-layout(std430, binding = 4) readonly buffer Order { uint order[]; };                   // sorted splat indices
+layout(std430, binding = 6) readonly buffer Sorted { PreparedSplat sorted_splats[]; };  // near to far
 layout(std430, binding = 7) readonly buffer Chunks { DrawElementsCommand chunks[]; };
 layout(std430, binding = 11) readonly buffer OpaqueTiles { uint opaque_tiles[]; };     // (rows, columns)
 layout(std430, binding = 12) writeonly buffer Indices { uint indices[]; };             // 6 a sorted splat
-layout(std430, binding = 13) writeonly buffer Clips { vec4 clips[]; };                 // a prepared splat
+layout(std430, binding = 13) writeonly buffer Clips { vec4 clips[]; };                 // a sorted splat
 
 uniform uint u_chunk;
-uniform bool u_reverse;   // one chunk drawn back to front: sorted position i goes to slot count-1-i
-uniform bool u_cull;      // opaque_tiles is up to date (not before the first chunk)
 uniform vec2 u_viewport;
 uniform ivec2 u_tiles;    // columns, rows of TILE x TILE pixels
 
@@ -51,17 +47,14 @@ void main() {
     uint first = chunks[u_chunk].first_index / 6u;
     uint i = first + gl_GlobalInvocationID.x;
     if (gl_GlobalInvocationID.x >= chunks[u_chunk].count / 6u) return;
-    uint splat = order[i];
-    uint base = 6u * (u_reverse ? chunks[u_chunk].count / 6u - 1u - gl_GlobalInvocationID.x : i);
-    if (u_cull) {
-        vec4 clip = open_rect(prepared[splat].center_depth_radius.xy, length(prepared[splat].major_axis.xy));
-        if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden
-            for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * order[first];
-            return;
-        }
-        clips[splat] = clip;
+    uint base = 6u * i;
+    vec4 clip = open_rect(sorted_splats[i].center_depth_radius.xy, length(sorted_splats[i].major_axis.xy));
+    if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden
+        for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * first;
+        return;
     }
-    uint v = 4u * splat;
+    clips[i] = clip;
+    uint v = 4u * i;
     indices[base] = v; indices[base + 1u] = v + 1u; indices[base + 2u] = v + 2u;
     indices[base + 3u] = v + 2u; indices[base + 4u] = v + 1u; indices[base + 5u] = v + 3u;
 }

@@ -120,9 +120,12 @@ class SplatRenderer:
         self.sh_coeffs = 0
         self._prepare: moderngl.ComputeShader | None = None
         self._draw = program(ctx, "splat_draw.glsl")
+        self._draw_clipped = program(ctx, "splat_draw.glsl", {"CLIPPED": 1})
         self._cull = compute_shader(ctx, "cull_chunk.comp", {"TILE": OPAQUE_TILE, "MAX_CULL_TILES": MAX_CULL_TILES})
         self._chunker = compute_shader(ctx, "draw_chunks.comp")
-        self._quads: moderngl.VertexArray | None = None
+        self._gather = compute_shader(ctx, "gather_sorted.comp")
+        self._quads: moderngl.VertexArray | None = None         # fixed indices: every sorted splat
+        self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices, clipped
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
         self._chunk_groups = ctx.buffer(reserve=16 * MAX_CHUNKS)
         self._bounds = ctx.buffer(reserve=20)
@@ -154,6 +157,7 @@ class SplatRenderer:
             "splats": self.ctx.buffer(pack_splats(g).tobytes()),
             "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
             "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
+            "sorted": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
             "keys": self.ctx.buffer(reserve=4 * n),
             "values": self.ctx.buffer(reserve=4 * n),
             "skin_index": self.ctx.buffer(reserve=16),
@@ -162,10 +166,16 @@ class SplatRenderer:
             "clips": self.ctx.buffer(reserve=16 * n),  # cull_chunk.comp writes them
         }
         self._sorter.reserve(n)
-        self._buffers["indices"] = self.ctx.buffer(reserve=4 * 6 * n)  # cull_chunk.comp writes them
-        if self._quads is not None:
-            self._quads.release()
-        self._quads = self.ctx.vertex_array(self._draw, [], index_buffer=self._buffers["indices"], index_element_size=4)
+        quad = np.array([0, 1, 2, 2, 1, 3], dtype=np.uint32)
+        indices = quad[None, :] + 4 * np.arange(n, dtype=np.uint32)[:, None]  # (N, 6): two triangles a splat
+        self._buffers["quad_indices"] = self.ctx.buffer(indices.tobytes())
+        self._buffers["culled_indices"] = self.ctx.buffer(reserve=4 * 6 * n)  # cull_chunk.comp writes them
+        for vao in (self._quads, self._culled_quads):
+            if vao is not None:
+                vao.release()
+        self._quads, self._culled_quads = (
+            self.ctx.vertex_array(prog, [], index_buffer=self._buffers[name], index_element_size=4)
+            for prog, name in ((self._draw, "quad_indices"), (self._draw_clipped, "culled_indices")))
         self._skinned = False
         lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
         self._center = 0.5 * (lo + hi)
@@ -338,25 +348,32 @@ class SplatRenderer:
         set_uniforms(self._chunker, u_chunks=chunks, u_chunk_growth=chunk_growth(chunks))
         self._chunker.run(1)
 
-    def _cull_chunk(self, chunk: int, reverse: bool = False) -> None:
-        """Write one chunk's indices (culling against the opaque tiles after the first chunk)."""
+    def _gather_sorted(self, reverse: bool) -> None:
+        """Copy the prepared splats into draw order (far to near with `reverse`)."""
         self._buffers["prepared"].bind_to_storage_buffer(2)
         self._buffers["values"].bind_to_storage_buffer(4)
+        self._command.bind_to_storage_buffer(5)
+        self._buffers["sorted"].bind_to_storage_buffer(6)
+        self._gather["u_reverse"] = reverse
+        self._gather.run(max(1, -(-self.count // PREPARE_GROUP)))
+        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
+
+    def _cull_chunk(self, chunk: int) -> None:
+        """Write the indices of a chunk after the first, culled against the opaque tiles."""
+        self._buffers["sorted"].bind_to_storage_buffer(6)
         self._chunk_commands.bind_to_storage_buffer(7)
-        if chunk:
-            self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
-        self._buffers["indices"].bind_to_storage_buffer(12)
+        self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
+        self._buffers["culled_indices"].bind_to_storage_buffer(12)
         self._buffers["clips"].bind_to_storage_buffer(13)
-        set_uniforms(self._cull, u_chunk=chunk, u_cull=chunk > 0, u_reverse=reverse)
+        self._cull["u_chunk"] = chunk
         self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
     def _draw_back_to_front(self, camera: Camera) -> None:
-        """The whole sorted list as one chunk, reversed, blended onto the bound framebuffer."""
+        """The sorted splats far to near in one draw, blended onto the bound framebuffer."""
+        self._gather_sorted(reverse=True)
         self._draw["u_viewport"] = (float(camera.width), float(camera.height))
-        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
-        self._cull_chunk(0, reverse=True)
-        self._draw["u_clipped"] = False
+        self._buffers["sorted"].bind_to_storage_buffer(6)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=0)
@@ -364,17 +381,18 @@ class SplatRenderer:
     def _draw_front_to_back(self, camera: Camera, chunks: int) -> None:
         """The sorted list in `chunks` chunks into the accumulation target, marking opaque pixels
         and tiles between them."""
+        self._gather_sorted(reverse=False)
         viewport = (float(camera.width), float(camera.height))
-        self._draw["u_viewport"] = viewport
+        self._draw["u_viewport"] = self._draw_clipped["u_viewport"] = viewport
         set_uniforms(self._cull, u_viewport=viewport, u_tiles=self._accumulation.tile_grid)
-        self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
         for chunk in range(chunks):
             if chunk:
                 self._accumulation.mark_opaque(self._bounds)
-            self._cull_chunk(chunk)
-            self._draw["u_clipped"] = chunk > 0
+                self._cull_chunk(chunk)
             self._accumulation.use_for_splats()
-            self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
+            self._buffers["sorted"].bind_to_storage_buffer(6)
+            quads = self._culled_quads if chunk else self._quads
+            quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
 
     # ------------------------------------------------------------------ cleanup
     def _release_buffers(self) -> None:
@@ -384,7 +402,8 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._cull, self._chunker, self._quads, self._command,
+        for obj in (self._prepare, self._draw, self._draw_clipped, self._cull, self._chunker, self._gather, self._quads,
+                    self._culled_quads, self._command,
                     self._chunk_commands, self._chunk_groups, self._bounds, self._bones):
             if obj is not None:
                 obj.release()
