@@ -107,6 +107,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--sort", choices=("gpu", "cpu"), default="gpu", help="depth sort (default: gpu)")
     parser.add_argument("--frames", type=int, metavar="N",
                         help="quit after N frames once loading is done, printing the frame rate (no idling, no layout file)")
+    parser.add_argument("--orbit", type=float, default=0.0, metavar="PX",
+                        help="with --frames: turn the camera by a PX-pixel drag every frame (the moving view's frame rate)")
     parser.add_argument("--screenshot", type=Path, metavar="PNG", help="save the final window to PNG (implies --frames 30)")
     parser.add_argument("--size", type=int, nargs=2, metavar=("W", "H"), default=WINDOW_SIZE, help="window size")
     args = parser.parse_args(argv)
@@ -136,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     smoke = args.frames is not None
     studio = Studio(args.file, sort=args.sort, exit_after_frames=args.frames, initial_rig=args.rig,
-                    persist=not smoke, auto_rig=args.auto_rig, autoplay=args.play)
+                    persist=not smoke, auto_rig=args.auto_rig, autoplay=args.play,
+                    orbit_px=args.orbit)
     if studio.initial_path is None and studio.opener.demo_path is not None:
         studio.initial_path = studio.opener.demo_path
     hello_imgui.run(build_runner_params(studio, tuple(args.size), ini_disable=smoke, idling=not smoke))

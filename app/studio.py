@@ -68,12 +68,14 @@ class Studio:
     exit_after_frames: quit after this many frames drawn once loading has settled (smoke runs,
         screenshots); None runs until the user quits.
     persist: read and write preferences and recovery copies (off for smoke runs).
+    orbit_px: turn the camera by this much of a drag every frame (frame-rate runs of a moving view).
     """
 
     def __init__(self, initial_path: Path | None = None, sort: str = "gpu", exit_after_frames: int | None = None,
                  initial_rig: Path | None = None, persist: bool = True, auto_rig: bool = False,
-                 autoplay: Path | None = None):
+                 autoplay: Path | None = None, orbit_px: float = 0.0):
         self.state = AppState()
+        self.orbit_px = orbit_px
         self.outliner, self.inspector, self.export_dialog = Outliner(), Inspector(), ExportDialog()
         self.gizmo = JointGizmo()
         self.document = DocumentState(self.state, reveal=self.outliner.reveal, rig_replaced=self._rig_replaced,
@@ -150,6 +152,7 @@ class Studio:
         ctx = moderngl.create_context(require=430)
         self.viewport = Viewport(ctx, sort=self.initial_sort)
         self.viewport.always_render = self.exit_after_frames is not None  # frame-rate runs time the renderer
+        self.viewport.auto_orbit_px = self.orbit_px
         self._install_drop_callback()
         self.files.check_recovery()
         if self.initial_path is not None:

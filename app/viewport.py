@@ -34,6 +34,12 @@ BACKGROUND = (0.11, 0.11, 0.13, 1.0)  # rgba, the view's clear colour
 TIMING_WINDOW = 60  # frames in the rolling medians
 MOTION_SCALE = 0.5  # resolution factor while the camera moves (a quarter of the pixels to fill)
 SETTLE_SECONDS = 0.25  # after the last camera change, render at full resolution again
+#: While the camera or the pose moves, the splat budget (SplatRenderer.render(budget=)) is
+#: steered so a frame takes about LOD_FRAME_MS: scaled each frame by LOD_FRAME_MS / the last
+#: frame's time, within [LOD_MIN_SPLATS, all of them]; the first moving frame starts at a quarter
+#: (at least LOD_MIN_SPLATS * 2). Once still, every splat is drawn again.
+LOD_FRAME_MS = 50.0
+LOD_MIN_SPLATS = 5_000
 JOINT_RADIUS = 4.0  # overlay, logical pixels
 BONE_WIDTH = 2.5
 OUTLINE = (12, 12, 16, 200)  # rgba drawn under bones and around joints, for contrast on any splat colour
@@ -93,7 +99,10 @@ class Viewport:
         self.captured: np.ndarray | None = None
         self._rendered_key: tuple | None = None  # what the texture shows; unchanged -> no re-render
         self._last_motion = -1e9
+        self._last_pose_change = -1e9
         self.motion_scale = MOTION_SCALE
+        self.lod_budget: int | None = None  # splats drawn in the last moving frame; None: all
+        self.auto_orbit_px = 0.0  # frame-rate runs: orbit by this drag every frame
         self.always_render = False  # re-render every frame even when nothing changed (frame-rate runs)
         self.frames_rendered = 0
         self.stats_shown_frame = -1
@@ -179,6 +188,7 @@ class Viewport:
                 self.renderer.set_skin(*self._skin)
                 self._skin_bound = True
             self.renderer.set_bone_matrices(matrices)
+            self._last_pose_change = time.perf_counter()  # a playing clip: draw the steered subset
         self.pose_key = key
 
     def frame(self) -> None:
@@ -228,13 +238,20 @@ class Viewport:
             # not start a drag while any item was hovered in this frame or the last
             imgui.dummy((w_logical, h_logical))
             self._press, self._view_active = None, False
-        moving = time.perf_counter() - self._last_motion < SETTLE_SECONDS
+        now = time.perf_counter()
+        if self.auto_orbit_px:
+            self.controller.orbit(self.auto_orbit_px, 0.0)
+            self._last_motion = now
+        moving = now - self._last_motion < SETTLE_SECONDS
+        animating = now - self._last_pose_change < SETTLE_SECONDS
         scale = imgui.get_io().display_framebuffer_scale
         factor = self.motion_scale if moving else 1.0
         self._resize(max(1, int(w_logical * scale.x * factor)), max(1, int(h_logical * scale.y * factor)))
-        key = (self.size, self.controller.camera(*self.size).view.tobytes(), self.renderer.sort_mode, self.pose_key)
+        lod = (moving or animating) and not self._capture_requested
+        key = (self.size, self.controller.camera(*self.size).view.tobytes(), self.renderer.sort_mode, self.pose_key,
+               lod)
         if key != self._rendered_key or self._capture_requested or self.always_render:
-            self._render(measure)
+            self._render(measure, lod)
             self._rendered_key = key
         far = (origin.x + w_logical, origin.y + h_logical)
         self.image_rect = ((origin.x, origin.y), (w_logical, h_logical))
@@ -356,14 +373,27 @@ class Viewport:
         self._fbo = self.ctx.framebuffer(color_attachments=[self._texture])
         self.size = (width, height)
 
-    def _render(self, measure: bool) -> None:
-        """Draw into our framebuffer, then give imgui back the default one and its viewport."""
+    def _render(self, measure: bool, lod: bool = False) -> None:
+        """Draw into our framebuffer, then give imgui back the default one and its viewport.
+        lod: the view or the pose is moving: draw the steered subset (`lod_budget`)."""
         screen_viewport = self.ctx.viewport
         self._fbo.use()
         self.ctx.viewport = (0, 0, *self.size)
         self._fbo.clear(*BACKGROUND)
         if self.has_splats:
-            timings = self.renderer.render(self.controller.camera(*self.size), measure=measure)
+            count = self.renderer.count
+            if not lod:
+                self.lod_budget = None
+            elif self.lod_budget is None:
+                self.lod_budget = min(count, max(2 * LOD_MIN_SPLATS, count // 4))
+            start = time.perf_counter()
+            timings = self.renderer.render(self.controller.camera(*self.size), measure=measure,
+                                           budget=self.lod_budget if self.lod_budget is not None and
+                                           self.lod_budget < count else None)
+            if lod:
+                self.ctx.finish()
+                took_ms = max(1e3 * (time.perf_counter() - start), 1.0)
+                self.lod_budget = int(min(count, max(LOD_MIN_SPLATS, self.lod_budget * LOD_FRAME_MS / took_ms)))
             self.frames_rendered += 1
             if measure:
                 self.timings.add(timings)
