@@ -3,6 +3,8 @@
     docs/images/studio.png       the studio window with the demo rigged, its skeleton drawn
     docs/images/walk_frames.png  a strip of frames of the rigged demo walking (assets/motions/walk.bvh),
                                  the camera circling it
+    docs/images/density.png      the demo's skeleton at three secondary-joint densities (`drive rig
+                                 --density`), drawn over the splats (`drive render --rig`)
 
 The demo is rigged once with the shipped models (`drive rig`); the studio runs under Xvfb (as the
 GUI tests do: `xvfb-run`, a 1280 x 720 screen) and saves its own window (`drive-studio --screenshot`);
@@ -21,7 +23,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
+from PIL import Image, ImageDraw
 
 REPO = Path(__file__).resolve().parents[1]
 DEMO = REPO / "assets" / "demo" / "demo_character.ply"
@@ -34,6 +36,7 @@ STRIP_FRAMES = 5
 FRAME_SIZE = (400, 400)  # of the rendered frames, cropped to the character for the strip
 MARGIN = 16  # pixels around the character in the strip
 COLOURS = 192  # the palette of the stored pictures
+DENSITIES = (0.2, 0.5, 0.8)  # low, the default, high
 
 
 def run(*cmd: str) -> None:
@@ -85,6 +88,28 @@ def walk_strip(rig: Path) -> None:
     save_small(strip, IMAGES / "walk_frames.png")
 
 
+def density_strip() -> None:
+    """The demo rigged at each of DENSITIES (same seed, so the same samples decoded three ways),
+    each skeleton drawn over the front view, labelled with its density and joint count."""
+    import json
+
+    tiles = []
+    for density in DENSITIES:
+        rig, image = WORK / f"density_{density}.rig.json", WORK / f"density_{density}.png"
+        run(sys.executable, "-m", "drive_core.cli", "rig", str(DEMO), "-o", str(rig), "--density", str(density))
+        run(sys.executable, "-m", "drive_core.cli", "render", str(DEMO), "--rig", str(rig), "--view", "front",
+            "--size", *map(str, FRAME_SIZE), "-o", str(image))
+        joints = len(json.loads(rig.read_text())["joints"])
+        tiles.append((Image.open(image).convert("RGB"), f"D = {density}: {joints} joints"))
+    box = character_box([t for t, _ in tiles])
+    w, h = box[2] - box[0], box[3] - box[1]
+    strip = Image.new("RGB", (w * len(tiles), h + 24))
+    for i, (tile, label) in enumerate(tiles):
+        strip.paste(tile.crop(box), (i * w, 24))
+        ImageDraw.Draw(strip).text((i * w + 8, 6), label, fill=(230, 230, 230))
+    save_small(strip, IMAGES / "density.png")
+
+
 def character_box(frames: list[Image.Image]) -> tuple[int, int, int, int]:
     """The box holding the character in every frame (off the black background), plus MARGIN."""
     lit = np.zeros(frames[0].size[::-1], dtype=bool)
@@ -99,11 +124,19 @@ def character_box(frames: list[Image.Image]) -> tuple[int, int, int, int]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rig", type=Path, help="use this rig of the demo instead of rigging it again")
+    parser.add_argument("--only", choices=("studio", "walk", "density"), nargs="+",
+                        help="regenerate only these pictures")
     args = parser.parse_args(argv)
     WORK.mkdir(parents=True, exist_ok=True)
-    rig = args.rig or rig_demo()
-    studio_picture(rig)
-    walk_strip(rig)
+    only = set(args.only or ("studio", "walk", "density"))
+    if only & {"studio", "walk"}:
+        rig = args.rig or rig_demo()
+        if "studio" in only:
+            studio_picture(rig)
+        if "walk" in only:
+            walk_strip(rig)
+    if "density" in only:
+        density_strip()
     return 0
 
 

@@ -47,10 +47,14 @@ STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt"
 JOINT_MODELS = {"gsdiff": {},
                 "regression": {"body": ("baselines/regression.pt", "regression"),
                                "other": ("baselines/other_regression.pt", "other_regression")}}
-#: How kept joints condition the secondary sampler (drive_core.rigging.diffusion.Known): on 5
-#: validation characters re-sampled hair scores IoU 0.44 with "x0", 0.42 with "replace" (a fresh
-#: full sample 0.61; docs/method.md#density-kept-joints-and-the-predictor).
-INPAINT_MODE = "x0"
+#: How kept joints condition the secondary sampler when some groups are re-sampled: None samples
+#: the re-sampled groups unconditioned (the kept joints are only used to drop clusters they
+#: already cover); "x0" and "replace" inpaint them (drive_core.rigging.diffusion.Known). On the
+#: 17 validation characters of data/tpose240 with hair, re-sampled hair scores IoU 0.591
+#: unconditioned and 0.465 with "x0" (a fresh full sample: 0.623; "replace" scored below "x0"
+#: on 5 of them): the model never saw fixed slots in training, and inpainting pulls its other
+#: slots off the hair (docs/method.md#density-kept-joints-and-the-predictor).
+INPAINT_MODE: str | None = None
 #: Denoising steps of each diffusion model when the caller gives none: the body model's mean of 8
 #: samples is most accurate at 4 DDIM steps on the validation split (predictors.BODY_SAMPLES);
 #: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
@@ -248,8 +252,8 @@ class Rigger:
                resample: tuple[str, ...] = SECONDARY_GROUPS) -> tuple[SecondarySamples, Encodings]:
         """The body joints and the secondary samples of one character (canonical frame), and the
         encodings. kept: joints to keep (canonical; all 25 body joints and any secondary ones):
-        the body is not sampled, the secondary sampler is given the kept secondary joints and
-        only clusters of the `resample` groups become new joints."""
+        the body is not sampled, only clusters of the `resample` groups become new joints (the
+        secondary sampler is given the kept secondary joints only when INPAINT_MODE is set)."""
         clock = clock or _Clock()
         enc = self.encodings(inputs)
         gen = torch.Generator().manual_seed(seed)
@@ -264,7 +268,8 @@ class Rigger:
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")
-        fixed = None if kept is None else kept.positions[np.array([g != "body" for g in kept.groups], bool)]
+        fixed = (None if kept is None or INPAINT_MODE is None
+                 else kept.positions[np.array([g != "body" for g in kept.groups], bool)])
         slots, slot_groups, clusters = self._secondary(enc["other"], steps or DEFAULT_STEPS["other"], gen, fixed)
         clock.lap("other joints")
         flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
