@@ -95,7 +95,7 @@ def source_renders(gl_ctx):
 
 RENDERED = {  # file -> the map from its coordinates back to the source PLY's
     "donut_4k.v3.spz": None, "donut_4k.sog": None, "donut_4k_sog": None, "donut_4k.compressed.ply": None,
-    "donut_4k.glb": PLY_TO_GLTF, "ours.spz": None, "ours.sog": None, "ours.glb": None,
+    "donut_4k.glb": PLY_TO_GLTF, "ours.spz": None, "ours.sog": None, "ours.glb": None, "ours.compressed.ply": None,
 }
 
 
