@@ -98,7 +98,8 @@ def character_tiles(gaussians: Gaussians | None, predicted: Skeleton, reference:
 
     cameras = tile_cameras(gaussians, [predicted, reference], size)
     if gaussians is not None and len(gaussians):
-        images = render_images(gaussians, cameras, background=BACKGROUND + (1.0,))
+        # the CPU sort orders equal depths by splat index: the same tiles on every run
+        images = render_images(gaussians, cameras, background=BACKGROUND + (1.0,), sort="cpu")
         bases = [(to_uint8(img).astype(np.float32) * SPLAT_DIM).astype(np.uint8) for img in images]
     else:
         bases = [np.full((size, size, 3), np.round(np.array(BACKGROUND) * 255 * SPLAT_DIM), np.uint8)] * len(cameras)
