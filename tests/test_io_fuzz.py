@@ -273,3 +273,24 @@ def test_references_never_leave_the_folder(tmp_path_factory, uri, image):
         _WATCHING[0] = False
     outside = [p for p in FORBIDDEN_READS if p in (str(secret), "/dev/zero", "/dev/urandom", "/proc/self/mem")]
     assert not outside, outside
+
+
+@pytest.mark.parametrize("mtllib", ["../secret.mtl", "SECRET", "link_out.mtl"])
+def test_an_obj_material_library_outside_its_folder_is_not_read(tmp_path, mtllib):
+    """An OBJ's `mtllib` (and so its textures) resolves only inside the OBJ's folder: one that
+    leaves it is dropped (the mesh loads with default colours) and never opened."""
+    secret = tmp_path / "secret.mtl"
+    secret.write_text("newmtl red\nKd 1 0 0\n")
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "link_out.mtl").symlink_to(secret)
+    name = str(secret) if mtllib == "SECRET" else mtllib
+    (model / "quad.obj").write_text(f"mtllib {name}\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nusemtl red\nf 1 2 3\nf 1 3 4\n")
+    FORBIDDEN_READS.clear()
+    _WATCHING[0] = True
+    try:
+        g = mesh_to_gaussians(model / "quad.obj", n_splats=64).gaussians
+    finally:
+        _WATCHING[0] = False
+    assert str(secret) not in FORBIDDEN_READS
+    assert not np.allclose(g.base_colors, [1, 0, 0], atol=0.05)  # not the outside material's red

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drive_core.errors import DriveError, DriveFormatError, DriveValueError
+from drive_core.files import read_referenced_file
 from drive_core.gaussians import Gaussians
 from drive_core.rotation import matrix_to_quat
 from drive_core.sh import rgb_to_sh_dc
@@ -32,6 +33,7 @@ from drive_core.io.gltf_scene import bind_pose_scene
 
 MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".vrm", ".ply", ".stl", ".off")
 _FILE_TYPES = {".vrm": "glb"}  # extensions trimesh does not know by name
+MAX_REFERENCED_BYTES = 1 << 30  # a material library, texture or buffer a mesh file names
 
 DISC_SPACING_FACTOR = 0.9  # in-plane std = factor * sqrt(area / n): neighbouring discs overlap
 DISC_THICKNESS = 0.01  # normal-direction std as a fraction of the in-plane std
@@ -88,10 +90,34 @@ def _load_scene(source, path):
     if not os.path.isfile(source):
         raise DriveFormatError(path, "no such file")
     ext = os.path.splitext(os.fspath(source))[1].lower()
-    if ext in _FILE_TYPES:
-        with open(source, "rb") as f:
-            return trimesh.load_scene(f, file_type=_FILE_TYPES[ext], process=False)
-    return trimesh.load_scene(source, process=False)
+    with open(source, "rb") as f:
+        return trimesh.load_scene(f, file_type=_FILE_TYPES.get(ext, ext.lstrip(".")), process=False,
+                                  resolver=_folder_resolver(source))
+
+
+def _folder_resolver(source):
+    """A trimesh resolver for the files a mesh file names (an OBJ's material library and
+    textures, a glTF's buffers and images): only regular files inside the mesh's own folder,
+    read by `read_referenced_file` (trimesh drops a material it cannot get)."""
+    from trimesh.resolvers import Resolver
+
+    class FolderResolver(Resolver):
+        def __init__(self, document):
+            self.document = document
+
+        def get(self, name):
+            return read_referenced_file(self.document, str(name), "referenced file", MAX_REFERENCED_BYTES)
+
+        def write(self, name, data):
+            raise DriveValueError("mesh files are read, not written, through their folder")
+
+        def namespaced(self, namespace):
+            return FolderResolver(os.path.join(os.path.dirname(self.document), namespace, "_"))
+
+        def keys(self):
+            return []
+
+    return FolderResolver(source)
 
 
 def _skinned_file(path: str | None):
