@@ -88,12 +88,13 @@ class DocumentState:
         the skin over the file's means, the samples in rig_info. A result for a file no longer open
         or a skeleton edited meanwhile is discarded (returns False, nothing changes)."""
         state = self.state
-        if not state.is_current(request) or state.editor is None or state.editor.skeleton is not request.keep:
+        base = request.keep if request.base is None else request.base
+        if not state.is_current(request) or state.editor is None or state.editor.skeleton is not base:
             what = "file that is no longer open" if not state.is_current(request) else "skeleton edited meanwhile"
             state.status = f"Discarded the joints re-sampled for a {what}"
             return False
         to_file = np.linalg.inv(request.orientation)
-        kept = [n for n, g in zip(request.keep.names, request.keep.groups) if g not in request.resample]
+        kept = [n for n, g in zip(request.keep.names, request.keep.groups) if request.fill or g not in request.resample]
         skeleton = _with_positions_of(predicted.rig.skeleton.transformed(to_file), request.keep, kept)
         samples = predicted.samples
         if samples is not None:
@@ -102,8 +103,8 @@ class DocumentState:
                 samples = replace(samples, kept=_with_positions_of(samples.kept, request.keep, samples.kept.names))
         skin = SkinWeights(state.document.original.means, predicted.rig.skin.joint_index,
                            predicted.rig.skin.joint_weight)
-        groups = " and ".join(request.resample)
-        self.replace_skeleton(skeleton, f"Re-sample {groups} (seed {request.seed})", skin)
+        what = " and ".join(request.resample) if not request.fill else f"{request.resample[0]} chain"
+        self.replace_skeleton(skeleton, f"Re-sample {what} (seed {request.seed})", skin)
         state.rig_info = RigInfo(request.steps, request.seed, dict(predicted.timings), predicted.warnings,
                                  load_seconds, request.predictor, samples)
         return True

@@ -305,6 +305,11 @@ def _secondary_joints(job: "RigPrediction", document: "DocumentState") -> None:
     if imgui.button("Re-sample selected group"):
         job.resample_group(selected)
     imgui.set_item_tooltip("New joints for the selected joint's group (hair, cloth or accessory)")
+    imgui.same_line()
+    if imgui.button("Re-sample selected chain"):
+        job.resample_chain(joint)
+    imgui.set_item_tooltip("New joints where the selected joint and its descendants of its group are; every other "
+                           "joint, of every group, stays exactly where it is")
     imgui.end_disabled()
     imgui.end_disabled()
 

@@ -232,6 +232,28 @@ class RigPrediction:
         if self.job.start(request):
             state.status = f"Re-sampling the {group} of {state.document.source.name} (seed {request.seed})..."
 
+    def resample_chain(self, joint: int) -> None:
+        """New joints where the secondary `joint` and its descendants of the same group are (the
+        region is re-sampled: every other joint, of every group, stays exactly as it is): the
+        next seed (ignored for a body joint, while a prediction runs or without a rig)."""
+        state = self.document.state
+        if state.document is None or state.editor is None or self.job.busy:
+            return
+        skeleton = state.editor.skeleton
+        group = skeleton.groups[joint]
+        if group == "body":
+            return
+        chain = {joint}
+        for j in range(len(skeleton)):  # parents come before children
+            if skeleton.parents[j] in chain and skeleton.groups[j] == group:
+                chain.add(j)
+        keep, _ = skeleton.subset(np.array([j not in chain for j in range(len(skeleton))], dtype=bool))
+        self.seed += 1
+        request = state.rig_request(self.steps, self.seed, self.predictor, keep, (group,), fill=True, base=skeleton)
+        if self.job.start(request):
+            state.status = (f"Re-sampling the chain of {skeleton.names[joint]} "
+                            f"({len(chain)} joints, seed {request.seed})...")
+
     def cancel(self) -> None:
         self.job.cancel()
 

@@ -146,12 +146,13 @@ def predicted_rig(arrays: dict, points: np.ndarray) -> PredictedRig:
                         samples)
 
 
-def rig_options(steps: int, seed: int, predictor: str, keep: Skeleton | None, resample: tuple[str, ...]) -> dict:
-    """A request's options: Rigger.rig's keywords (keep and resample only when joints are kept)
-    and the predictor."""
+def rig_options(steps: int, seed: int, predictor: str, keep: Skeleton | None, resample: tuple[str, ...],
+                fill: bool = False) -> dict:
+    """A request's options: Rigger.rig's keywords (keep, resample and fill only when joints are
+    kept) and the predictor."""
     options = {"steps": steps or None, "seed": seed, "predictor": predictor}
     if keep is not None:
-        options.update(keep=skeleton_arrays(keep), resample=tuple(resample))
+        options.update(keep=skeleton_arrays(keep), resample=tuple(resample), fill=bool(fill))
     return options
 
 

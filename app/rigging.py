@@ -180,7 +180,7 @@ class RigJob:
         self.request, self._cancelled, self._started = request, False, time.perf_counter()
         self.progress = (self._stages[0], 0.0) if self._stages else (LOADING_STAGE, 0.0)
         keep = None if request.keep is None else request.keep.transformed(request.orientation)
-        options = rig_options(request.steps, request.seed, request.predictor, keep, request.resample)
+        options = rig_options(request.steps, request.seed, request.predictor, keep, request.resample, request.fill)
         self._process.send(("rig", gaussians_arrays(request.gaussians), options))
         return True
 

@@ -95,6 +95,8 @@ class RigRequest:
     predictor: str = PREDICTORS[0]
     keep: Skeleton | None = None
     resample: tuple[str, ...] = ()
+    fill: bool = False  # keep's joints of the resample groups stay too: a region is re-sampled
+    base: Skeleton | None = None  # the skeleton keep was cut from (None: keep itself)
 
 
 @dataclass(frozen=True)
@@ -190,14 +192,14 @@ class AppState:
 
     # ------------------------------------------------------------------ predicted rigs
     def rig_request(self, steps: int, seed: int, predictor: str = PREDICTORS[0], keep: Skeleton | None = None,
-                    resample: tuple[str, ...] = ()) -> RigRequest:
+                    resample: tuple[str, ...] = (), fill: bool = False, base: Skeleton | None = None) -> RigRequest:
         """What to hand the rigger for the document as shown now (keep: file frame); raises
         DriveValueError with no document."""
         if self.document is None:
             raise DriveValueError("open the splats before predicting their rig")
         doc = self.document
         return RigRequest(self.document_serial, doc.orientation.copy(), doc.gaussians, int(steps), int(seed),
-                          predictor, keep, tuple(resample))
+                          predictor, keep, tuple(resample), fill, base)
 
     def is_current(self, request: RigRequest) -> bool:
         """Whether `request`'s file is still the open document (turning it does not matter: the

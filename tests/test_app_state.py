@@ -531,3 +531,34 @@ def test_a_resample_for_a_skeleton_edited_meanwhile_is_discarded():
     edited = state.rig
     assert not doc.accept_resampled(request, PredictedRig(edited, {}, ()))
     assert state.rig is edited and "edited meanwhile" in state.status
+
+
+def test_resampling_the_selected_chain_keeps_every_other_joint_of_every_group():
+    from app.rig_worker import PredictedRig
+    from app.rigging import RigDone, RigOutcome
+    from drive_core.rig import Rig
+    from drive_core.skeleton import Skeleton
+
+    state, doc, prediction, samples = density_studio()
+    before = state.rig.skeleton
+    hair = [i for i, g in enumerate(before.groups) if g == "hair"]
+    prediction.resample_chain(hair[0])
+    (request,) = prediction.job.started
+    assert request.fill and request.resample == ("hair",) and request.base is before
+    assert before.names[hair[0]] not in request.keep.names and len(request.keep) < len(before)
+    # what the rigger returns (studio frame): every kept joint, and one new hair joint
+    keep_studio = request.keep.transformed(request.orientation)
+    names = list(keep_studio.names) + ["J_Sec_Hair_New"]
+    parents = [None if p < 0 else keep_studio.names[p] for p in keep_studio.parents] + ["J_Bip_C_Head"]
+    positions = np.vstack([keep_studio.positions, keep_studio.positions[keep_studio.index("J_Bip_C_Head")] + 0.02])
+    skeleton = Skeleton.from_parent_names(names, parents, positions, list(keep_studio.groups) + ["hair"])
+    rig = Rig(skeleton, nearest_skin(skeleton, request.gaussians.means))
+    prediction.job.done = RigDone(RigOutcome(request, PredictedRig(rig, {}, (), None), False), None, 0.1)
+    prediction.take_result()
+    after = state.rig.skeleton
+    for j, name in enumerate(request.keep.names):  # every kept joint, hair too, bit for bit in the file's frame
+        assert after.positions[after.index(name)].tobytes() == request.keep.positions[j].tobytes(), name
+    assert "J_Sec_Hair_New" in after.names and before.names[hair[0]] not in after.names
+    assert doc.undo_label() == "Re-sample hair chain (seed 1)"
+    doc.undo()
+    assert state.rig.skeleton is before

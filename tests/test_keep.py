@@ -78,6 +78,23 @@ def test_keep_leaves_every_other_joint_bit_identical(rigged, resample):
     assert d.max() < 0.05 * span[1]
 
 
+def test_fill_re_samples_a_region_keeping_the_rest_of_its_group(rigged):
+    """fill=True keeps every joint of KEEP, the re-sampled group's other chains included, and
+    adds new joints of that group only where KEEP has none: here where one tip was."""
+    rigger, character, first = rigged
+    sk = first.rig.skeleton
+    group = max(("hair", "cloth"), key=sk.groups.count)
+    members = [i for i, g in enumerate(sk.groups) if g == group]
+    tips = [i for i in members if not any(sk.parents[j] == i and sk.groups[j] == group for j in range(len(sk)))]
+    keep, _ = sk.subset(np.array([j != tips[0] for j in range(len(sk))], dtype=bool))  # redo one tip
+    assert keep.groups.count(group) > 0  # other joints of the group are there to keep
+    again = rigger.rig(character.gaussians, seed=3, keep=keep, resample=(group,), fill=True).rig.skeleton
+    for name in keep.names:
+        assert _joint(again, name) == _joint(keep, name), name
+    new = [i for i, n in enumerate(again.names) if n not in keep.names]
+    assert all(again.groups[i] == group for i in new)
+
+
 def test_keep_option(tmp_path, capsys):
     character = generate_character(424242, n_splats=6_000, config=T_POSE)
     src = tmp_path / "c.ply"

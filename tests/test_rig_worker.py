@@ -84,7 +84,7 @@ class KeepingRigger:
             raise DriveValueError("baselines/regression.pt: missing model file")
         self.predictor = predictor
 
-    def rig(self, gaussians, steps, seed, progress, keep=None, resample=()):
+    def rig(self, gaussians, steps, seed, progress, keep=None, resample=(), fill=False):
         rig = expected_rig(gaussians, seed)
         if keep is not None:
             rig = Rig(keep, SkinWeights(gaussians.means, rig.skin.joint_index, rig.skin.joint_weight))

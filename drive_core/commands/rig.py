@@ -102,6 +102,7 @@ class RigSettings:
     density: float | dict | None = None
     keep: str | None = None
     resample: tuple[str, ...] = ()
+    fill: bool = False
     threads: int | None = None
 
     @classmethod
@@ -112,7 +113,7 @@ class RigSettings:
         return cls(models=args.models, joints=args.joints, predictor=args.predictor,
                    no_pull_inside=args.no_pull_inside, steps=args.steps, seed=args.seed, up=up, facing=facing,
                    density=parse_density(args.density), keep=args.keep, resample=parse_groups(args.resample),
-                   threads=args.threads)
+                   fill=args.fill, threads=args.threads)
 
     def keep_skeleton(self, source: Path):
         """--keep: the rig file's skeleton; with a folder, its NAME.rig.json for `source`."""
@@ -141,7 +142,7 @@ def rig_one(rigger: Callable, settings: RigSettings, source: Path, output: Path)
     t0 = time.perf_counter()
     result = rigger.rig(g, skin_points=points, steps=settings.steps, seed=settings.seed, up=settings.up,
                         facing=settings.facing, source=source.name, density=settings.density, keep=keep,
-                        resample=settings.resample)
+                        resample=settings.resample, fill=settings.fill)
     rig_s = time.perf_counter() - t0
     write_rig(output, result.rig)
     return result, len(points), what, rig_s
@@ -276,6 +277,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(names, parents, positions) and sample the rest anew around them")
     p.add_argument("--resample", default="hair,cloth,accessory", metavar="GROUPS",
                    help="with --keep: the groups sampled anew (default hair,cloth,accessory: all secondary)")
+    p.add_argument("--fill", action="store_true",
+                   help="with --keep: keep KEEP's joints of the --resample groups too and add new ones only where "
+                        "none is kept (re-sample a region: delete its joints from KEEP first)")
     p.add_argument("--no-pull-inside", action="store_true",
                    help="keep body joints where the model puts them, even outside the character")
     _common(p)

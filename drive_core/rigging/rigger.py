@@ -329,7 +329,8 @@ class Rigger:
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int | None = None, seed: int = 0,
             up: str | None = None, facing: str | None = None, source: str = "",
             progress: Callable[[str, float], bool | None] | None = None, density: Density = None,
-            keep: Skeleton | None = None, resample: tuple[str, ...] = SECONDARY_GROUPS) -> RigResult:
+            keep: Skeleton | None = None, resample: tuple[str, ...] = SECONDARY_GROUPS,
+            fill: bool = False) -> RigResult:
         """Rig `g` (file coordinates). skin_points: (M, 3) elements to skin in file coordinates
         (default: g.means; mesh vertices for a mesh input). progress(stage, fraction) is called
         after each of STAGES; returning False cancels (RigCancelled). steps: denoising steps of
@@ -337,10 +338,12 @@ class Rigger:
         density: how many secondary joints (drive_core.rigging.decoding.decode; None: the
         expected-IoU choice). keep: joints to keep exactly (file coordinates; all 25 body joints
         and any secondary ones); the secondary joints of the `resample` groups are sampled anew
+        (fill: keep KEEP's joints of those groups too and add new ones only where none is kept,
+        which re-samples a region: pass KEEP without the joints to redo)
         around them."""
         _check_input(g)
         if keep is not None:
-            keep = _kept_joints(keep, resample)
+            keep = _kept_joints(keep, resample, fill)
         clock = _Clock(progress)
         to_canonical, rot, conf = self.canonical_transform(g, up, facing)
         clock.lap("orientation")
@@ -377,15 +380,17 @@ class Rigger:
         return SkinWeights(pts.astype(np.float32), index, weight)
 
 
-def _kept_joints(keep: Skeleton, resample: tuple[str, ...]) -> Skeleton:
-    """The joints of `keep` outside the `resample` groups (children of a dropped joint re-attach
-    to its nearest kept ancestor); every body joint must be there."""
+def _kept_joints(keep: Skeleton, resample: tuple[str, ...], fill: bool = False) -> Skeleton:
+    """The joints of `keep` outside the `resample` groups, or all of them with `fill` (children of
+    a dropped joint re-attach to its nearest kept ancestor); every body joint must be there."""
     unknown = sorted(set(resample) - set(SECONDARY_GROUPS))
     if unknown:
         raise DriveValueError(f"cannot re-sample group {unknown[0]!r}: use {', '.join(SECONDARY_GROUPS)}")
     missing = [n for n in BODY_JOINTS if n not in keep.names]
     if missing:
         raise DriveValueError(f"the kept rig lacks body joint {missing[0]} (keep a rig made by drive rig)")
+    if fill:
+        return keep
     kept, _ = keep.subset(np.array([g not in resample for g in keep.groups], dtype=bool))
     return kept
 
