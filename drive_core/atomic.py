@@ -22,16 +22,19 @@ from drive_core.errors import DriveError
 @contextmanager
 def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path beside `path` (ending in `suffix`, so tools that pick formats by
-    extension still work); on success it replaces `path`. OS errors become DriveError."""
+    extension still work); on success it replaces `path`. OS errors become DriveError. SIGTERM
+    and SIGINT are held while the temporary file is made and while it is removed, so a signal
+    (which raises in the main thread) cannot land between creating it and owning its clean-up."""
     target = Path(path)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         mode = target.stat().st_mode & 0o777 if target.exists() else 0o644
-        fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=suffix)
-        os.close(fd)
+        with _signals_held():
+            fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=suffix)
+            os.close(fd)
+            tmp = Path(name)
     except OSError as exc:
         raise DriveError(f"{target}: cannot write: {exc.strerror or exc}") from None
-    tmp = Path(name)
     try:
         yield tmp
         os.chmod(tmp, mode)
@@ -40,8 +43,23 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
     except OSError as exc:
         raise DriveError(f"{target}: cannot write: {exc.strerror or exc}") from None
     finally:
-        if tmp.exists():
-            tmp.unlink()
+        with _signals_held():
+            if tmp.exists():
+                tmp.unlink()
+
+
+@contextmanager
+def _signals_held() -> Iterator[None]:
+    """Hold SIGTERM and SIGINT (delivered on leaving) in the main thread; elsewhere a no-op."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held = {signal.SIGTERM, signal.SIGINT}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def write_atomic(path: str | os.PathLike, payloads: Iterable[bytes]) -> None:
@@ -54,7 +72,8 @@ def write_atomic_files(files: Sequence[tuple[str | os.PathLike, bytes]]) -> None
     """Write each (path, data) to a temporary file beside it and fsync them all; only then rename
     them over their targets, in the given order. Nothing is renamed if any write fails."""
     with ExitStack() as stack:
-        temps = [stack.enter_context(atomic_output(path, suffix=Path(path).suffix)) for path, _ in reversed(files)]
+        with _signals_held():  # every temporary file's clean-up is registered before a signal lands
+            temps = [stack.enter_context(atomic_output(path, suffix=Path(path).suffix)) for path, _ in reversed(files)]
         for tmp, (_, data) in zip(reversed(temps), files):
             _write_synced(tmp, [data])
     # leaving the stack renamed them last-entered first: in the given order
