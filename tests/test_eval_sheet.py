@@ -49,7 +49,7 @@ def test_tiles_draw_both_skeletons_over_the_dimmed_splats(gl_ctx):
     cameras = tile_cameras(c.gaussians, [pred, ref])
     assert len(tiles) == 2 and all(t.shape == (TILE, TILE, 3) and t.dtype == np.uint8 for t in tiles)
     plain = [(to_uint8(i).astype(np.float32) * SPLAT_DIM).astype(np.uint8)
-             for i in render_images(c.gaussians, cameras, background=sheet.BACKGROUND + (1.0,))]
+             for i in render_images(c.gaussians, cameras, background=sheet.BACKGROUND + (1.0,), sort="cpu")]
     for tile, base, cam in zip(tiles, plain, cameras):
         pred_px = cam.project(pred.positions)[0]
         assert all(_near(tile, p, PREDICTED_COLOR, 0) for p in pred_px)
