@@ -8,6 +8,7 @@ that by a digest (see drive_core/rig.py)."""
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import tempfile
@@ -33,6 +34,7 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
             fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=suffix)
             os.close(fd)
             tmp = Path(name)
+            _LIVE.add(tmp)
     except OSError as exc:
         raise DriveError(f"{target}: cannot write: {exc.strerror or exc}") from None
     try:
@@ -46,6 +48,22 @@ def atomic_output(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
         with _signals_held():
             if tmp.exists():
                 tmp.unlink()
+            _LIVE.discard(tmp)
+
+
+#: Temporary files made and not yet renamed or removed; whatever an interrupted unwinding leaves
+#: here is removed when the interpreter exits (after Ctrl-C or SIGTERM too).
+_LIVE: set[Path] = set()
+
+
+@atexit.register
+def _remove_leftovers() -> None:
+    for tmp in list(_LIVE):
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+    _LIVE.clear()
 
 
 @contextmanager
