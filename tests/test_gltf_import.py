@@ -158,6 +158,21 @@ def test_fuzzy_names_read_limb_chains_and_the_spine():
         "leg_R_1": "J_Bip_R_UpperLeg"}
 
 
+def test_fuzzy_hips_is_the_named_hips_when_the_legs_hang_from_a_root():
+    # Root at the floor holds both the torso chain (from Hips) and the legs, as Quaternius rigs do
+    names = ["Root", "Hips", "Abdomen", "Torso", "Chest", "Neck", "Head", "UpperLeg.L", "LowerLeg.L", "Foot.L",
+             "UpperLeg.R", "LowerLeg.R", "Foot.R"]
+    parents = np.array([-1, 0, 1, 2, 3, 4, 5, 0, 7, 8, 0, 10, 11])
+    positions = np.array([[0, 0, 0], [0, 1.0, 0], [0, 1.1, 0], [0, 1.25, 0], [0, 1.38, 0], [0, 1.5, 0], [0, 1.6, 0],
+                          [0.1, 1.0, 0], [0.1, 0.55, 0], [0.1, 0.1, 0], [-0.1, 1.0, 0], [-0.1, 0.55, 0],
+                          [-0.1, 0.1, 0]])
+    named = {names[j]: v for j, v in fuzzy_body_names(names, parents, positions).items()}
+    assert "Root" not in named
+    assert {k: named[k] for k in ("Hips", "Abdomen", "Torso", "Chest")} == {
+        "Hips": "J_Bip_C_Hips", "Abdomen": "J_Bip_C_Spine", "Torso": "J_Bip_C_Chest", "Chest": "J_Bip_C_UpperChest"}
+    assert named["UpperLeg.L"] == "J_Bip_L_UpperLeg" and named["Foot.R"] == "J_Bip_R_Foot"
+
+
 def test_rigged_sample_moves_weights_onto_the_splats(tmp_path):
     path = write_glb(tmp_path / "ladder.glb", build())
     sample = rigged_sample(path, n_splats=500, seed=3)

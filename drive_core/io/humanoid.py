@@ -79,6 +79,8 @@ _LIMB_WORDS = (
     ("knee", "leg", "LowerLeg"), ("lowerleg", "leg", "LowerLeg"), ("foot", "leg", "Foot"),
     ("ankle", "leg", "Foot"), ("toe", "leg", "ToeBase"), ("ball", "leg", "ToeBase"), ("leg", "leg", None),
 )
+#: Centre joint names that are the hips themselves (`_tokens` form).
+_HIPS_TOKENS = {("C", "hips"), ("C", "hip"), ("C", "pelvis")}
 _LIMB_SLOTS = {"arm": ("Shoulder", "UpperArm", "LowerArm", "Hand"), "leg": ("UpperLeg", "LowerLeg", "Foot", "ToeBase")}
 
 
@@ -134,7 +136,8 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     `arm`/`leg` take slots by their order in the chain (three arm joints are upper arm, forearm,
     hand; leg joints fill upper leg, lower leg, foot, toes). Neck and head: `neck`/`head`
     words; a chain of neck joints without a head joint ends in the head. Hips: the nearest
-    common ancestor of both upper legs and the neck (or head). Spine: the joints between hips
+    common ancestor of both upper legs and the neck (or head), or the first joint named hips or pelvis
+    below it on the way to the neck (rigs whose legs hang from a root under the hips). Spine: the joints between hips
     and neck, without zero-length ones: one is Spine, two Spine and Chest, more give Spine
     (first), Chest (second last) and UpperChest (last). Fingers, eyes, ends, tails, twist bones
     and the like are never body joints.
@@ -180,9 +183,12 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     hips = _common_ancestor([*legs, top], parents)
     if hips < 0 or hips in out:
         return out
+    above_top = _ancestors(top, parents)
+    named = [j for j in reversed(above_top[1:above_top.index(hips) + 1]) if _tokens(names[j]) in _HIPS_TOKENS]
+    if named:  # legs hung from a root below the hips (Root -> Hips -> spine, Root -> legs)
+        hips = named[0]
     out[hips] = "J_Bip_C_Hips"
     extent = float(np.ptp(positions, axis=0).max()) if len(positions) else 0.0
-    above_top = _ancestors(top, parents)
     between = reversed(above_top[1:above_top.index(hips)])  # hips (exclusive) down to the neck (exclusive)
     path = [j for j in between if j not in out and np.linalg.norm(positions[j] - positions[parents[j]]) > 1e-3 * extent]
     spine = {1: ("Spine",), 2: ("Spine", "Chest")}.get(len(path), ("Spine", "Chest", "UpperChest"))
