@@ -34,8 +34,8 @@ REAL_FILES = {
     "khronos_RiggedFigure.glb": (19, UPPER_CHEST | SHOULDERS, "fuzzy", "toes"),
     "khronos_RiggedSimple.glb": (2, set(CORE_BODY_JOINTS), "fuzzy", "kept"),
     "khronos_Fox.glb": (24, UPPER_CHEST | SHOULDERS | {"J_Bip_L_ToeBase", "J_Bip_R_ToeBase"}, "fuzzy", "left side"),
-    "kenney_mini_character-female-a.glb": (7, set(CORE_BODY_JOINTS) - {
-        "J_Bip_C_Hips", "J_Bip_C_Spine", "J_Bip_C_Head", "J_Bip_L_UpperArm", "J_Bip_R_UpperArm", "J_Bip_L_UpperLeg",
+    "kenney_mini_character-female-a.glb": (7, set(CORE_BODY_JOINTS) - {  # its root is at the floor: no hips
+        "J_Bip_C_Spine", "J_Bip_C_Head", "J_Bip_L_UpperArm", "J_Bip_R_UpperArm", "J_Bip_L_UpperLeg",
         "J_Bip_R_UpperLeg"}, "fuzzy", "left side"),
     "madjin_cryptovoxels.vrm": (57, UPPER_CHEST, "vrm0", "vrm0"),
     "godotvrm_Godette_vrm_v4.vrm": (68, UPPER_CHEST, "vrm0", "vrm0"),
@@ -148,6 +148,7 @@ def test_fuzzy_names_read_limb_chains_and_the_spine():
              "leg_L_1", "leg_L_2", "leg_L_3", "leg_L_4", "leg_R_1"]
     parents = np.array([-1, 0, 1, 2, 3, 2, 5, 6, 0, 8, 9, 10, 0])
     positions = np.arange(len(names) * 3, dtype=float).reshape(-1, 3)
+    positions[0] = (positions[8] + positions[12]) / 2  # the pelvis between the upper legs
     got = fuzzy_body_names(names, parents, positions)
     named = {names[j]: v for j, v in got.items()}
     assert named == {
@@ -171,6 +172,19 @@ def test_fuzzy_hips_is_the_named_hips_when_the_legs_hang_from_a_root():
     assert {k: named[k] for k in ("Hips", "Abdomen", "Torso", "Chest")} == {
         "Hips": "J_Bip_C_Hips", "Abdomen": "J_Bip_C_Spine", "Torso": "J_Bip_C_Chest", "Chest": "J_Bip_C_UpperChest"}
     assert named["UpperLeg.L"] == "J_Bip_L_UpperLeg" and named["Foot.R"] == "J_Bip_R_Foot"
+
+
+def test_fuzzy_names_give_no_hips_to_a_root_at_the_floor():
+    # a short-legged mini: the root at the floor holds the legs and the torso, nothing sits at the hips
+    names = ["root", "leg-left", "leg-right", "torso", "arm-left", "arm-right", "head"]
+    parents = np.array([-1, 0, 0, 0, 3, 3, 3])
+    positions = np.array([[0, 0, 0], [0.08, 0.18, 0], [-0.08, 0.18, 0], [0, 0.18, 0], [0.1, 0.29, 0],
+                          [-0.1, 0.29, 0], [0, 0.34, 0]])
+    named = {names[j]: v for j, v in fuzzy_body_names(names, parents, positions).items()}
+    assert "root" not in named and named["torso"] == "J_Bip_C_Spine" and named["head"] == "J_Bip_C_Head"
+    assert named["leg-left"] == "J_Bip_L_UpperLeg" and named["arm-right"] == "J_Bip_R_UpperArm"
+    positions[0] = [0, 0.17, 0]  # the same rig with its root at the hips names it so
+    assert fuzzy_body_names(names, parents, positions)[0] == "J_Bip_C_Hips"
 
 
 def test_rigged_sample_moves_weights_onto_the_splats(tmp_path):

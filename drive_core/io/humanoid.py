@@ -79,6 +79,9 @@ _LIMB_WORDS = (
     ("knee", "leg", "LowerLeg"), ("lowerleg", "leg", "LowerLeg"), ("foot", "leg", "Foot"),
     ("ankle", "leg", "Foot"), ("toe", "leg", "ToeBase"), ("ball", "leg", "ToeBase"), ("leg", "leg", None),
 )
+#: The hips lie within this many times the upper legs' spacing of the legs' midpoint (rigs here:
+#: 0.05 to 0.9); a common ancestor farther away is a root (Kenney minis: 1.07, at the floor).
+HIPS_REACH = 1.0
 #: Centre joint names that are the hips themselves (`_tokens` form).
 _HIPS_TOKENS = {("C", "hips"), ("C", "hip"), ("C", "pelvis")}
 _LIMB_SLOTS = {"arm": ("Shoulder", "UpperArm", "LowerArm", "Hand"), "leg": ("UpperLeg", "LowerLeg", "Foot", "ToeBase")}
@@ -137,7 +140,9 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     hand; leg joints fill upper leg, lower leg, foot, toes). Neck and head: `neck`/`head`
     words; a chain of neck joints without a head joint ends in the head. Hips: the nearest
     common ancestor of both upper legs and the neck (or head), or the first joint named hips or pelvis
-    below it on the way to the neck (rigs whose legs hang from a root under the hips). Spine: the joints between hips
+    below it on the way to the neck (rigs whose legs hang from a root under the hips); none when
+    that joint is farther than HIPS_REACH leg spacings from the upper legs (the spine still counts
+    from it). Spine: the joints between hips
     and neck, without zero-length ones: one is Spine, two Spine and Chest, more give Spine
     (first), Chest (second last) and UpperChest (last). Fingers, eyes, ends, tails, twist bones
     and the like are never body joints.
@@ -187,7 +192,9 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     named = [j for j in reversed(above_top[1:above_top.index(hips) + 1]) if _tokens(names[j]) in _HIPS_TOKENS]
     if named:  # legs hung from a root below the hips (Root -> Hips -> spine, Root -> legs)
         hips = named[0]
-    out[hips] = "J_Bip_C_Hips"
+    legs_mid, legs_apart = positions[legs].mean(axis=0), np.linalg.norm(positions[legs[0]] - positions[legs[1]])
+    if np.linalg.norm(positions[hips] - legs_mid) <= HIPS_REACH * legs_apart:  # else a root, not the hips
+        out[hips] = "J_Bip_C_Hips"
     extent = float(np.ptp(positions, axis=0).max()) if len(positions) else 0.0
     between = reversed(above_top[1:above_top.index(hips)])  # hips (exclusive) down to the neck (exclusive)
     path = [j for j in between if j not in out and np.linalg.norm(positions[j] - positions[parents[j]]) > 1e-3 * extent]
