@@ -79,7 +79,7 @@ def test_detect_orientation_returns_a_proper_cube_rotation():
     model = OrientationNet((16, 32), 32)
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(600, 3)).astype(np.float32)
-    rotation, confidence, probs = detect_orientation(model, pts, rng.random((600, 3)))
+    rotation, confidence, probs = detect_orientation(model, [(pts, rng.random((600, 3)))])
     assert rotation.shape == (3, 3) and probs.shape == (24,)
     np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(rotation) == pytest.approx(1.0)

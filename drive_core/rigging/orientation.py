@@ -87,13 +87,10 @@ class OrientationNet(nn.Module):
 
 
 @torch.no_grad()
-def detect_orientation(model: OrientationNet, points: np.ndarray,
-                       colors: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
-    """points (N, 3) in the file's coordinates, colors (N, 3) float in [0, 1] ->
-    (rotation (3, 3) float64 taking the file's axes to +Y up / +Z facing, confidence (the winning
-    class's probability), probabilities (24,) float64 over CUBE_ROTATIONS).
-
-    Clouds of more than ORIENTATION_POINTS points are farthest-point subsampled first."""
+def orientation_probabilities(model: OrientationNet, points: np.ndarray, colors: np.ndarray) -> np.ndarray:
+    """points (N, 3) in the file's coordinates, colors (N, 3) float in [0, 1] -> probabilities
+    (24,) float64 over CUBE_ROTATIONS. Clouds of more than ORIENTATION_POINTS points are
+    farthest-point subsampled first."""
     points = np.asarray(points, dtype=np.float32)
     colors = np.asarray(colors, dtype=np.float32)
     if len(points) > ORIENTATION_POINTS:
@@ -101,6 +98,14 @@ def detect_orientation(model: OrientationNet, points: np.ndarray,
         points, colors = points[keep], colors[keep]
     pts = normalise_cloud(torch.from_numpy(points))[None]
     logits = model(pts, torch.from_numpy(colors)[None])[0]
-    probs = torch.softmax(logits.double(), dim=0).numpy()
+    return torch.softmax(logits.double(), dim=0).numpy()
+
+
+def detect_orientation(model: OrientationNet, draws) -> tuple[np.ndarray, float, np.ndarray]:
+    """draws: (points (N, 3), colors (N, 3)) pairs, samples of one cloud in the file's
+    coordinates -> (rotation (3, 3) float64 taking the file's axes to +Y up / +Z facing,
+    confidence (the winning class's probability), probabilities (24,) float64 over
+    CUBE_ROTATIONS, the mean of the draws' `orientation_probabilities`)."""
+    probs = np.mean([orientation_probabilities(model, p, c) for p, c in draws], axis=0)
     k = int(np.argmax(probs))
     return CUBE_ROTATIONS[k].T.copy(), float(probs[k]), probs

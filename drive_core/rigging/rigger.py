@@ -65,6 +65,9 @@ DEFAULT_STEPS = {"body": 4, "other": 4}
 SAMPLING_POOL = 10_000
 #: Opaque means the orientation classifier's own farthest-point sample is drawn from.
 ORIENTATION_POOL = 8_000
+#: Pools (seeds 0, 1, ...) whose classifier probabilities are averaged: one sample's farthest
+#: points can tip a close front/back call (a real val file was right on 5 of 6 pools).
+ORIENTATION_DRAWS = 4
 #: Below this orientation confidence, or with the surface this far (median, canonical units)
 #: from the body bones, the input is reported as not looking humanoid (the rig is still made).
 MIN_ORIENTATION_CONFIDENCE = 0.5
@@ -204,9 +207,8 @@ class Rigger:
 
         if up is not None and facing is not None:
             return axes_rotation(up, facing), 1.0
-        opaque = _opaque_pool(g, ORIENTATION_POOL, 0)
-        with torch.no_grad():
-            rot, conf, probs = detect_orientation(self.models["orientation"], g.means[opaque], g.base_colors[opaque])
+        pools = [_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)]
+        rot, conf, _ = detect_orientation(self.models["orientation"], [(g.means[i], g.base_colors[i]) for i in pools])
         if up is not None:  # keep the detected facing among those perpendicular to the given up
             return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf)
         if facing is not None:
