@@ -110,6 +110,7 @@ models: setup
 	# fine-tuned on them (the secondary model stays synthetic-only: docs/method.md).
 	$(DRIVE) dataset fetch-real --out data/real --formats glb,gltf,vrm
 	$(DRIVE) dataset build --from data/real --categories realistic,stylised --out data/real_humanoid --workers 2
+	$(DRIVE) dataset build --from data/real --categories stylised --out data/real_stylised --workers 2
 	$(DRIVE) dataset build --synthetic 500 --out data/posed500 --workers 2 --seed 1
 	$(DRIVE) dataset build --synthetic 300 --out data/tpose300 --workers 2 --seed 2 --rest-poses tpose
 	$(DRIVE) train --data "$(REAL_MIX)" --stage orientation --out runs/orientation_real --init assets/models/orientation.pt \
@@ -124,7 +125,9 @@ models: setup
 	  --encoder assets/models/baselines/regression.pt --init runs/body_real3/model.pt --epochs 6 --lr 0.0002 --threads 2
 	$(DRIVE) train --data "data/real_humanoid*2,data/posed500" --stage skin --out runs/skin_real --encoder assets/models/skin.pt \
 	  --init assets/models/skin.pt --epochs 2 --lr 0.0003 --threads 1
-	$(DRIVE) publish runs/orientation_real --to assets/models/orientation.pt --title "Up and facing classifier"
+	$(DRIVE) train --data "data/real_humanoid*3,data/real_stylised*8,data/posed500" --stage orientation --out runs/orient_ft \
+	  --init runs/orientation_real/model.pt --epochs 6 --lr 0.0003 --threads 1
+	$(DRIVE) publish runs/orient_ft --to assets/models/orientation.pt --title "Up and facing classifier"
 	$(DRIVE) publish runs/body_real4 --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/skin_real --to assets/models/skin.pt --title "Skinning refinement"
 

@@ -5,6 +5,7 @@ absent), compressed files, and property tests on malformed input."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import struct
 import warnings
@@ -22,11 +23,11 @@ from drive_core.errors import DriveError, DriveFormatError
 from drive_core.io.gltf import OPTIONAL_BODY_JOINTS, RiggedMesh, load_rigged
 from drive_core.io.humanoid import fuzzy_body_names
 from drive_core.rig import read_rig
-from drive_core.skeleton import CORE_BODY_JOINTS
+from drive_core.skeleton import CORE_BODY_JOINTS, Skeleton
 from skinned_gltf_builder import DENSE_WEIGHTS, FACES, JOINT_WORLD, build, write_glb, write_gltf
 
 RIGGED = Path(__file__).resolve().parents[2] / "shared" / "data" / "rigged"
-UPPER_CHEST = set(OPTIONAL_BODY_JOINTS)
+UPPER_CHEST = {"J_Bip_C_UpperChest"}
 SHOULDERS = {"J_Bip_L_Shoulder", "J_Bip_R_Shoulder"}
 # file -> (joints in its skins, core body joints it lacks, where body names come from, facing rule word)
 REAL_FILES = {
@@ -187,6 +188,19 @@ def test_fuzzy_names_give_no_hips_to_a_root_at_the_floor():
     assert fuzzy_body_names(names, parents, positions)[0] == "J_Bip_C_Hips"
 
 
+def test_a_rig_whose_legs_end_at_the_feet_is_humanoid(tmp_path):
+    rigged = load_rigged(write_glb(tmp_path / "ladder.glb", build()))
+
+    def with_body(names):
+        return dataclasses.replace(rigged, skeleton=Skeleton(
+            tuple(names), np.array([-1] + [0] * (len(names) - 1)), np.zeros((len(names), 3), np.float32),
+            ("body",) * len(names)))
+
+    toeless = [n for n in CORE_BODY_JOINTS if "ToeBase" not in n]
+    assert with_body(toeless).humanoid
+    assert not with_body([n for n in toeless if n != "J_Bip_C_Neck"]).humanoid
+
+
 def test_rigged_sample_moves_weights_onto_the_splats(tmp_path):
     path = write_glb(tmp_path / "ladder.glb", build())
     sample = rigged_sample(path, n_splats=500, seed=3)
@@ -217,7 +231,7 @@ def test_real_file_skeleton_weights_and_body(loaded, name):
     assert len(rigged.skin) == len(rigged.vertices) > 0
     np.testing.assert_allclose(rigged.skin.joint_weight.sum(axis=1), 1.0, atol=1e-5)
     assert set(CORE_BODY_JOINTS) - set(rigged.body_found) == missing
-    assert rigged.humanoid == (not missing - UPPER_CHEST)
+    assert rigged.humanoid == (not missing - set(OPTIONAL_BODY_JOINTS))
 
 
 @pytest.mark.parametrize("name", sorted(REAL_FILES))

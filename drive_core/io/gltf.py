@@ -44,8 +44,9 @@ from drive_core.rig import SkinWeights
 from drive_core.skeleton import CORE_BODY_JOINTS, Skeleton
 from drive_core.sparse_weights import top4_rows
 
-#: Core body joints a skeleton may lack and still count as humanoid (VRM makes upperChest optional).
-OPTIONAL_BODY_JOINTS = ("J_Bip_C_UpperChest",)
+#: Core body joints a skeleton may lack and still count as humanoid (VRM makes upperChest and the
+#: toes optional; game rigs often end the legs at the feet).
+OPTIONAL_BODY_JOINTS = ("J_Bip_C_UpperChest", "J_Bip_L_ToeBase", "J_Bip_R_ToeBase")
 BIND_TOLERANCE = 1e-3  # joint positions from two skins agree within this fraction of the skeleton size
 _TRIANGLE_MODES, _OTHER_MODES = (4, 5, 6), (0, 1, 2, 3)
 
