@@ -63,10 +63,13 @@ DEFAULT_STEPS = {"body": 4, "other": 4}
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
-#: Opaque means the orientation classifier's own farthest-point sample is drawn from.
-ORIENTATION_POOL = 8_000
+#: Opaque means each of the orientation classifier's farthest-point samples is drawn from.
+ORIENTATION_POOL = 2_000
 #: Pools (seeds 0, 1, ...) whose classifier probabilities are averaged: one sample's farthest
-#: points can tip a close front/back call (a real val file was right on 5 of 6 pools).
+#: points can tip a close front/back call (a real val file was right on 5 of 6 pools of 20,000).
+#: Four pools of 2,000 cost about what one of 8,000 did (the farthest-point loop scales with the
+#: pool); on the real val humanoids both they and four pools of 8,000 are right under all 24
+#: turns on 16 of 16 files, one pool of 8,000 on 15.
 ORIENTATION_DRAWS = 4
 #: Below this orientation confidence, or with the surface this far (median, canonical units)
 #: from the body bones, the input is reported as not looking humanoid (the rig is still made).
