@@ -128,7 +128,9 @@ models: setup
 	$(DRIVE) train --data "data/real_humanoid*3,data/real_stylised*8,data/posed500" --stage orientation --out runs/orient_ft \
 	  --init runs/orientation_real/model.pt --epochs 6 --lr 0.0003 --threads 1
 	$(DRIVE) publish runs/orient_ft --to assets/models/orientation.pt --title "Up and facing classifier"
-	$(DRIVE) publish runs/body_real4 --to assets/models/body.pt --title "GSDiff body joints"
+	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300" --stage body --out runs/body_sty \
+	  --encoder assets/models/baselines/regression.pt --init runs/body_real4/model.pt --epochs 8 --lr 0.0002 --threads 2
+	$(DRIVE) publish runs/body_sty --to assets/models/body.pt --title "GSDiff body joints"
 	$(DRIVE) publish runs/skin_real --to assets/models/skin.pt --title "Skinning refinement"
 
 clean:
