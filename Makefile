@@ -131,7 +131,9 @@ models: setup
 	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300" --stage body --out runs/body_sty \
 	  --encoder assets/models/baselines/regression.pt --init runs/body_real4/model.pt --epochs 8 --lr 0.0002 --threads 2
 	$(DRIVE) publish runs/body_sty --to assets/models/body.pt --title "GSDiff body joints"
-	$(DRIVE) publish runs/skin_real --to assets/models/skin.pt --title "Skinning refinement"
+	$(DRIVE) train --data "data/real_humanoid*2,data/real_stylised*6,data/posed500" --stage skin --out runs/skin_sty \
+	  --encoder runs/skin_real/model.pt --init runs/skin_real/model.pt --epochs 4 --lr 0.0003 --threads 2
+	$(DRIVE) publish runs/skin_sty --to assets/models/skin.pt --title "Skinning refinement"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
