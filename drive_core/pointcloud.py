@@ -9,18 +9,22 @@ from drive_core.errors import DriveValueError
 
 def farthest_point_sample(points: np.ndarray, count: int, start: int = 0) -> np.ndarray:
     """Indices (min(count, N),) int64 of a farthest-point sample of points (N, 3), starting at
-    index `start`; deterministic. Each new point maximises its distance to those chosen."""
+    index `start`; deterministic. Each new point maximises its distance to those chosen.
+    points (D, N, 3) samples D clouds at once in one loop: indices (D, min(count, N))."""
     pts = np.asarray(points, dtype=np.float32)
-    n = len(pts)
+    batched = pts.ndim == 3
+    pts = pts if batched else pts[None]
+    d_count, n = pts.shape[:2]
     if n == 0:
         raise DriveValueError("cannot sample an empty point cloud")
     count = min(int(count), n)
-    chosen = np.empty(count, dtype=np.int64)
-    nearest = np.full(n, np.inf, dtype=np.float32)
-    current = int(start)
+    rows = np.arange(d_count)
+    chosen = np.empty((d_count, count), dtype=np.int64)
+    nearest = np.full((d_count, n), np.inf, dtype=np.float32)
+    current = np.full(d_count, int(start), dtype=np.int64)
     for i in range(count):
-        chosen[i] = current
-        d = pts - pts[current]
-        np.minimum(nearest, np.einsum("ij,ij->i", d, d), out=nearest)
-        current = int(np.argmax(nearest))
-    return chosen
+        chosen[:, i] = current
+        d = pts - pts[rows, current][:, None]
+        np.minimum(nearest, np.einsum("dij,dij->di", d, d), out=nearest)
+        current = np.argmax(nearest, axis=1)
+    return chosen if batched else chosen[0]

@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from drive_core.axes import AXES
+from drive_core.pointcloud import farthest_point_sample
 from drive_core.rigging.orientation import (CUBE_ROTATIONS, OrientationNet, detect_orientation,
                                                 normalise_cloud, rotation_axes)
 from drive_core.training.stages.orientation import OrientationStage, random_tilts
@@ -79,7 +80,7 @@ def test_detect_orientation_returns_a_proper_cube_rotation():
     model = OrientationNet((16, 32), 32)
     rng = np.random.default_rng(0)
     pts = rng.normal(size=(600, 3)).astype(np.float32)
-    rotation, confidence, probs = detect_orientation(model, [(pts, rng.random((600, 3)))])
+    rotation, confidence, probs = detect_orientation(model, pts, rng.random((600, 3)))
     assert rotation.shape == (3, 3) and probs.shape == (24,)
     np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(rotation) == pytest.approx(1.0)
@@ -127,3 +128,23 @@ def test_random_colours_restyle_rows_within_range():
     assert abs(grey.float().mean() - GREY_SHARE - FLAT_SHARE) < 0.08
     assert abs(flat.float().mean() - FLAT_SHARE) < 0.05
     assert not torch.allclose(out[~grey], colors[~grey])  # the rest are restyled, not copied
+
+
+def test_farthest_point_sample_batched_matches_one_cloud_at_a_time():
+    line = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0]], dtype=np.float32)
+    np.testing.assert_array_equal(farthest_point_sample(line, 3), [0, 4, 2])  # start, far end, middle
+    clouds = np.random.default_rng(1).normal(size=(3, 200, 3)).astype(np.float32)
+    batched = farthest_point_sample(clouds, 20, start=5)
+    for cloud, got in zip(clouds, batched):
+        np.testing.assert_array_equal(got, farthest_point_sample(cloud, 20, start=5))
+
+
+def test_detect_orientation_averages_the_draws():
+    torch.manual_seed(0)
+    model = OrientationNet((16, 32), 32)
+    rng = np.random.default_rng(2)
+    pts, colors = rng.normal(size=(2, 700, 3)).astype(np.float32), rng.random((2, 700, 3)).astype(np.float32)
+    each = [detect_orientation(model, p, c)[2] for p, c in zip(pts, colors)]
+    _, confidence, probs = detect_orientation(model, pts, colors)
+    np.testing.assert_allclose(probs, (each[0] + each[1]) / 2, atol=1e-6)
+    assert confidence == pytest.approx(probs.max())

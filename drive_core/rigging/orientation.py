@@ -87,25 +87,23 @@ class OrientationNet(nn.Module):
 
 
 @torch.no_grad()
-def orientation_probabilities(model: OrientationNet, points: np.ndarray, colors: np.ndarray) -> np.ndarray:
-    """points (N, 3) in the file's coordinates, colors (N, 3) float in [0, 1] -> probabilities
-    (24,) float64 over CUBE_ROTATIONS. Clouds of more than ORIENTATION_POINTS points are
-    farthest-point subsampled first."""
+def detect_orientation(model: OrientationNet, points: np.ndarray,
+                       colors: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """points (D, N, 3) in the file's coordinates and colors (D, N, 3) float in [0, 1]: D samples
+    (draws) of one cloud, or one sample as (N, 3) -> (rotation (3, 3) float64 taking the file's
+    axes to +Y up / +Z facing, confidence (the winning class's probability), probabilities (24,)
+    float64 over CUBE_ROTATIONS, the mean of the draws').
+
+    Draws of more than ORIENTATION_POINTS points are farthest-point subsampled first (all in one
+    loop) and scored in one batch."""
     points = np.asarray(points, dtype=np.float32)
     colors = np.asarray(colors, dtype=np.float32)
-    if len(points) > ORIENTATION_POINTS:
+    if points.ndim == 2:
+        points, colors = points[None], colors[None]
+    if points.shape[1] > ORIENTATION_POINTS:
         keep = farthest_point_sample(points, ORIENTATION_POINTS)
-        points, colors = points[keep], colors[keep]
-    pts = normalise_cloud(torch.from_numpy(points))[None]
-    logits = model(pts, torch.from_numpy(colors)[None])[0]
-    return torch.softmax(logits.double(), dim=0).numpy()
-
-
-def detect_orientation(model: OrientationNet, draws) -> tuple[np.ndarray, float, np.ndarray]:
-    """draws: (points (N, 3), colors (N, 3)) pairs, samples of one cloud in the file's
-    coordinates -> (rotation (3, 3) float64 taking the file's axes to +Y up / +Z facing,
-    confidence (the winning class's probability), probabilities (24,) float64 over
-    CUBE_ROTATIONS, the mean of the draws' `orientation_probabilities`)."""
-    probs = np.mean([orientation_probabilities(model, p, c) for p, c in draws], axis=0)
+        points, colors = np.take_along_axis(points, keep[..., None], 1), np.take_along_axis(colors, keep[..., None], 1)
+    logits = model(normalise_cloud(torch.from_numpy(points)), torch.from_numpy(colors))
+    probs = torch.softmax(logits.double(), dim=-1).mean(dim=0).numpy()
     k = int(np.argmax(probs))
     return CUBE_ROTATIONS[k].T.copy(), float(probs[k]), probs
