@@ -68,16 +68,27 @@ def _remove_leftovers() -> None:
 
 @contextmanager
 def _signals_held() -> Iterator[None]:
-    """Hold SIGTERM and SIGINT (delivered on leaving) in the main thread; elsewhere a no-op."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    """Hold SIGTERM and SIGINT in the main thread (elsewhere a no-op): one arriving meanwhile is
+    recorded and raised again on leaving, for the handler that was in place (nested holds pass it
+    outward). Held at the Python level, a signal stays with the interpreter whichever thread the
+    kernel delivers it to; a thread's signal mask covers that thread only (numpy's BLAS starts
+    others), and with a mask a Ctrl-C once left a loop of saves running."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
-    held = {signal.SIGTERM, signal.SIGINT}
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    pending: list[int] = []
+
+    def defer(signum, frame):
+        pending.append(signum)
+
+    previous = {sig: signal.signal(sig, defer) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for sig in dict.fromkeys(pending):
+            signal.raise_signal(sig)
 
 
 def write_atomic(path: str | os.PathLike, payloads: Iterable[bytes]) -> None:
