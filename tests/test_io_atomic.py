@@ -1,8 +1,12 @@
+import os
+import signal
+import time
+
 import numpy as np
 import pytest
 
 from drive_core.errors import DriveError
-from drive_core.atomic import write_atomic
+from drive_core.atomic import _signals_held, write_atomic
 from drive_core.io.image import save_image
 from drive_core.io.video import write_video
 
@@ -36,3 +40,16 @@ def test_interrupted_video_leaves_no_file(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         write_video(tmp_path / "clip.mp4", frames())
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_during_a_hold_arrives_on_leaving_it():
+    reached_end_of_hold = False
+    with pytest.raises(KeyboardInterrupt):
+        with _signals_held():
+            with _signals_held():  # nested: the inner hold passes it to the outer one
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)  # the handler runs at the next bytecode; it must only record
+            time.sleep(0.05)
+            reached_end_of_hold = True
+    assert reached_end_of_hold
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
