@@ -106,12 +106,15 @@ def test_a_json_and_an_npz_from_two_saves_never_pass_as_one_rig(tmp_path):
 
 
 WRITER = """
-import sys, numpy as np
+import signal, sys, numpy as np
 sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
 from drive_core.atomic import exit_on_sigterm
 from drive_core.rig import write_rig
 from test_rig_file_safety import small_rig
 exit_on_sigterm()
+# as in a terminal's foreground: a shell starts background jobs with SIGINT ignored, and so would
+# this child be when the tests run in one
+signal.signal(signal.SIGINT, signal.default_int_handler)
 rigs = [small_rig(200_000, 0.0), small_rig(150_000, 0.1)]
 print("ready", flush=True)
 i = 0
