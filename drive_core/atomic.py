@@ -72,7 +72,7 @@ def _signals_held() -> Iterator[None]:
     recorded and raised again on leaving, for the handler that was in place (nested holds pass it
     outward). Held at the Python level, a signal stays with the interpreter whichever thread the
     kernel delivers it to; a thread's signal mask covers that thread only (numpy's BLAS starts
-    others), and with a mask a Ctrl-C once left a loop of saves running."""
+    others)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
