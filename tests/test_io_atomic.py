@@ -43,13 +43,18 @@ def test_interrupted_video_leaves_no_file(tmp_path):
 
 
 def test_a_signal_during_a_hold_arrives_on_leaving_it():
-    reached_end_of_hold = False
-    with pytest.raises(KeyboardInterrupt):
-        with _signals_held():
-            with _signals_held():  # nested: the inner hold passes it to the outer one
-                os.kill(os.getpid(), signal.SIGINT)
-                time.sleep(0.05)  # the handler runs at the next bytecode; it must only record
-            time.sleep(0.05)
-            reached_end_of_hold = True
-    assert reached_end_of_hold
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Ctrl-C's usual handler, also where the tests run in a background job (SIGINT ignored there)
+    original = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        reached_end_of_hold = False
+        with pytest.raises(KeyboardInterrupt):
+            with _signals_held():
+                with _signals_held():  # nested: the inner hold passes it to the outer one
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(0.05)  # the handler runs at the next bytecode; it must only record
+                time.sleep(0.05)
+                reached_end_of_hold = True
+        assert reached_end_of_hold
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, original)
