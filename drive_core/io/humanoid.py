@@ -139,11 +139,10 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     `arm`/`leg` take slots by their order in the chain (three arm joints are upper arm, forearm,
     hand; leg joints fill upper leg, lower leg, foot, toes). Neck and head: `neck`/`head`
     words; a chain of neck joints without a head joint ends in the head. Hips: the nearest
-    common ancestor of both upper legs and the neck (or head), or the first joint named hips or pelvis
-    below it on the way to the neck (rigs whose legs hang from a root under the hips); none when
-    that joint is farther than HIPS_REACH leg spacings from the upper legs (the spine still counts
-    from it). Spine: the joints between hips
-    and neck, without zero-length ones: one is Spine, two Spine and Chest, more give Spine
+    common ancestor of both upper legs and the neck (or head), or the first joint named hips or
+    pelvis below it on the way to the neck (rigs whose legs hang from a root under the hips);
+    none when that joint is farther than HIPS_REACH leg spacings from the upper legs (the spine
+    still counts from it). Spine: the joints between hips and neck, without zero-length ones: one is Spine, two Spine and Chest, more give Spine
     (first), Chest (second last) and UpperChest (last). Fingers, eyes, ends, tails, twist bones
     and the like are never body joints.
     """

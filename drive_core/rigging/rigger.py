@@ -211,8 +211,8 @@ class Rigger:
 
         if up is not None and facing is not None:
             return axes_rotation(up, facing), 1.0
-        pools = [_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)]
-        pools = np.stack(pools)  # (ORIENTATION_DRAWS, n): equal sizes, n = min(pool, opaque count)
+        # (ORIENTATION_DRAWS, n): equal sizes, n = min(pool, opaque count)
+        pools = np.stack([_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)])
         rot, conf, _ = detect_orientation(self.models["orientation"], g.means[pools], g.base_colors[pools])
         if up is not None:  # keep the detected facing among those perpendicular to the given up
             return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf)
