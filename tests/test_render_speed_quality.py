@@ -15,7 +15,7 @@ from drive_core.gaussians import Gaussians
 from drive_core.render import splat_renderer, twin
 from drive_core.render.camera import Camera
 from drive_core.render.offscreen import OffscreenTarget
-from drive_core.render.splat_renderer import SplatRenderer, lod_ranks
+from drive_core.render.splat_renderer import SplatRenderer, lod_ranks, lod_scale, lod_subset
 
 pytestmark = pytest.mark.gl
 
@@ -138,6 +138,22 @@ def test_lod_budget_draws_a_fixed_uniform_subset_that_covers_the_figure(gl_ctx):
     assert np.array_equal(np.sort(ranks), np.arange(40_000))  # a permutation: nested subsets
     with pytest.raises(DriveValueError):
         render(gl_ctx, g, cam, budget=0)
+
+
+def test_lod_subset_is_the_set_a_budget_draws(gl_ctx):
+    """One-off renders (the rigger's views) upload only lod_subset: the same splats, scaled as
+    the budget scales them, so its full render is the budget's frame."""
+    g = dense_cloud(20_000, seed=5)
+    cam = view(96, 80)
+    kept = lod_subset(g, 3_000)
+    assert len(kept) == 3_000 and lod_subset(g, 20_000) is g
+    np.testing.assert_array_equal(kept.means, g.means[np.sort(np.flatnonzero(lod_ranks(20_000) < 3_000))])
+    np.testing.assert_allclose(kept.scales / g.scales[lod_ranks(20_000) < 3_000], lod_scale(20_000, 3_000), rtol=1e-5)
+    budget, _, _ = render(gl_ctx, g, cam, budget=3_000)
+    alone, _, _ = render(gl_ctx, kept, cam)
+    assert budget[..., 3].max() > 0.5
+    # the depth keys are quantised over each set's own bounds: ties may order differently
+    assert psnr(alone, budget) > 45
 
 
 @pytest.mark.slow

@@ -13,9 +13,9 @@ import torch
 from drive_core.metrics import skin_scores
 from drive_core.rigging.features import Encoders
 from drive_core.training.stages.skinning import SkinStage
-from drive_core.rigging.skinning import (OVERSHOOT_WEIGHT, PointProjection, SkinNet, bone_distances,
-                                         candidate_targets, initial_weights, nearest_bones, point_features, skin_loss,
-                                         skin_points, smoothness, top4)
+from drive_core.rigging.skinning import (OVERSHOOT_WEIGHT, PointProjection, SkinNet, bone_distances, bone_segments,
+                                         candidate_bones, candidate_cells, candidate_targets, initial_weights,
+                                         nearest_bones, point_features, skin_loss, skin_points, smoothness, top4)
 
 torch.set_num_threads(1)
 
@@ -173,6 +173,35 @@ def test_nearest_bones_match_a_numpy_twin_on_a_branching_skeleton():
     torch.testing.assert_close(bone_distances(torch.from_numpy(points), torch.from_numpy(joints),
                                               torch.from_numpy(parents), overshoot=OVERSHOOT_WEIGHT),
                                torch.from_numpy(twin).float(), atol=1e-5, rtol=0)
+
+
+def test_nearest_bones_measure_only_bones_that_can_win_and_agree_with_all_bones():
+    """A dense skeleton (a trunk and 24 hair-like chains on a small head) and points over the
+    whole figure: candidate_bones leaves most bones out of most cubes, and the candidates still
+    are the k smallest of the distances to every bone (bone_distances, no pruning), ties aside."""
+    gen = np.random.default_rng(7)
+    trunk = np.array([[0, 0.1 * i, 0] for i in range(10)], dtype=np.float64)
+    chains, parents = [trunk], [-1] + list(range(9))
+    for c in range(24):
+        angle = 2 * math.pi * c / 24
+        root = len(np.concatenate(chains))
+        tip = [0.9, 0.9, 0.85, 0.8]
+        chains.append(np.array([[0.08 * math.cos(angle) * (1 + i), tip[i], 0.08 * math.sin(angle) * (1 + i)]
+                                for i in range(4)]))
+        parents += [9] + [root + i for i in range(3)]
+    joints = torch.from_numpy(np.concatenate(chains).astype(np.float32))
+    parents = torch.tensor(parents)
+    points = torch.from_numpy((gen.random((6000, 3)) * [0.8, 1.0, 0.8] - [0.4, 0.0, 0.4]).astype(np.float32))
+    c = nearest_bones(points, joints, parents, k=8)
+    every = bone_distances(points, joints, parents, overshoot=OVERSHOOT_WEIGHT)
+    best, _ = torch.topk(every, 8, dim=1, largest=False)
+    torch.testing.assert_close(c.distance, best, atol=1e-5, rtol=0)
+    torch.testing.assert_close(every.gather(1, c.index), c.distance, atol=1e-5, rtol=0)
+    assert len(set(c.index[0].tolist())) == 8
+    start, end = bone_segments(parents)
+    _, centres, radius = candidate_cells(points)
+    kept = candidate_bones(centres, radius, joints, start, end, 8)
+    assert kept.float().mean() < 0.5  # most (cube, bone) pairs are never measured
 
 
 def test_point_projection_equals_the_projection_of_the_point_features():

@@ -25,10 +25,10 @@ def cmd_build(args) -> int:
 
 def cmd_show(args) -> int:
     from drive_core.data.dataset import sample_path
-    from drive_core.data.sample import VIEW_NAMES, read_sample
+    from drive_core.data.sample import read_sample
     from drive_core.io.image import save_image
     from drive_core.render.overlay import draw_skeleton
-    from drive_core.render.views import canonical_cameras
+    from drive_core.render.views import VIEW_NAMES, canonical_cameras
 
     sample = read_sample(sample_path(args.dir, args.index))
     size = sample.views.shape[1]

@@ -34,9 +34,8 @@ from drive_core.pointcloud import farthest_point_sample
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import GROUPS, Skeleton
 from drive_core.render.offscreen import render_images, to_uint8
-from drive_core.render.views import canonical_cameras
+from drive_core.render.views import VIEW_NAMES, canonical_cameras
 
-VIEW_NAMES = ("front", "back", "left", "right")
 SAMPLE_KEYS = ("means", "log_scales", "quats", "opacity_logits", "sh_dc", "fps_index", "views", "joint_names",
                "joint_parents", "joints", "joint_groups", "skin_index", "skin_weight", "frame_scale", "frame_offset",
                "description")

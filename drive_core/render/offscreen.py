@@ -10,7 +10,7 @@ import numpy as np
 from drive_core.errors import GLUnavailableError
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
-from drive_core.render.splat_renderer import SplatRenderer
+from drive_core.render.splat_renderer import SplatRenderer, lod_subset
 
 APT_PACKAGES = "libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri"
 
@@ -78,13 +78,15 @@ def to_uint8(rgba: np.ndarray, keep_alpha: bool = False) -> np.ndarray:
 
 
 def render_images(gaussians: Gaussians, cameras: list[Camera], background=(0.0, 0.0, 0.0, 1.0),
-                  ctx: moderngl.Context | None = None, sort: str = "gpu") -> list[np.ndarray]:
-    """Render one set from several cameras; returns (H, W, 4) float32 premultiplied images."""
+                  ctx: moderngl.Context | None = None, sort: str = "gpu", budget: int | None = None) -> list[np.ndarray]:
+    """Render one set from several cameras; returns (H, W, 4) float32 premultiplied images.
+    budget: draw at most this many splats, the renderer's level-of-detail subset (lod_subset;
+    None: all)."""
     ctx = ctx or shared_headless_context()
     renderer = SplatRenderer(ctx, sort=sort)
     images = []
     try:
-        renderer.set_gaussians(gaussians)
+        renderer.set_gaussians(gaussians if budget is None else lod_subset(gaussians, budget))
         targets: dict[tuple[int, int], OffscreenTarget] = {}
         for cam in cameras:
             target = targets.get((cam.width, cam.height))

@@ -97,6 +97,16 @@ def lod_scale(count: int, drawn: int) -> float:
     return (count / drawn) ** (1.0 / 3.0)
 
 
+def lod_subset(g: Gaussians, budget: int) -> Gaussians:
+    """The splats `render(budget=budget)` draws, scaled as it scales them, as a set of their own
+    (at most `budget` splats; g itself when it has no more): for one-off renders, which then
+    upload and prepare only these."""
+    if budget >= len(g):
+        return g
+    kept = g.subset(np.flatnonzero(lod_ranks(len(g)) < budget))
+    return kept.replace(log_scales=kept.log_scales + np.float32(np.log(lod_scale(len(g), budget))))
+
+
 class SplatRenderer:
     """Renders one `Gaussians` set into the currently bound framebuffer of `ctx`.
 

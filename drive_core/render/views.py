@@ -12,6 +12,8 @@ from drive_core.render.camera import Camera, look_at
 
 #: Yaw of each named view, degrees about +Y; the character faces +Z and its left is +X.
 VIEW_YAWS = {"front": 0.0, "left": 90.0, "back": 180.0, "right": 270.0}
+#: The rigger's four views, in the order its encoders (and a dataset sample's `views`) take them.
+VIEW_NAMES = ("front", "back", "left", "right")
 
 #: The canonical framing: character in the canonical frame (feet y=0, height 1, centred),
 #: vertical field of view 30°, the camera 2.4 units from the vertical axis at mid height.

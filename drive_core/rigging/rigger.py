@@ -33,7 +33,7 @@ from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
 from drive_core.metrics import point_segment_distances, skeleton_segments
 from drive_core.render.offscreen import render_images, to_uint8
-from drive_core.render.views import canonical_cameras
+from drive_core.render.views import VIEW_NAMES, canonical_cameras
 from drive_core.resources import asset_path
 from drive_core.rigging.orientation import detect_orientation
 from drive_core.rigging.skinning import skin_points
@@ -60,6 +60,13 @@ INPAINT_MODE: str | None = None
 #: the secondary model's expected-IoU consensus scores 0.524 secondary IoU at 4 steps against
 #: 0.516 at 3 (32 samples, all 200 validation characters; predictors.CONSENSUS_SAMPLES).
 DEFAULT_STEPS = {"body": 4, "other": 4}
+#: The four views are rendered from at most this many splats (the renderer's level-of-detail
+#: subset, drive_core.render.splat_renderer.lod_ranks): the training rows' views are renders of
+#: 20,000 splats (drive_core.data.dataset), and at 128 px a larger set changes the image less
+#: than its sampling does (100k splats of a synthetic character: 1.0 grey levels of 255 from
+#: the full render, against 2.2 for the same character sampled with 20k) for a fifth of the
+#: draw time (0.15 s against 0.69 s for the four views).
+VIEW_SPLATS = 20_000
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
 SAMPLING_POOL = 10_000
@@ -226,8 +233,8 @@ class Rigger:
         cams = canonical_cameras(128, 128)
         # the CPU sort orders equal depth keys by splat index: the views (and the rig) come out the
         # same on every run, which the GPU sort's thread-ordered ties do not guarantee
-        views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in ("front", "back", "left",
-                                                                                    "right")], sort="cpu")])
+        views = np.stack([to_uint8(im) for im in render_images(g, [cams[n] for n in VIEW_NAMES], sort="cpu",
+                                                               budget=VIEW_SPLATS)])
         clock.lap("views")
         opaque = _opaque_pool(g, SAMPLING_POOL, seed)
         index = opaque_sample(g.subset(opaque))

@@ -45,6 +45,13 @@ SMOOTH_WEIGHT = 0.1
 #: KL(prediction || target) is taken against the target plus this mass per candidate
 #: (renormalised), so weight put where the ground truth has none costs a finite, large amount.
 KL_SMOOTHING = 1e-3
+#: nearest_bones bounds the distances of the points in each cube of side CANDIDATE_CELL
+#: (canonical units) and measures CANDIDATE_BLOCK points at a time (neighbouring cubes) against
+#: the bones that can be nearest there (candidate_bones); CANDIDATE_MARGIN widens the bound
+#: against float rounding.
+CANDIDATE_CELL = 0.03
+CANDIDATE_BLOCK = 1024
+CANDIDATE_MARGIN = 1e-5
 #: Points scored per chunk in skin_points (bounds memory on large characters).
 CHUNK = 8192
 #: Per-candidate inputs of SkinNet: offset to the bone (3), offset to the joint (3), distance (1),
@@ -77,17 +84,17 @@ def bone_segments(parents: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.cat([parents[child], leaf]), torch.cat([child, leaf])
 
 
-def _segment_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor, overshoot: float):
-    """points (N, 3), joints (J, 3), parents (J,) -> (start (S,), end (S,) segment joints,
-    distance (N, S) skinning distance with weight `overshoot` (see OVERSHOOT_WEIGHT), t (N, S)
-    parameter of each segment's nearest point a + t (b - a)).
+def _segment_distances(points: torch.Tensor, joints: torch.Tensor, start: torch.Tensor, end: torch.Tensor,
+                       overshoot: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """points (N, 3), joints (J, 3), segments start (S,) -> end (S,) joint indices ->
+    (distance (N, S) float32 skinning distance with weight `overshoot` (see OVERSHOOT_WEIGHT),
+    t (N, S) float32 parameter of each segment's nearest point a + t (b - a)).
 
     t = clip(u, 0, 1) with u = (p - a).(b - a) / |b - a|^2 (u = 0 for a zero-length segment); the
     squared distance |w|^2 - 2 t w.(b - a) + t^2 |b - a|^2, w = p - a, is built from two (N, 5) x
     (5, S) products of augmented rows ((p, 1, |p|^2): w.(b - a) = p.(b - a) - a.(b - a) and |w|^2 =
     |p|^2 - 2 p.a + |a|^2; float64 throughout against cancellation), so no (N, S, 3) array is
     formed, and updated in place; the overshoot is max(u - 1, 0) |b - a|."""
-    start, end = bone_segments(parents)
     a, ab = joints[start].double(), (joints[end] - joints[start]).double()
     p = points.double()
     rows = torch.cat([p, torch.ones(len(p), 1, dtype=p.dtype), (p * p).sum(-1, keepdim=True)], dim=1)
@@ -101,29 +108,18 @@ def _segment_distances(points: torch.Tensor, joints: torch.Tensor, parents: torc
     distance = squared.add_(correction).clamp_min_(0.0).sqrt_()
     if overshoot:
         distance.add_(u.sub_(1.0).clamp_min_(0.0).mul_(length2.sqrt()), alpha=overshoot)
-    return start, end, distance.float(), t.float()
+    return distance.float(), t.float()
 
 
 def _per_joint_nearest(start: torch.Tensor, values: torch.Tensor, joints: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """values (N, S) over segments owned by start (S,) (every joint owns one at least, see
-    bone_segments) -> (minimum (N, joints) per owning joint, segment (N, joints) long: the
-    lowest-numbered segment reaching it). One column per joint, then the joints' second, third,
-    ... segments folded in, rank after rank (a joint has as many as it has children)."""
-    owner = start.numpy()
-    order = np.argsort(owner, kind="stable")  # by owner, then segment number
-    first_of_owner = np.searchsorted(owner[order], np.arange(joints))
-    rank = np.arange(len(order)) - first_of_owner[owner[order]]
-    first = torch.from_numpy(order[rank == 0])
-    minimum = values[:, first]
-    segment = first.expand(len(values), -1).clone()
-    for r in range(1, int(rank.max(initial=0)) + 1):
-        segs = order[rank == r]
-        cols, segs = torch.from_numpy(owner[segs]), torch.from_numpy(segs)
-        candidate, current = values[:, segs], minimum[:, cols]
-        closer = candidate < current
-        minimum[:, cols] = torch.where(closer, candidate, current)
-        segment[:, cols] = torch.where(closer, segs, segment[:, cols])
-    return minimum, segment
+    """values (N, S) over segments owned by start (S,) -> (minimum (N, joints) per owning joint,
+    inf for a joint owning none; segment (N, joints) long: the lowest-numbered segment reaching
+    it, S for none)."""
+    owner = start.expand(len(values), -1)
+    minimum = torch.full((len(values), joints), torch.inf).scatter_reduce_(1, owner, values, "amin")
+    number = torch.where(values == minimum.gather(1, owner), torch.arange(values.shape[1]), values.shape[1])
+    segment = torch.full_like(minimum, values.shape[1], dtype=torch.long)
+    return minimum, segment.scatter_reduce_(1, owner, number, "amin")
 
 
 def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
@@ -132,24 +128,91 @@ def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Te
     joint's bone (its nearest segment); overshoot > 0 gives the skinning distance instead (see
     OVERSHOOT_WEIGHT)."""
     points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
-    start, _, distance, _ = _segment_distances(points, joints, parents, overshoot)
+    start, end = bone_segments(parents)
+    distance, _ = _segment_distances(points, joints, start, end, overshoot)
     return _per_joint_nearest(start, distance, len(joints))[0]
 
 
 def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
                   k: int = K_CANDIDATES) -> Candidates:
     """The min(k, J) nearest bones, by skinning distance (OVERSHOOT_WEIGHT), of each point (N, 3)
-    of a skeleton joints (J, 3), parents (J,)."""
+    of a skeleton joints (J, 3), parents (J,); ties go to the lower joint index, and a bone's
+    nearest segment is its lowest-numbered one (bone_segments) at the least distance.
+
+    Only bones that can be among a point's k nearest are measured: the points are put in
+    CANDIDATE_CELL cubes, in cube order, and each CANDIDATE_BLOCK of them is measured against
+    the segments of the bones that candidate_bones keeps for its cubes."""
     points, joints = torch.as_tensor(points).float(), torch.as_tensor(joints).float()
-    start, end, seg_distance, t = _segment_distances(points, joints, parents, OVERSHOOT_WEIGHT)
-    distance, best = _per_joint_nearest(start, seg_distance, len(joints))
-    d, index = torch.topk(distance, min(k, len(joints)), dim=1, largest=False)
-    seg = best.gather(1, index)
-    a, ab = joints[start[seg]], joints[end[seg]] - joints[start[seg]]
-    foot = a + t.gather(1, seg)[..., None] * ab
+    n, k = len(points), min(k, len(joints))
+    if n == 0:
+        empty = torch.zeros((0, k, 3))
+        return Candidates(torch.zeros((0, k), dtype=torch.long), torch.zeros((0, k)), empty, empty, empty)
+    start, end = bone_segments(parents)
+    cell, centres, radius = candidate_cells(points)
+    # kept[c, s]: segment s may serve a point of cube c; a block's cubes are a run of cube numbers
+    kept = candidate_bones(centres, radius, joints, start, end, k)[:, start]
+    runs = torch.cat([torch.zeros(1, len(start), dtype=torch.long), kept.long().cumsum(0)])
+    order = torch.argsort(cell, stable=True)
+    index, distance, segment = (torch.empty((n, k), dtype=dtype) for dtype in (torch.long, torch.float32, torch.long))
+    for s in range(0, n, CANDIDATE_BLOCK):
+        rows = order[s:s + CANDIDATE_BLOCK]
+        first, last = cell[rows[0]], cell[rows[-1]]
+        used = torch.nonzero(runs[last + 1] > runs[first])[:, 0]
+        owners, owner = torch.unique(start[used], return_inverse=True)  # ascending: ties keep joint order
+        d, _ = _segment_distances(points[rows], joints, start[used], end[used], OVERSHOOT_WEIGHT)
+        minimum, nearest = _per_joint_nearest(owner, d, len(owners))
+        distance[rows], local = torch.topk(minimum, k, dim=1, largest=False)
+        index[rows], segment[rows] = owners[local], used[nearest.gather(1, local)]
+    a, ab = joints[start[segment]], joints[end[segment]] - joints[start[segment]]
+    foot = a + _along(points[:, None] - a, ab)[0].clamp(0.0, 1.0)[..., None] * ab
     direction = ab / ab.norm(dim=-1, keepdim=True).clamp_min(1e-12)
-    return Candidates(index=index, distance=d, offset=foot - points[:, None],
+    return Candidates(index=index, distance=distance, offset=foot - points[:, None],
                       joint_offset=joints[index] - points[:, None], direction=direction)
+
+
+def _along(w: torch.Tensor, ab: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Offsets w (..., 3) from segment starts a along segments ab (..., 3) -> (u (...): where the
+    foot of the perpendicular lies, a + u ab (0 for a zero-length segment), |ab|^2 (...))."""
+    length2 = (ab * ab).sum(-1)
+    return (w * ab).sum(-1) * torch.where(length2 > 0, 1.0 / length2.clamp_min(1e-24), 0.0), length2
+
+
+def candidate_cells(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The CANDIDATE_CELL cubes holding points (N, 3) -> (cell (N,) long: each point's cube,
+    numbered in the order of (x, y, z) cube coordinates; centres (C, 3) of the cubes; radius (C,):
+    the farthest of a cube's points from its centre)."""
+    cube = torch.floor(points.double() / CANDIDATE_CELL).long()
+    low = cube.min(0).values
+    cube -= low
+    span = cube.max(0).values + 1
+    key = (cube[:, 0] * span[1] + cube[:, 1]) * span[2] + cube[:, 2]
+    unique, cell = torch.unique(key, return_inverse=True)
+    coordinates = torch.stack([unique // (span[1] * span[2]), unique // span[2] % span[1], unique % span[2]], dim=1)
+    centres = ((coordinates + low).double() + 0.5) * CANDIDATE_CELL
+    reach = (points.double() - centres[cell]).norm(dim=-1)
+    radius = torch.zeros(len(unique), dtype=torch.float64).scatter_reduce_(0, cell, reach, "amax")
+    return cell, centres, radius
+
+
+def candidate_bones(centres: torch.Tensor, radius: torch.Tensor, joints: torch.Tensor, start: torch.Tensor,
+                    end: torch.Tensor, k: int) -> torch.Tensor:
+    """(C, J) bool: the joints whose bone (segments start (S,) -> end (S,)) can be among the k
+    nearest of a point within radius (C,) of a centre (C, 3). The skinning distance d is
+    (1 + OVERSHOOT_WEIGHT)-Lipschitz and at least the Euclidean distance e, so within r of c
+    every d_j lies in [e_j(c) - r, d_j(c) + (1 + OVERSHOOT_WEIGHT) r]: a joint whose lower bound
+    passes the k-th smallest upper bound has k joints nearer at every such point."""
+    a, ab = joints[start].double(), (joints[end] - joints[start]).double()
+    w = centres.double()[:, None] - a
+    u, length2 = _along(w, ab)
+    e = (w - u.clamp(0.0, 1.0)[..., None] * ab).norm(dim=-1)
+    d = e + OVERSHOOT_WEIGHT * (u - 1.0).clamp_min(0.0) * length2.sqrt()
+    r = radius.double()[:, None]
+    owner = start.expand(len(centres), -1)
+    unset = torch.full((len(centres), len(joints)), torch.inf, dtype=torch.float64)
+    lower = unset.clone().scatter_reduce_(1, owner, e - r, "amin")
+    upper = unset.scatter_reduce_(1, owner, d + (1.0 + OVERSHOOT_WEIGHT) * r, "amin")
+    kth = torch.topk(upper, k, dim=1, largest=False).values[:, -1:]
+    return lower <= kth + CANDIDATE_MARGIN
 
 
 def log_similarity(distance: torch.Tensor) -> torch.Tensor:
@@ -296,20 +359,21 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
     (J, 3) canonical, parents (J,), groups (J,) indices into GROUPS; points (N, 3) canonical;
     uv (V, N, 2) their view coordinates in [-1, 1]. Returns joint_index (N, 4) int32 (< J) and
     joint_weight (N, 4) float32 (rows sum to 1), as drive_core.rig.SkinWeights stores them.
-    Points are processed `chunk` at a time."""
+    Points are processed `chunk` at a time, neighbours together (in the order of their
+    CANDIDATE_CELL cubes: each chunk then spans few cubes, and nearest_bones measures fewer bones)."""
     joints, groups = torch.as_tensor(joints).float(), torch.as_tensor(groups).long()
     points, uv = torch.as_tensor(points).float(), torch.as_tensor(uv).float()
-    index, weight = [], []
+    index, weight = np.zeros((len(points), 4), np.int32), np.zeros((len(points), 4), np.float32)
+    if len(points) == 0:
+        return index, weight
     project = PointProjection(model, enc)
+    order = torch.argsort(candidate_cells(points)[0], stable=True)
     for s in range(0, len(points), chunk):
-        p = points[s:s + chunk]
+        rows = order[s:s + chunk]
+        p = points[rows]
         c = nearest_bones(p, joints, parents, model.k)
         log_init = log_similarity(c.distance)
-        probs = torch.softmax(model.score_candidates(project(p, uv[:, s:s + chunk]), c, groups[c.index], log_init),
-                              dim=-1)
+        probs = torch.softmax(model.score_candidates(project(p, uv[:, rows]), c, groups[c.index], log_init), dim=-1)
         j, w = top4(c.index, probs)
-        index.append(j)
-        weight.append(w)
-    if not index:
-        return np.zeros((0, 4), np.int32), np.zeros((0, 4), np.float32)
-    return torch.cat(index).numpy().astype(np.int32), torch.cat(weight).numpy().astype(np.float32)
+        index[rows.numpy()], weight[rows.numpy()] = j.numpy(), w.numpy()
+    return index, weight
