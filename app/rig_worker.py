@@ -45,6 +45,10 @@ if TYPE_CHECKING:
     from drive_core.rigging.decoding import SecondarySamples
 
 OUT_OF_MEMORY = "out of memory while rigging (close other programs or rig fewer splats)"
+#: The child runs at this scheduling niceness (Unix): the UI, which sleeps between its few frames
+#: while a rig is predicted, gets a core at once when it draws one, and the child every cycle the
+#: UI leaves.
+WORKER_NICENESS = 10
 #: The secondary-joint predictors (Rigger.from_pretrained(secondary=...)), the default first.
 PREDICTORS = ("gsdiff", "regression")
 
@@ -218,6 +222,8 @@ def main(argv: list[str] | None = None) -> int:
                         "app.rig_worker:load_rigger (the shipped models)")
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C in the studio's terminal is the studio's to handle
+    if hasattr(os, "nice"):
+        os.nice(WORKER_NICENESS)
     replies = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
     os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     try:

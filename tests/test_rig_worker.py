@@ -5,12 +5,14 @@ whole, and a request picks its predictor and its kept joints."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 
+from app.rig_worker import WORKER_NICENESS
 from app.rigging import RigJob
 from app.state import AppState
 from drive_core.errors import DriveValueError
@@ -53,6 +55,15 @@ class SplatChainRigger:
         return SimpleNamespace(rig=expected_rig(gaussians, seed), timings={"orientation": 0.5, "views": 0.25},
                                warnings=["looks like a chain"])
 
+
+class NicenessRigger:
+    """Answers with the niceness the rigging process runs at, as its one warning."""
+
+    def __init__(self, predictor: str):
+        pass
+
+    def rig(self, gaussians, steps, seed, progress):
+        return SimpleNamespace(rig=expected_rig(gaussians, seed), timings={}, warnings=[str(os.nice(0))])
 
 
 def broken_models(predictor: str):
@@ -132,6 +143,20 @@ def test_the_rig_comes_back_exactly_with_its_stages_timings_and_warnings():
         again = finish(job)
         assert again.error is None and again.outcome.load_seconds == 0.0
         np.testing.assert_array_equal(again.outcome.result.rig.skeleton.positions, g.means[:3] + 5)
+    finally:
+        job.shutdown()
+
+
+def test_the_rigging_process_yields_the_cores_to_the_ui():
+    """The child runs nicer than the studio, so a UI frame gets a core while the model works."""
+    state = AppState()
+    state.open_document(Path("chain.ply"), blob())
+    job = RigJob(load=NicenessRigger)
+    try:
+        assert job.start(state.rig_request(0, 0))
+        done = finish(job)
+        assert done.error is None
+        assert int(done.outcome.result.warnings[0]) == min(19, os.nice(0) + WORKER_NICENESS)
     finally:
         job.shutdown()
 
