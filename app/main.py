@@ -48,6 +48,7 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     rp.renderer_backend_type = hello_imgui.RendererBackendType.open_gl3
     gl = hello_imgui.OpenGlOptions()
     gl.major_version, gl.minor_version, gl.use_core_profile, gl.glsl_version = 4, 3, True, "430"
+    gl.anti_aliasing_samples = 0
     rp.renderer_backend_options.open_gl_options = gl
     rp.fps_idling.enable_idling = idling
     rp.ini_disable = ini_disable

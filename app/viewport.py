@@ -35,10 +35,13 @@ TIMING_WINDOW = 60  # frames in the rolling medians
 MOTION_SCALE = 0.5  # resolution factor while the camera moves (a quarter of the pixels to fill)
 SETTLE_SECONDS = 0.25  # after the last camera change, render at full resolution again
 #: While the camera or the pose moves, the splat budget (SplatRenderer.render(budget=)) is
-#: steered so a frame takes about LOD_FRAME_MS: scaled each frame by LOD_FRAME_MS / the last
-#: frame's time, within [LOD_MIN_SPLATS, all of them]; the first moving frame starts at a quarter
-#: (at least LOD_MIN_SPLATS * 2). Once still, every splat is drawn again.
-LOD_FRAME_MS = 50.0
+#: steered so a whole UI frame takes about LOD_FRAME_MS (16 fps): the splats get what the rest of
+#: the last frame (the panels, the window's composite and swap: about 50 ms at 1600 x 900 on
+#: llvmpipe) left of it, at least LOD_MIN_RENDER_MS, at the splats per millisecond the last
+#: render drew (`steered_budget`), within [LOD_MIN_SPLATS, all of them]; the first moving frame
+#: starts at a quarter (at least LOD_MIN_SPLATS * 2). Once still, every splat is drawn again.
+LOD_FRAME_MS = 62.0
+LOD_MIN_RENDER_MS = 8.0
 LOD_MIN_SPLATS = 5_000
 JOINT_RADIUS = 4.0  # overlay, logical pixels
 BONE_WIDTH = 2.5
@@ -50,6 +53,13 @@ OCCLUSION_TOLERANCE = 0.01  # of the scene's bounding-box diagonal
 BONE_PIECES = 8  # a bone is hidden piece by piece with X-ray off
 SELECTED_COLOR = (255, 235, 60)  # rgb of the selected joint's ring
 CLICK_SLOP_PX = 4.0  # a press released within this distance is a click (a pick), not an orbit
+
+
+def steered_budget(budget: int, render_ms: float, rest_ms: float, count: int) -> int:
+    """The next moving frame's splat budget, after a render of `budget` of `count` splats that
+    took render_ms while the rest of the frame took rest_ms (see LOD_FRAME_MS)."""
+    share = max(LOD_MIN_RENDER_MS, LOD_FRAME_MS - rest_ms)
+    return int(min(count, max(LOD_MIN_SPLATS, budget * share / max(render_ms, 1.0))))
 
 
 class TimingHistory:
@@ -102,6 +112,9 @@ class Viewport:
         self._last_pose_change = -1e9
         self.motion_scale = MOTION_SCALE
         self.lod_budget: int | None = None  # splats drawn in the last moving frame; None: all
+        self._frame_start: float | None = None  # when the last frame drew the view
+        self._moving_render_ms: float | None = None  # the last frame's moving render; None: it drew none
+        self._rest_ms = 0.0  # the last moving frame's time outside the splat render
         self.auto_orbit_px = 0.0  # frame-rate runs: orbit by this drag every frame
         self.always_render = False  # re-render every frame even when nothing changed (frame-rate runs)
         self.frames_rendered = 0
@@ -239,6 +252,9 @@ class Viewport:
             imgui.dummy((w_logical, h_logical))
             self._press, self._view_active = None, False
         now = time.perf_counter()
+        if self._frame_start is not None and self._moving_render_ms is not None:
+            self._rest_ms = max(0.0, 1e3 * (now - self._frame_start) - self._moving_render_ms)
+        self._frame_start, self._moving_render_ms = now, None
         if self.auto_orbit_px:
             self.controller.orbit(self.auto_orbit_px, 0.0)
             self._last_motion = now
@@ -392,8 +408,8 @@ class Viewport:
                                            self.lod_budget < count else None)
             if lod:
                 self.ctx.finish()
-                took_ms = max(1e3 * (time.perf_counter() - start), 1.0)
-                self.lod_budget = int(min(count, max(LOD_MIN_SPLATS, self.lod_budget * LOD_FRAME_MS / took_ms)))
+                self._moving_render_ms = 1e3 * (time.perf_counter() - start)
+                self.lod_budget = steered_budget(self.lod_budget, self._moving_render_ms, self._rest_ms, count)
             self.frames_rendered += 1
             if measure:
                 self.timings.add(timings)

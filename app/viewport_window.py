@@ -77,7 +77,7 @@ def show_viewport(vp: "Viewport", document: "DocumentState", motion: "MotionCont
     """The window (begin/end are ours so the image fills it edge to edge)."""
     joint_gizmo.begin_frame()
     imgui.push_style_var(imgui.StyleVar_.window_padding, (0.0, 0.0))
-    flags = imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse
+    flags = imgui.WindowFlags_.no_scrollbar | imgui.WindowFlags_.no_scroll_with_mouse | imgui.WindowFlags_.no_background
     visible = imgui.begin("Viewport", None, flags)[0]
     imgui.pop_style_var()
     if visible:
