@@ -90,7 +90,7 @@ def render_frames(ctx, character: Character, matrices: np.ndarray, cameras, back
             renderer.set_bone_matrices(m)
             target.begin(background_rgba)
             renderer.render(cam)
-            yield to_uint8(target.read(), keep_alpha=keep_alpha)
+            yield to_uint8(target.read(), keep_alpha=True) if keep_alpha else target.read_rgb8()
     finally:
         target.release()
         renderer.release()

@@ -10,7 +10,7 @@ import pytest
 from drive_core.gaussians import Gaussians
 from drive_core.render.camera import Camera
 from drive_core.render.gpu_sort import sort_on_gpu
-from drive_core.render.offscreen import OffscreenTarget, render_images
+from drive_core.render.offscreen import OffscreenTarget, render_images, to_uint8
 from drive_core.render.splat_renderer import SplatRenderer
 from drive_core.render import twin
 from drive_core.rotation import axis_angle_matrix
@@ -153,6 +153,31 @@ def test_full_image_matches_numpy_rasterizer(gl_ctx):
     _, image = gpu_prepare(gl_ctx, g, cam)
     ref = twin.rasterize(twin.prepare(g, cam), 96, 72)
     assert np.abs(image[..., :3] - ref).max() < 1e-2
+
+
+def test_rgb8_frames_are_the_float_image_rounded(gl_ctx):
+    """Video frames read as bytes are to_uint8 of the float image: clamped, rounded to nearest,
+    over the background, row 0 at the top (a splat above the centre lands in the upper half)."""
+    cloud = random_gaussians(300, seed=12, sh_coeffs=1)
+    cloud = cloud.replace(means=cloud.means * 0.6)
+    top = single_splat((0.0, 0.6, 0.0), (1.0, 0.2, 0.1), opacity=0.95, scale=0.12)
+    g = Gaussians(*(np.concatenate([getattr(cloud, f), getattr(top, f)])
+                    for f in ("means", "log_scales", "quats", "opacity_logits", "sh")))
+    renderer = SplatRenderer(gl_ctx, sort="cpu")
+    target = OffscreenTarget(gl_ctx, CAMERA.width, CAMERA.height)
+    try:
+        renderer.set_gaussians(g)
+        target.begin((0.2, 0.3, 0.4, 1.0))
+        renderer.render(CAMERA)
+        frame, image = target.read_rgb8(), target.read()
+    finally:
+        target.release()
+        renderer.release()
+    assert frame.shape == (CAMERA.height, CAMERA.width, 3) and frame.dtype == np.uint8
+    np.testing.assert_array_equal(frame, to_uint8(image))
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 100  # a real image, not the background
+    red = (frame[..., 0] > 200) & (frame[..., 2] < 100)
+    assert red[:CAMERA.height // 2].sum() > 10 * red[CAMERA.height // 2:].sum()
 
 
 def test_lbs_hook_moves_the_image_as_the_numpy_twin_predicts(gl_ctx):

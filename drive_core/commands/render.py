@@ -105,7 +105,7 @@ def cmd_render(args) -> int:
 def cmd_turntable(args) -> int:
     from drive_core.io.video import write_video
     from drive_core.progress import Progress
-    from drive_core.render.offscreen import OffscreenTarget, shared_headless_context, to_uint8
+    from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
     from drive_core.render.splat_renderer import SplatRenderer
     from drive_core.render.views import framed_camera
 
@@ -123,7 +123,7 @@ def cmd_turntable(args) -> int:
                 cam = framed_camera(lo, hi, 360.0 * i / args.frames, width, height)
                 target.begin(_background(args))
                 renderer.render(cam)
-                yield to_uint8(target.read())
+                yield target.read_rgb8()
                 bar.advance()
 
     try:

@@ -61,6 +61,13 @@ class OffscreenTarget:
         data = self.fbo.read(components=4, dtype="f4")
         return np.frombuffer(data, dtype=np.float32).reshape(self.height, self.width, 4)[::-1].copy()
 
+    def read_rgb8(self) -> np.ndarray:
+        """(H, W, 3) uint8, row 0 at the top: `to_uint8(self.read())` (the colour over an opaque
+        background), converted by GL on the way out (clamped and rounded to nearest, as to_uint8
+        does), a quarter of the bytes to read and no conversion here (video frames)."""
+        data = self.fbo.read(components=3, dtype="f1")
+        return np.frombuffer(data, dtype=np.uint8).reshape(self.height, self.width, 3)[::-1].copy()
+
     def release(self) -> None:
         self.fbo.release()
         self.texture.release()

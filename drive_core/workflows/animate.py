@@ -25,7 +25,7 @@ from drive_core.render.views import framed_camera
 from drive_core.io.image import save_image
 from drive_core.io.video import write_video
 from drive_core.progress import Progress
-from drive_core.render.offscreen import OffscreenTarget, shared_headless_context, to_uint8
+from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
 from drive_core.render.splat_renderer import SplatRenderer
 
 CAMERA_MODES = ("orbit", "front", "follow")
@@ -76,7 +76,7 @@ def animation_frames(character: Character, motion: Motion, camera: str = "front"
                 renderer.set_bone_matrices(matrices)
                 target.begin(tuple(background) + (1.0,))
                 renderer.render(cam)
-                yield to_uint8(target.read())
+                yield target.read_rgb8()
                 bar.advance()
     finally:
         target.release()
