@@ -48,6 +48,8 @@ def build_runner_params(studio: Studio, window_size: tuple[int, int] = WINDOW_SI
     rp.renderer_backend_type = hello_imgui.RendererBackendType.open_gl3
     gl = hello_imgui.OpenGlOptions()
     gl.major_version, gl.minor_version, gl.use_core_profile, gl.glsl_version = 4, 3, True, "430"
+    # no multisampled window (HelloImGui's default): imgui anti-aliases its own shapes, and on
+    # llvmpipe the samples took half of a 1600 x 900 UI frame (58 ms against 31 ms without)
     gl.anti_aliasing_samples = 0
     rp.renderer_backend_options.open_gl_options = gl
     rp.fps_idling.enable_idling = idling
