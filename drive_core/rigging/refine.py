@@ -8,9 +8,11 @@ the limb's two directions, one outside the surface sees the body in few directio
 
 `pull_inside` takes each core body joint (not the *_End tips, which sit on the surface) that is
 not inside and moves it, within the plane across its bone (parent to child), to the mean of the
-Gaussians in that cross-section: those within SLAB of the plane and RING of the joint. Its place
-along the limb stays. A joint with fewer than MIN_SECTION Gaussians there stays where it is, and
-joints inside are not moved.
+Gaussians in that cross-section (those within SLAB of the plane and RING of the joint), or, when
+that mean is not inside, to the mean of the part of the section nearest the joint that is
+(`section_centres`); its place along the limb stays. A joint whose section holds fewer than
+MIN_SECTION Gaussians goes to the mean of the surface part nearest it, if that is inside
+(`surface_centres`), and stays where it is otherwise. Joints inside are not moved.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ INSIDE_MIN_HITS = 12
 SLAB = 0.01
 RING = 0.15
 MIN_SECTION = 8
+#: Radii (fractions of H) of the parts of a cross-section around its point nearest the joint that
+#: `section_centres` offers after the whole section's mean, widest first.
+PART_RINGS = (0.06, 0.03)
 #: `pull_inside` tests and moves against at most this many of the means (a seeded subset): the
 #: test agreed with the full cloud on 96% of the joints of one 100k character, in a quarter of the time.
 PULL_POINTS = 30_000
@@ -82,17 +87,41 @@ def bone_direction(body: np.ndarray, j: int) -> np.ndarray:
     return d / norm if norm > 1e-9 else np.array([0.0, 1.0, 0.0])
 
 
-def section_centre(joint: np.ndarray, direction: np.ndarray, points: np.ndarray, height: float) -> np.ndarray | None:
-    """The mean of `points` (M, 3) in the cross-section of `joint` (3,) across unit `direction`
-    (within SLAB·H of the plane, RING·H of the joint), moved back into that plane; None when fewer
-    than MIN_SECTION points are there."""
+def section_centres(joint: np.ndarray, direction: np.ndarray, points: np.ndarray, height: float) -> list[np.ndarray]:
+    """Where `joint` (3,) may go in its cross-section across unit `direction` (the points (M, 3)
+    within SLAB·H of the plane and RING·H of the joint, moved into that plane), best first: the
+    mean of the whole section, then the means of the part of it within each of PART_RINGS of the
+    section point nearest the joint (where a section through an arm also cuts the chest, or one
+    through a foot the other foot, the whole section's mean lies between the two). Empty when
+    fewer than MIN_SECTION points are in the section."""
     v = points - joint
     along = v @ direction
     across = v - along[:, None] * direction
-    near = (np.abs(along) <= SLAB * height) & (np.einsum("md,md->m", across, across) <= (RING * height) ** 2)
+    squared = np.einsum("md,md->m", across, across)
+    near = (np.abs(along) <= SLAB * height) & (squared <= (RING * height) ** 2)
     if near.sum() < MIN_SECTION:
-        return None
-    return joint + across[near].mean(axis=0)
+        return []
+    section, squared = across[near], squared[near]
+    return [joint + section.mean(axis=0)] + [joint + part for part in _parts_around_nearest(section, squared, height)]
+
+
+def surface_centres(joint: np.ndarray, points: np.ndarray, height: float) -> list[np.ndarray]:
+    """Where `joint` (3,) may go when its cross-section is empty (a joint beside the surface, or
+    one whose bone points away from it): the means of the points (M, 3) within each of
+    PART_RINGS of the point nearest the joint."""
+    v = points - joint
+    return [joint + part for part in _parts_around_nearest(v, np.einsum("md,md->m", v, v), height)]
+
+
+def _parts_around_nearest(offsets: np.ndarray, squared: np.ndarray, height: float) -> list[np.ndarray]:
+    """offsets (M, 3) of points from a joint, their squared lengths (M,) -> the mean offset of
+    those within each of PART_RINGS·H of the nearest one (parts of fewer than MIN_SECTION left out)."""
+    if len(offsets) == 0:
+        return []
+    closest = offsets[np.argmin(squared)]
+    d2 = np.einsum("md,md->m", offsets - closest, offsets - closest)
+    parts = [offsets[d2 <= (ring * height) ** 2] for ring in PART_RINGS]
+    return [part.mean(axis=0) for part in parts if len(part) >= MIN_SECTION]
 
 
 def pull_inside(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np.ndarray:
@@ -108,7 +137,11 @@ def pull_inside(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np
     tree = cKDTree(points)
     for j in PULLED[~inside_mask(out[PULLED], points, height, tree=tree)]:
         near = points[tree.query_ball_point(out[j], RING * height)]
-        centre = section_centre(out[j], bone_direction(out, j), near, height) if len(near) else None
-        if centre is not None:
-            out[j] = centre
+        section = section_centres(out[j], bone_direction(out, j), near, height)
+        centres = section + surface_centres(out[j], near, height)
+        inside = inside_mask(np.array(centres), points, height, tree=tree) if centres else np.zeros(0, bool)
+        if inside.any():
+            out[j] = centres[int(np.argmax(inside))]
+        elif section:
+            out[j] = section[0]
     return out
