@@ -7,12 +7,12 @@ INSIDE_REACH (both fractions of the character's height H): a joint in a limb mis
 the limb's two directions, one outside the surface sees the body in few directions.
 
 `pull_inside` takes each core body joint (not the *_End tips, which sit on the surface) that is
-not inside and moves it, within the plane across its bone (parent to child), to the mean of the
-Gaussians in that cross-section (those within SLAB of the plane and RING of the joint), or, when
-that mean is not inside, to the mean of the part of the section nearest the joint that is
-(`section_centres`); its place along the limb stays. A joint whose section holds fewer than
-MIN_SECTION Gaussians goes to the mean of the surface part nearest it, if that is inside
-(`surface_centres`), and stays where it is otherwise. Joints inside are not moved.
+not inside and moves it to the first of these places that is inside: the mean of the Gaussians
+in the cross-section across its bone (parent to child; those within SLAB of the plane and RING
+of the joint), the means of the parts of that section nearest the joint (`section_centres`; its
+place along the limb stays), the means of the parts of the surface nearest it
+(`surface_centres`). When none is inside it goes to the section's mean, and with fewer than
+MIN_SECTION Gaussians in the section it stays. Joints inside are not moved.
 """
 
 from __future__ import annotations
@@ -102,13 +102,14 @@ def section_centres(joint: np.ndarray, direction: np.ndarray, points: np.ndarray
     if near.sum() < MIN_SECTION:
         return []
     section, squared = across[near], squared[near]
-    return [joint + section.mean(axis=0)] + [joint + part for part in _parts_around_nearest(section, squared, height)]
+    parts = _parts_around_nearest(section, squared, height)
+    return [joint + section.mean(axis=0)] + [joint + part for part in parts]
 
 
 def surface_centres(joint: np.ndarray, points: np.ndarray, height: float) -> list[np.ndarray]:
-    """Where `joint` (3,) may go when its cross-section is empty (a joint beside the surface, or
-    one whose bone points away from it): the means of the points (M, 3) within each of
-    PART_RINGS of the point nearest the joint."""
+    """Where `joint` (3,) may go when no place in its cross-section is inside (an empty section:
+    a joint beside the surface, or one whose bone points away from it): the means of the points
+    (M, 3) within each of PART_RINGS of the point nearest the joint."""
     v = points - joint
     return [joint + part for part in _parts_around_nearest(v, np.einsum("md,md->m", v, v), height)]
 
