@@ -85,7 +85,8 @@ def to_uint8(rgba: np.ndarray, keep_alpha: bool = False) -> np.ndarray:
 
 
 def render_images(gaussians: Gaussians, cameras: list[Camera], background=(0.0, 0.0, 0.0, 1.0),
-                  ctx: moderngl.Context | None = None, sort: str = "gpu", budget: int | None = None) -> list[np.ndarray]:
+                  ctx: moderngl.Context | None = None, sort: str = "gpu",
+                  budget: int | None = None) -> list[np.ndarray]:
     """Render one set from several cameras; returns (H, W, 4) float32 premultiplied images.
     budget: draw at most this many splats, the renderer's level-of-detail subset (lod_subset;
     None: all)."""

@@ -65,7 +65,8 @@ DEFAULT_STEPS = {"body": 4, "other": 4}
 #: 20,000 splats (drive_core.data.dataset), and at 128 px a larger set changes the image less
 #: than its sampling does (100k splats of a synthetic character: 1.0 grey levels of 255 from
 #: the full render, against 2.2 for the same character sampled with 20k) for a fifth of the
-#: draw time (0.15 s against 0.69 s for the four views).
+#: draw time (0.15 s against 0.69 s for the four views). On the real val humanoids the body and
+#: skin figures stay the same and all-joint IoU goes from 22.9 to 23.8 (docs/results.md).
 VIEW_SPLATS = 20_000
 #: Opaque means kept before farthest-point sampling (a seeded random subset of large inputs):
 #: sampling cost grows with the pool, and 1024 points spread over 10k cover a body as well.
