@@ -36,7 +36,7 @@ MOTION_SCALE = 0.5  # resolution factor while the camera moves (a quarter of the
 SETTLE_SECONDS = 0.25  # after the last camera change, render at full resolution again
 #: While the camera or the pose moves, the splat budget (SplatRenderer.render(budget=)) is
 #: steered so a whole UI frame takes about LOD_FRAME_MS (16 fps): the splats get what the rest of
-#: the last frame (the panels, the window's composite and swap: about 50 ms at 1600 x 900 on
+#: the last frame (the panels, the window's composite and swap: about 30 ms at 1600 x 900 on
 #: llvmpipe) left of it, at least LOD_MIN_RENDER_MS, at the splats per millisecond the last
 #: render drew (`steered_budget`), within [LOD_MIN_SPLATS, all of them]; the first moving frame
 #: starts at a quarter (at least LOD_MIN_SPLATS * 2). Once still, every splat is drawn again.

@@ -142,9 +142,10 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     common ancestor of both upper legs and the neck (or head), or the first joint named hips or
     pelvis below it on the way to the neck (rigs whose legs hang from a root under the hips);
     none when that joint is farther than HIPS_REACH leg spacings from the upper legs (the spine
-    still counts from it). Spine: the joints between hips and neck, without zero-length ones: one is Spine, two Spine and Chest, more give Spine
-    (first), Chest (second last) and UpperChest (last). Fingers, eyes, ends, tails, twist bones
-    and the like are never body joints.
+    still counts from it). Spine: the joints between hips and neck, without zero-length ones:
+    one is Spine, two Spine and Chest, more give Spine (first), Chest (second last) and
+    UpperChest (last). Fingers, eyes, ends, tails, twist bones and the like are never body
+    joints.
     """
     parents = np.asarray(parents)
     depth = np.array([len(_ancestors(j, parents)) for j in range(len(names))])

@@ -75,8 +75,8 @@ SAMPLING_POOL = 10_000
 ORIENTATION_POOL = 2_000
 #: Pools (seeds 0, 1, ...) whose classifier probabilities are averaged: one sample's farthest
 #: points can tip a close front/back call (a real val file was right on 5 of 6 pools of 20,000).
-#: The farthest-point loop scales with the pool: four pools of 2,000, sampled in one loop, take
-#: 0.19 s at 100k Gaussians against 0.13 s for one pool of 8,000 (2 cores, loaded). On the real
+#: The farthest-point loop scales with the pool: four pools of 2,000, sampled in one loop and
+#: classified, take 0.05 s at 100k Gaussians against 0.02 s for one pool of 8,000. On the real
 #: val humanoids both they and four pools of 8,000 are right under all 24 turns on 16 of 16
 #: files, one pool of 8,000 on 15.
 ORIENTATION_DRAWS = 4

@@ -153,45 +153,37 @@ def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Ten
     kept = candidate_bones(centres, radius, joints, start, end, k)[:, start]
     runs = torch.cat([torch.zeros(1, len(start), dtype=torch.long), kept.long().cumsum(0)])
     order = torch.argsort(cell, stable=True)
-    index, distance, segment = (torch.empty((n, k), dtype=dtype) for dtype in (torch.long, torch.float32, torch.long))
+    index, segment = torch.empty((n, k), dtype=torch.long), torch.empty((n, k), dtype=torch.long)
+    distance, t = torch.empty((n, k)), torch.empty((n, k))
     for s in range(0, n, CANDIDATE_BLOCK):
         rows = order[s:s + CANDIDATE_BLOCK]
         first, last = cell[rows[0]], cell[rows[-1]]
         used = torch.nonzero(runs[last + 1] > runs[first])[:, 0]
         owners, owner = torch.unique(start[used], return_inverse=True)  # ascending: ties keep joint order
-        d, _ = _segment_distances(points[rows], joints, start[used], end[used], OVERSHOOT_WEIGHT)
+        d, along = _segment_distances(points[rows], joints, start[used], end[used], OVERSHOOT_WEIGHT)
         minimum, nearest = _per_joint_nearest(owner, d, len(owners))
         distance[rows], local = torch.topk(minimum, k, dim=1, largest=False)
-        index[rows], segment[rows] = owners[local], used[nearest.gather(1, local)]
+        chosen = nearest.gather(1, local)  # each candidate's segment, as a column of d
+        index[rows], segment[rows], t[rows] = owners[local], used[chosen], along.gather(1, chosen)
     a, ab = joints[start[segment]], joints[end[segment]] - joints[start[segment]]
-    foot = a + _along(points[:, None] - a, ab)[0].clamp(0.0, 1.0)[..., None] * ab
+    foot = a + t[..., None] * ab
     direction = ab / ab.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     return Candidates(index=index, distance=distance, offset=foot - points[:, None],
                       joint_offset=joints[index] - points[:, None], direction=direction)
 
 
-def _along(w: torch.Tensor, ab: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Offsets w (..., 3) from segment starts a along segments ab (..., 3) -> (u (...): where the
-    foot of the perpendicular lies, a + u ab (0 for a zero-length segment), |ab|^2 (...))."""
-    length2 = (ab * ab).sum(-1)
-    return (w * ab).sum(-1) * torch.where(length2 > 0, 1.0 / length2.clamp_min(1e-24), 0.0), length2
-
-
 def candidate_cells(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The CANDIDATE_CELL cubes holding points (N, 3) -> (cell (N,) long: each point's cube,
-    numbered in the order of (x, y, z) cube coordinates; centres (C, 3) of the cubes; radius (C,):
-    the farthest of a cube's points from its centre)."""
+    numbered in the order of (x, y, z) cube coordinates; centres (C, 3) float64: the mean of a
+    cube's points; radius (C,) float64: the farthest of its points from that centre)."""
     cube = torch.floor(points.double() / CANDIDATE_CELL).long()
-    low = cube.min(0).values
-    cube -= low
+    cube -= cube.min(0).values
     span = cube.max(0).values + 1
-    key = (cube[:, 0] * span[1] + cube[:, 1]) * span[2] + cube[:, 2]
-    unique, cell = torch.unique(key, return_inverse=True)
-    coordinates = torch.stack([unique // (span[1] * span[2]), unique // span[2] % span[1], unique % span[2]], dim=1)
-    centres = ((coordinates + low).double() + 0.5) * CANDIDATE_CELL
+    unique, cell = torch.unique((cube[:, 0] * span[1] + cube[:, 1]) * span[2] + cube[:, 2], return_inverse=True)
+    counts = torch.bincount(cell, minlength=len(unique)).double()
+    centres = torch.zeros(len(unique), 3, dtype=torch.float64).index_add_(0, cell, points.double()) / counts[:, None]
     reach = (points.double() - centres[cell]).norm(dim=-1)
-    radius = torch.zeros(len(unique), dtype=torch.float64).scatter_reduce_(0, cell, reach, "amax")
-    return cell, centres, radius
+    return cell, centres, torch.zeros(len(unique), dtype=torch.float64).scatter_reduce_(0, cell, reach, "amax")
 
 
 def candidate_bones(centres: torch.Tensor, radius: torch.Tensor, joints: torch.Tensor, start: torch.Tensor,
@@ -201,11 +193,8 @@ def candidate_bones(centres: torch.Tensor, radius: torch.Tensor, joints: torch.T
     (1 + OVERSHOOT_WEIGHT)-Lipschitz and at least the Euclidean distance e, so within r of c
     every d_j lies in [e_j(c) - r, d_j(c) + (1 + OVERSHOOT_WEIGHT) r]: a joint whose lower bound
     passes the k-th smallest upper bound has k joints nearer at every such point."""
-    a, ab = joints[start].double(), (joints[end] - joints[start]).double()
-    w = centres.double()[:, None] - a
-    u, length2 = _along(w, ab)
-    e = (w - u.clamp(0.0, 1.0)[..., None] * ab).norm(dim=-1)
-    d = e + OVERSHOOT_WEIGHT * (u - 1.0).clamp_min(0.0) * length2.sqrt()
+    e, _ = _segment_distances(centres, joints, start, end, 0.0)
+    d, _ = _segment_distances(centres, joints, start, end, OVERSHOOT_WEIGHT)
     r = radius.double()[:, None]
     owner = start.expand(len(centres), -1)
     unset = torch.full((len(centres), len(joints)), torch.inf, dtype=torch.float64)
