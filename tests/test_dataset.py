@@ -117,6 +117,32 @@ def test_tpose_origin_makes_the_unposed_character():
         assert yp[f"J_Bip_{side}_UpperArm"] - yp[f"J_Bip_{side}_Hand"] > 0.05
 
 
+def test_chibi_builds_are_recorded_and_make_super_deformed_characters(fake_characters, tmp_path):
+    """`--proportions chibi` names its samples "synthetic-chibi:SEED" (the seeds and split of the
+    plain build), records itself in the manifest and cannot be asked for in the T-pose."""
+    out = tmp_path / "ds"
+    manifest = dataset.build(dataset.BuildSpec(out=out, count=3, seed=2, view_size=32, points=64,
+                                               proportions="chibi"), workers=1, log=lambda m: None)
+    assert dataset.read_manifest(out)["proportions"] == "chibi"
+    plain = dataset.plan(dataset.BuildSpec(out=out, count=3, seed=2))
+    assert "proportions" not in dataset.BuildSpec(out=out).parameters()  # older manifests stay valid
+    for s, r in zip(manifest["samples"], plain):
+        assert s["origin"] == r["origin"].replace("synthetic:", "synthetic-chibi:") and s["split"] == r["split"]
+    with pytest.raises(DriveError, match="random rest poses only"):
+        dataset.BuildSpec(out=out, proportions="chibi", rest_poses="tpose")
+    with pytest.raises(DriveError, match="unknown proportions 'tall'"):
+        dataset.BuildSpec(out=out, proportions="tall")
+
+
+def test_chibi_origin_makes_the_character_with_a_bigger_head():
+    if importlib.util.find_spec("anny") is None:
+        pytest.skip("MakeHuman body data missing: pip install --no-deps anny==0.6.2")
+    chibi = dataset.make_character("synthetic-chibi:3", 3000)
+    plain = dataset.make_character("synthetic:3", 3000)
+    assert chibi.description["chibi"]["head"] > 1.3 and plain.description["chibi"]["head"] == 1.0
+    assert chibi.description["hair"] == plain.description["hair"]  # the same design, deformed
+
+
 def test_show_reports_unbuilt_and_out_of_range_samples(fake_characters, tmp_path, capsys):
     out = tmp_path / "ds"
     dataset.build(dataset.BuildSpec(out=out, count=2, view_size=32, points=64), workers=1, log=lambda m: None)

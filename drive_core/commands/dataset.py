@@ -13,7 +13,7 @@ def cmd_build(args) -> int:
 
     spec = BuildSpec(out=Path(args.out), source="synthetic" if args.synthetic is not None else str(args.source),
                      count=args.synthetic or 0, seed=args.seed, splats=args.splats, view_size=args.view_size,
-                     points=args.points, rest_poses=args.rest_poses,
+                     points=args.points, rest_poses=args.rest_poses, proportions=args.proportions,
                      categories=tuple(c for c in (args.categories or "").split(",") if c))
     manifest = build(spec, workers=args.workers)
     counts = {s: sum(1 for x in manifest["samples"] if x["split"] == s) for s in ("train", "val", "test")}
@@ -108,6 +108,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--rest-poses", choices=("random", "tpose"), default="random",
                    help="synthetic characters in random rest poses between T and A (default), or all in the "
                         "T-pose (the data the shipped models were trained on)")
+    b.add_argument("--proportions", choices=("anime", "chibi"), default="anime",
+                   help="synthetic characters with the body model's anime proportions (default), or "
+                        "super-deformed: heads up to half the height over short, thick bodies")
     b.add_argument("--categories", metavar="LIST",
                    help="with --from a `dataset fetch-real` folder: only these categories, e.g. realistic,stylised")
     b.set_defaults(func=cmd_build)

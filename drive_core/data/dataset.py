@@ -4,14 +4,16 @@ Layout of a dataset folder:
 
     manifest.json          {"format": "drive-dataset", "version": 1, "source": ...,
                             "generator": synthetic.GENERATOR_VERSION or null, "seed": ...,
-                            "rest_poses": "random" | "tpose" (synthetic builds), "view_size": ...,
+                            "rest_poses": "random" | "tpose" (synthetic builds),
+                            "proportions": "anime" | "chibi" (synthetic builds), "view_size": ...,
                             "points": ..., "splats": ...,
                             "samples": [{"index", "file", "split", "origin"}, ...]}
     samples/000123.npz     one character each (drive_core/data/sample.py documents the arrays)
 
 A sample's origin names what it is built from: "synthetic:SEED" (a procedural character in a
 random rest pose), "synthetic-tpose:SEED" (the same character kept in its T-pose: what generator
-version 1 made, which the shipped models were trained on) or "file:PATH".
+version 1 made, which the shipped models were trained on), "synthetic-chibi:SEED" (a
+super-deformed character in a random rest pose: drive_core.data.proportions) or "file:PATH".
 
 The split is deterministic: a seeded permutation of the indices gives the first
 round(N·test_fraction) to "test", the next round(N·val_fraction) to "val", the rest to "train".
@@ -45,12 +47,17 @@ VERSION = 1
 RIGGED_EXTENSIONS = (".glb", ".gltf", ".vrm")
 #: Rest poses of a synthetic build -> the origin kind of its samples.
 REST_POSES = {"random": "synthetic", "tpose": "synthetic-tpose"}
+#: Proportions of a synthetic build: "anime" (MakeHuman's, with the anime targets) or "chibi"
+#: (super-deformed, random rest poses only), whose samples have this origin kind.
+PROPORTIONS = ("anime", "chibi")
+CHIBI_ORIGIN = "synthetic-chibi"
 
 
 @dataclass(frozen=True)
 class BuildSpec:
     """What to build. source: "synthetic" (count characters) or a folder of rigged files.
-    rest_poses (synthetic only): "random" (between T- and A-pose) or "tpose" (REST_POSES)."""
+    rest_poses (synthetic only): "random" (between T- and A-pose) or "tpose" (REST_POSES).
+    proportions (synthetic only): one of PROPORTIONS."""
 
     out: Path
     source: str = "synthetic"
@@ -63,16 +70,23 @@ class BuildSpec:
     test_fraction: float = 1 / 12
     rest_poses: str = "random"
     categories: tuple[str, ...] = ()
+    proportions: str = "anime"
 
     def __post_init__(self):
         if self.rest_poses not in REST_POSES:
             raise DriveError(f"unknown rest poses {self.rest_poses!r}: use one of {', '.join(REST_POSES)}")
+        if self.proportions not in PROPORTIONS:
+            raise DriveError(f"unknown proportions {self.proportions!r}: use one of {', '.join(PROPORTIONS)}")
+        if self.proportions == "chibi" and self.rest_poses != "random":
+            raise DriveError("chibi characters are built in random rest poses only (leave out --rest-poses tpose)")
 
     def parameters(self) -> dict:
         synthetic = self.source == "synthetic"
         return {"format": FORMAT, "version": VERSION, "source": self.source,
                 "generator": GENERATOR_VERSION if synthetic else None,
-                "rest_poses": self.rest_poses if synthetic else None, "seed": self.seed, "splats": self.splats,
+                "rest_poses": self.rest_poses if synthetic else None,
+                **({"proportions": self.proportions} if synthetic and self.proportions != "anime" else {}),
+                "seed": self.seed, "splats": self.splats,
                 "view_size": self.view_size, "points": self.points,
                 "val_fraction": self.val_fraction, "test_fraction": self.test_fraction,
                 **({"categories": list(self.categories)} if self.categories else {})}
@@ -95,7 +109,8 @@ def assign_splits(count: int, seed: int, val_fraction: float, test_fraction: flo
 def plan(spec: BuildSpec) -> list[dict]:
     """The manifest's sample list for `spec`."""
     if spec.source == "synthetic":
-        origins = [f"{REST_POSES[spec.rest_poses]}:{character_seed(spec.seed, i)}" for i in range(spec.count)]
+        kind = CHIBI_ORIGIN if spec.proportions == "chibi" else REST_POSES[spec.rest_poses]
+        origins = [f"{kind}:{character_seed(spec.seed, i)}" for i in range(spec.count)]
     else:
         folder = Path(spec.source)
         if not folder.is_dir():
@@ -132,10 +147,11 @@ def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
 def make_character(origin: str, splats: int):
     """The CharacterSample an origin string names (see the module docstring)."""
     kind, _, value = origin.partition(":")
-    if kind in REST_POSES.values():
-        from drive_core.data.synthetic import T_POSE, synthetic_sample
+    if kind in REST_POSES.values() or kind == CHIBI_ORIGIN:
+        from drive_core.data.synthetic import CHIBI, T_POSE, synthetic_sample
 
-        return synthetic_sample(int(value), splats, T_POSE if kind == REST_POSES["tpose"] else None)
+        config = {REST_POSES["tpose"]: T_POSE, CHIBI_ORIGIN: CHIBI}.get(kind)
+        return synthetic_sample(int(value), splats, config)
     if kind == "file":
         from drive_core.data.rigged_sample import rigged_sample
         from drive_core.data.sample import CharacterSample

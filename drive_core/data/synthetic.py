@@ -27,6 +27,7 @@ from drive_core.data.chains import Part
 from drive_core.data.clothing import SKIRT_KINDS, build_cape, build_ribbon, build_skirt, build_sleeves
 from drive_core.data.hair import HAIR_KINDS, Hairline, build_hair
 from drive_core.data.palette import Outfit, Palette, body_face_colors, random_palette
+from drive_core.data.proportions import CHIBI_SPANS, Proportions, deform_character, draw_proportions
 from drive_core.data.rest_pose import RestPose, pose_character
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
@@ -58,6 +59,8 @@ class SyntheticConfig:
     height: metres, feet to the top of the head. gender .. waist: BodyShape fields (gender 0
     female .. 1 male; head, legs, eyes: weights of the anime proportion targets).
     max_secondary_joints: chains are shortened or dropped to stay within it.
+    chibi: probability of super-deformed proportions (drive_core.data.proportions), drawn
+    within chibi_spans; 0 draws nothing, so characters are those of a config without it.
     arm_drop, elbow_bend, leg_spread, knee_bend: degrees of the rest pose
     (drive_core.data.rest_pose.RestPose); give (0, 0) for all four to keep the T-pose.
     """
@@ -87,6 +90,8 @@ class SyntheticConfig:
     ears: float = 0.15
     tail: float = 0.15
     max_secondary_joints: int = 120
+    chibi: float = 0.0
+    chibi_spans: tuple = CHIBI_SPANS
     augment: aug.AugmentConfig = field(default_factory=aug.AugmentConfig)
 
     def __post_init__(self):
@@ -95,7 +100,7 @@ class SyntheticConfig:
             kinds = getattr(self, name)
             if not kinds or set(kinds) - set(known):
                 raise DriveValueError(f"SyntheticConfig.{name} must be a non-empty subset of {', '.join(known)}")
-        for name in ("cape", "sleeves", "ribbon", "ears", "tail"):
+        for name in ("cape", "sleeves", "ribbon", "ears", "tail", "chibi"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise DriveValueError(f"SyntheticConfig.{name} is a probability, got {getattr(self, name)}")
         if self.max_secondary_joints < 0:
@@ -111,6 +116,8 @@ class SyntheticConfig:
 #: one splat of 60,000 moved in three characters checked), which the shipped models were trained on.
 T_POSE = SyntheticConfig(arm_drop=(0.0, 0.0), elbow_bend=(0.0, 0.0), leg_spread=(0.0, 0.0), knee_bend=(0.0, 0.0),
                          head=(1.0, 2.2), legs=(0.3, 1.3), eyes=(0.8, 2.0))
+#: Every character super-deformed (big head, short thick body), in a random rest pose.
+CHIBI = SyntheticConfig(chibi=1.0)
 
 
 @dataclass(frozen=True)
@@ -285,7 +292,8 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
     description holds: "hair" (a HAIR_KINDS entry), "lower" (LOWER_KINDS), "extras" (list of
     EXTRA_KINDS), "ears" / "tail" (a kind or None), "secondary_joints" ({group: count} for
     hair, cloth, accessory), "height" (metres), "shape" (the BodyShape fields), "rest_pose" (the
-    RestPose fields, degrees) and "floaters".
+    RestPose fields, degrees), "chibi" (the drive_core.data.proportions.Proportions fields, all 1 for
+    none) and "floaters".
     """
     if int(n_splats) < 1:
         raise DriveValueError(f"n_splats must be at least 1, got {n_splats}")
@@ -310,6 +318,10 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
     vertices, faces, rgb, vertex_weights = _assemble(body, body_face_colors(body, outfit, palette),
                                                      ~_scalp(body, anat, hairline), parts, skeleton)
     pose = _draw_rest_pose(design, c)
+    proportions = Proportions()
+    if c.chibi > 0 and design.random() < c.chibi:  # drawn last: without chibi the same draws as before
+        proportions = draw_proportions(design, c.chibi_spans)
+        vertices, skeleton = deform_character(vertices, vertex_weights, skeleton, proportions)
     vertices, skeleton = pose_character(vertices, vertex_weights, skeleton, pose)
 
     gaussians, skin, is_floater = _splats(vertices, faces, rgb, vertex_weights,
@@ -321,7 +333,8 @@ def generate_character(seed: int, n_splats: int = 30_000, config: SyntheticConfi
     description = {
         "hair": plan["hair"], "lower": plan["lower"], "extras": [e for e in EXTRA_KINDS if plan[e]],
         "ears": plan["ears"], "tail": plan["tail"], "secondary_joints": counts, "height": height,
-        "shape": dataclasses.asdict(shape), "rest_pose": dataclasses.asdict(pose), "floaters": int(is_floater.sum()),
+        "shape": dataclasses.asdict(shape), "rest_pose": dataclasses.asdict(pose),
+        "chibi": dataclasses.asdict(proportions), "floaters": int(is_floater.sum()),
     }
     return SyntheticCharacter(gaussians, skeleton, skin, is_floater, vertices, faces,
                               SkinWeights(vertices, mesh_index, mesh_weight), description)

@@ -67,7 +67,8 @@ def _one_dataset(data_dir: str, repeats: int) -> str:
     source = manifest.get("source", "?")
     if source == "synthetic":  # generator 1 made T-poses only; version 2 records its rest poses
         poses = manifest.get("rest_poses") or ("tpose" if manifest.get("generator") == 1 else "?")
-        source = f"synthetic (generator {manifest.get('generator')}, rest poses {poses})"
+        chibi = ", chibi proportions" if manifest.get("proportions") == "chibi" else ""
+        source = f"synthetic (generator {manifest.get('generator')}, rest poses {poses}{chibi})"
     else:
         source = f"rigged files from `{source}`"
         if categories:  # a `drive dataset fetch-real` folder: its data card lists sources and licenses
