@@ -134,6 +134,19 @@ models: setup
 	$(DRIVE) train --data "data/real_humanoid*2,data/real_stylised*6,data/posed500" --stage skin --out runs/skin_sty \
 	  --encoder runs/skin_real/model.pt --init runs/skin_real/model.pt --epochs 4 --lr 0.0003 --threads 2
 	$(DRIVE) publish runs/skin_sty --to assets/models/skin.pt --title "Skinning refinement"
+	# Super-deformed synthetic characters (big heads, short thick bodies: docs/method.md) for the
+	# game and toy characters the real rows have few of.
+	$(DRIVE) dataset build --synthetic 600 --proportions chibi --out data/chibi600 --workers 2 --seed 4
+	$(DRIVE) train --data "data/real_humanoid*3,data/real_stylised*8,data/posed500,data/chibi600" --stage orientation \
+	  --out runs/orient_chibi --init assets/models/orientation.pt --epochs 5 --lr 0.0003 --threads 1
+	$(DRIVE) publish runs/orient_chibi --to assets/models/orientation.pt --title "Up and facing classifier"
+	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300,data/chibi600" --stage body --out runs/body_chibi \
+	  --encoder assets/models/baselines/regression.pt --init assets/models/body.pt --epochs 6 --lr 0.0002 --threads 2
+	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300,data/chibi600*2" --stage body --out runs/body_chibi2 \
+	  --encoder assets/models/baselines/regression.pt --init runs/body_chibi/model.pt --epochs 8 --lr 0.0002 --threads 1
+	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300,data/chibi600*2" --stage body --out runs/body_chibi3 \
+	  --encoder assets/models/baselines/regression.pt --init runs/body_chibi2/model.pt --epochs 6 --lr 0.00015 --threads 1
+	$(DRIVE) publish runs/body_chibi3 --to assets/models/body.pt --title "GSDiff body joints"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache

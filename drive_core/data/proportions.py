@@ -58,9 +58,9 @@ class Proportions:
 
 
 def region_of(skeleton: Skeleton) -> list[str]:
-    """Each joint's region: a body joint's own (REGIONS); a secondary joint takes its nearest
-    body ancestor's, except cloth hanging from the torso ("hanging") and a joint on the head
-    below the head joint ("long hair")."""
+    """Each joint's region: a body joint's own (REGIONS); any other joint takes its parent's,
+    except cloth hanging from the torso ("hanging") and a joint on the head below the head
+    joint ("long hair")."""
     regions: list[str] = []
     head_y = skeleton.positions[skeleton.names.index("J_Bip_C_Head"), 1] if "J_Bip_C_Head" in skeleton.names else np.inf
     for j, name in enumerate(skeleton.names):
