@@ -147,6 +147,9 @@ models: setup
 	$(DRIVE) train --data "$(REAL_MIX),data/real_stylised*8,data/tpose300,data/chibi600*2" --stage body --out runs/body_chibi3 \
 	  --encoder assets/models/baselines/regression.pt --init runs/body_chibi2/model.pt --epochs 6 --lr 0.00015 --threads 1
 	$(DRIVE) publish runs/body_chibi3 --to assets/models/body.pt --title "GSDiff body joints"
+	$(DRIVE) train --data "data/real_humanoid*2,data/real_stylised*6,data/posed500,data/chibi600" --stage skin \
+	  --out runs/skin_chibi --encoder assets/models/skin.pt --init assets/models/skin.pt --epochs 4 --lr 0.0003 --threads 1
+	$(DRIVE) publish runs/skin_chibi --to assets/models/skin.pt --title "Skinning refinement"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
