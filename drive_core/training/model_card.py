@@ -141,6 +141,7 @@ def publish(run_dir: str | Path, dest: str | Path, title: str, notes: str = "") 
     rows = "\n".join(f"| {e['epoch']} | " + " | ".join(f"{e.get(k, float('nan')):.4f}" for k in _metric_keys(log))
                      + " |" for e in log)
     best = payload.get("metrics", {})
+    notes_block = f"{notes}\n" if notes else ""  # the card's own paragraph, before the results link
     card = f"""# {title}
 
 * **Stage:** `{config['stage']}` — file `{dest.name}` ({dest.stat().st_size / 1e6:.2f} MB, {params:,} parameters
@@ -156,7 +157,7 @@ def publish(run_dir: str | Path, dest: str | Path, title: str, notes: str = "") 
 | epoch | {' | '.join(_metric_keys(log))} |
 |---|{'---|' * len(_metric_keys(log))}
 {rows}
-{_history_section(history)}{_results_link(dest)}{notes}
+{_history_section(history)}{notes_block}{_results_link(dest)}
 """
     write_atomic(dest.with_suffix(".md"), [card.encode("utf-8")])
     return dest
