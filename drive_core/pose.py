@@ -57,6 +57,13 @@ def skinning_matrices_in_frame(matrices: np.ndarray, frame: np.ndarray) -> np.nd
     return (f @ np.asarray(matrices, dtype=np.float64) @ np.linalg.inv(f)).astype(np.float32)
 
 
+def blend_dense(vertices: np.ndarray, weights: np.ndarray, bones: np.ndarray) -> np.ndarray:
+    """Linear blend skinning with dense weights: vertices (V, 3), weights (V, J) over bones
+    (J, 4, 4) (column vectors) -> (V, 3) float64, (Σ_j w_vj M_j) v."""
+    blend = np.einsum("vj,jab->vab", np.asarray(weights, np.float64), np.asarray(bones, np.float64))
+    return np.einsum("vab,vb->va", blend[:, :3, :3], np.asarray(vertices, np.float64)) + blend[:, :3, 3]
+
+
 def blend_matrices(bones: np.ndarray, joint_index: np.ndarray, joint_weight: np.ndarray) -> np.ndarray:
     """A = Σ_k w_k M_k per splat: bones (B, 4, 4), joint_index/joint_weight (N, 4) -> (N, 4, 4)."""
     return np.einsum("nk,nkij->nij", joint_weight.astype(np.float64), bones.astype(np.float64)[joint_index])

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drive_core.pose import blend_dense
 from drive_core.skeleton import Skeleton
 
 #: Body joint -> the region whose map it and the joints hanging from it (hair on the head,
@@ -95,14 +96,12 @@ def deform_character(vertices: np.ndarray, weights: np.ndarray, skeleton: Skelet
     for j, parent in enumerate(skeleton.parents):
         if parent >= 0:
             moved[j] = linear[parent] @ (rest[j] - rest[parent]) + moved[parent]
-    v = vertices.astype(np.float64)
-    w = weights.astype(np.float64)
-    # sum_j w_vj (L_j v - L_j p_j + p'_j): one blended linear map and offset per vertex
-    blend = np.einsum("vj,jab->vab", w, linear)
-    offset = w @ (moved - np.einsum("jab,jb->ja", linear, rest))
-    out = np.einsum("vab,vb->va", blend, v) + offset
+    bones = np.tile(np.eye(4), (len(linear), 1, 1))
+    bones[:, :3, :3] = linear
+    bones[:, :3, 3] = moved - np.einsum("jab,jb->ja", linear, rest)
+    out = blend_dense(vertices, weights, bones)
     lo = out[:, 1].min()
-    scale = (v[:, 1].max() - v[:, 1].min()) / max(out[:, 1].max() - lo, 1e-9)
+    scale = (vertices[:, 1].max() - vertices[:, 1].min()) / max(out[:, 1].max() - lo, 1e-9)
     lift = np.array([0.0, lo, 0.0])
     out, moved = (out - lift) * scale, (moved - lift) * scale
     return out.astype(np.float32), Skeleton(skeleton.names, skeleton.parents, moved.astype(np.float32), skeleton.groups)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drive_core.pose import skeleton_motion, skinning_matrices
+from drive_core.pose import blend_dense, skeleton_motion, skinning_matrices
 from drive_core.rotation import axis_angle_matrix, matrix_to_quat
 from drive_core.skeleton import Skeleton
 
@@ -56,9 +56,7 @@ def pose_character(vertices: np.ndarray, weights: np.ndarray, skeleton: Skeleton
     shifted so the lowest vertex is at y = 0."""
     rotations = matrix_to_quat(pose.local_rotations(skeleton)).astype(np.float32)[None]
     motion = skeleton_motion(skeleton, rotations)
-    bones = skinning_matrices(motion, skeleton)[0].astype(np.float64)          # (J, 4, 4)
-    blend = np.einsum("vj,jab->vab", weights.astype(np.float64), bones)       # (V, 4, 4)
-    posed = np.einsum("vab,vb->va", blend[:, :3, :3], vertices.astype(np.float64)) + blend[:, :3, 3]
+    posed = blend_dense(vertices, weights, skinning_matrices(motion, skeleton)[0])
     joints = motion.global_positions()[0].astype(np.float64)
     lift = np.array([0.0, posed[:, 1].min(), 0.0])
     moved = Skeleton(skeleton.names, skeleton.parents, (joints - lift).astype(np.float32), skeleton.groups)
