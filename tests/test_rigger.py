@@ -219,3 +219,21 @@ def test_the_same_rig_bytes_from_two_processes(tmp_path):
                        check=True, capture_output=True)
         outs.append(_rig_bytes(tmp_path / run))
     assert outs[0] == outs[1]
+
+
+def test_an_up_the_body_model_cannot_fit_loses_to_the_runner_up(rigger, character):
+    """Classifier probabilities that favour upside down (0.7) over upright (0.3) on an upright
+    character: the body model's joints fit inside upright and not upside down, so the check
+    turns the call round; with the runner-up below UP_CHECK_SHARE the classifier is kept."""
+    from drive_core.rigging import rigger as rigger_module
+    from drive_core.rigging.orientation import CUBE_ROTATIONS, rotation_axes
+
+    g = character.gaussians
+    flipped = next(k for k in range(24) if rotation_axes(k) == ("-Y", "+Z"))
+    assert rigger.body_inside(g, np.eye(3)) > rigger.body_inside(g, CUBE_ROTATIONS[flipped].T) + 0.3
+    for upright_share, expected in ((0.3, 0), (0.5 * rigger_module.UP_CHECK_SHARE, flipped)):
+        probs = np.zeros(24)
+        probs[0], probs[flipped] = upright_share, 1.0 - upright_share
+        rotation, confidence = rigger._checked_up(g, probs)
+        np.testing.assert_allclose(rotation, CUBE_ROTATIONS[expected].T, atol=1e-12)
+        assert confidence == pytest.approx(probs[expected])

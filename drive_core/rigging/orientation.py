@@ -43,6 +43,8 @@ def _cube_rotations() -> tuple[np.ndarray, tuple[tuple[str, str], ...]]:
 
 #: (24, 3, 3) float64 proper rotations taking canonical axes to a file's axes; index 0 is identity.
 CUBE_ROTATIONS, _AXIS_NAMES = _cube_rotations()
+#: (24,) int64: each class's up axis, an index into ("+Y", "-Y", "+X", "-X", "+Z", "-Z").
+UP_OF_CLASS = np.array([_UP_ORDER.index(up) for up, _ in _AXIS_NAMES], dtype=np.int64)
 
 
 def rotation_axes(index: int) -> tuple[str, str]:

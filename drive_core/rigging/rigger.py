@@ -27,7 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
-from drive_core.rigging.refine import pull_inside
+from drive_core.rigging.refine import PULL_POINTS, PULLED, inside_mask, pull_inside
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -35,7 +35,7 @@ from drive_core.metrics import point_segment_distances, skeleton_segments
 from drive_core.render.offscreen import render_images, to_uint8
 from drive_core.render.views import VIEW_NAMES, canonical_cameras
 from drive_core.resources import asset_path
-from drive_core.rigging.orientation import detect_orientation
+from drive_core.rigging.orientation import CUBE_ROTATIONS, UP_OF_CLASS as _UP_OF_CLASS, detect_orientation
 from drive_core.rigging.skinning import skin_points
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
@@ -84,6 +84,17 @@ ORIENTATION_DRAWS = 4
 #: from the body bones, the input is reported as not looking humanoid (the rig is still made).
 MIN_ORIENTATION_CONFIDENCE = 0.5
 MAX_BONE_GAP = 0.1
+#: The up axis second in the classifier's probability (summed over its four facings) is checked
+#: against the first when it holds at least UP_CHECK_SHARE: the body model is run under the best
+#: rotation of each (one sample, `Rigger.body_inside`), and the second wins when a larger share
+#: of its core joints lies inside the character, by more than UP_CHECK_MARGIN. The body model
+#: always answers an upright humanoid, so under a wrong up its limbs miss the body. Checked on
+#: 317 characters (real humanoid train and val rows, 50 super-deformed and 42 posed synthetic
+#: val characters): 24 checked, 4 of the 5 wrong ups corrected (inside shares 0.45-0.64
+#: against 0.68-0.95; the fifth gave its runner-up 0.008), no right one broken (the closest:
+#: the runner-up as good, 0.0 ahead). A check costs two body samples, about 1 s at 100k.
+UP_CHECK_SHARE = 0.05
+UP_CHECK_MARGIN = 0.1
 
 
 def default_model_dir() -> Path:
@@ -221,12 +232,42 @@ class Rigger:
             return axes_rotation(up, facing), 1.0
         # (ORIENTATION_DRAWS, n): equal sizes, n = min(pool, opaque count)
         pools = np.stack([_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)])
-        rot, conf, _ = detect_orientation(self.models["orientation"], g.means[pools], g.base_colors[pools])
+        rot, conf, probs = detect_orientation(self.models["orientation"], g.means[pools], g.base_colors[pools])
+        if up is None and facing is None:
+            return self._checked_up(g, probs)
         if up is not None:  # keep the detected facing among those perpendicular to the given up
             return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf)
         if facing is not None:
             return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf)
         return rot, float(conf)
+
+    def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float]:
+        """The classifier's rotation (3, 3) and probability, from its probabilities (24,) over
+        CUBE_ROTATIONS, or the best rotation under the runner-up up axis where the body model
+        fits the character clearly better there (UP_CHECK_SHARE, UP_CHECK_MARGIN)."""
+        top = int(np.argmax(probs))
+        share = np.bincount(_UP_OF_CLASS, probs, minlength=6)
+        share[_UP_OF_CLASS[top]] = -1.0
+        second = int(np.argmax(share))
+        if share[second] >= UP_CHECK_SHARE:
+            other = int(np.argmax(np.where(_UP_OF_CLASS == second, probs, -1.0)))
+            inside = [self.body_inside(g, CUBE_ROTATIONS[k].T) for k in (top, other)]
+            if inside[1] > inside[0] + UP_CHECK_MARGIN:
+                top = other
+        return CUBE_ROTATIONS[top].T.copy(), float(probs[top])
+
+    @torch.no_grad()
+    def body_inside(self, g: Gaussians, rotation: np.ndarray) -> float:
+        """Share of the body model's core joints (one sample, seed 0) inside g (refine.inside_mask)
+        when g is turned by `rotation` (3, 3, file axes -> +Y up / +Z facing)."""
+        gc = g.transformed(self._to_canonical(g, rotation))
+        enc = self.encodings(self._canonical_inputs(gc, _Clock(), 0))
+        body = self.stages["body"].predict(self.models["body"], enc["body"], DEFAULT_STEPS["body"],
+                                           torch.Generator().manual_seed(0))[0].numpy()
+        cloud = gc.means[gc.opacities >= MIN_OPACITY]
+        if len(cloud) > PULL_POINTS:
+            cloud = cloud[np.random.default_rng(0).choice(len(cloud), PULL_POINTS, replace=False)]
+        return float(inside_mask(body[PULLED], cloud, 1.0).mean())
 
     # -- prediction -----------------------------------------------------------------------------
 
@@ -335,11 +376,15 @@ class Rigger:
     def canonical_transform(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
         """(file -> canonical (4, 4), rotation (3, 3), confidence)."""
         rot, conf = self.orientation(g, up, facing)
+        return self._to_canonical(g, rot), rot, conf
+
+    @staticmethod
+    def _to_canonical(g: Gaussians, rotation: np.ndarray) -> np.ndarray:
+        """(4, 4) file -> canonical frame of g turned by `rotation` (3, 3)."""
         r4 = np.eye(4)
-        r4[:3, :3] = rot
+        r4[:3, :3] = rotation
         # the frame depends on the turned means and opacities only: no need to turn the SH here
-        frame = g.replace(means=_apply(r4, g.means)).canonical_frame()
-        return frame.matrix @ r4, rot, conf
+        return g.replace(means=_apply(r4, g.means)).canonical_frame().matrix @ r4
 
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int | None = None, seed: int = 0,
             up: str | None = None, facing: str | None = None, source: str = "",
