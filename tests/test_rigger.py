@@ -237,3 +237,23 @@ def test_an_up_the_body_model_cannot_fit_loses_to_the_runner_up(rigger, characte
         rotation, confidence = rigger._checked_up(g, probs)
         np.testing.assert_allclose(rotation, CUBE_ROTATIONS[expected].T, atol=1e-12)
         assert confidence == pytest.approx(probs[expected])
+
+
+def test_a_skeleton_without_humanoid_names_is_skinned_by_distance(rigger, character):
+    """`skin` with a skeleton that names no body joint (an animal's) gives S_init's rows in the
+    canonical frame; the same joints under their humanoid names get the learned model's."""
+    from drive_core.rigging.skinning import distance_skin
+    from drive_core.skeleton import Skeleton
+    import torch
+
+    g, sk = character.gaussians, character.skeleton
+    nameless = Skeleton(tuple(f"bone{i}" for i in range(len(sk))), sk.parents, sk.positions, ("body",) * len(sk))
+    pts = g.means[::50]
+    skin = rigger.skin(g, nameless, skin_points=pts, up="+Y", facing="+Z")
+    to_canonical = rigger.canonical_transform(g, "+Y", "+Z")[0]
+    canonical = lambda p: torch.from_numpy((p.astype(np.float64) @ to_canonical[:3, :3].T + to_canonical[:3, 3]).astype(np.float32))
+    index, weight = distance_skin(canonical(pts), canonical(nameless.positions), torch.from_numpy(sk.parents.astype(np.int64)))
+    np.testing.assert_array_equal(skin.joint_index, index)
+    np.testing.assert_allclose(skin.joint_weight, weight, atol=1e-6)
+    learned = rigger.skin(g, sk, skin_points=pts, up="+Y", facing="+Z")
+    assert np.abs(learned.joint_weight - weight).max() > 0.1

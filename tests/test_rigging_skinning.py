@@ -14,7 +14,8 @@ from drive_core.metrics import skin_scores
 from drive_core.rigging.features import Encoders
 from drive_core.training.stages.skinning import SkinStage
 from drive_core.rigging.skinning import (OVERSHOOT_WEIGHT, PointProjection, SkinNet, bone_distances, bone_segments,
-                                         candidate_bones, candidate_cells, candidate_targets, initial_weights,
+                                         candidate_bones, candidate_cells, candidate_targets, distance_skin,
+                                         initial_weights,
                                          nearest_bones, point_features, skin_loss, skin_points, smoothness, top4)
 
 torch.set_num_threads(1)
@@ -73,6 +74,27 @@ def test_initial_weights_pick_the_bone_under_each_point_of_an_arm():
     torch.testing.assert_close(s_init.sum(1), torch.ones(4))
     assert index[:, 0].tolist() == [0, 1, 1, 2]
     assert (s_init[:, 0] > 0.5).all()
+
+
+def test_distance_skin_is_s_init_softmax_over_the_skinning_distance_in_chunks():
+    """softmax(-d / tau) over the arm's three bones by hand (d: the skinning distance, here the
+    perpendicular distance plus the overshoot past a bone's end), padded to four columns; the
+    same rows whatever the chunk size."""
+    from drive_core.rigging.skinning import SIMILARITY_TEMPERATURE
+
+    points = torch.tensor([[0.1, 1.01, 0.0], [0.3, 1.0, 0.005], [0.65, 1.0, 0.0]])
+    index, weight = distance_skin(points, ARM, ARM_PARENTS)
+    assert index.shape == weight.shape == (3, 4) and index.dtype == np.int32 and weight.dtype == np.float32
+    d = np.array([[0.01, np.hypot(0.2, 0.01), np.hypot(0.5, 0.01)],   # upper arm, forearm, wrist point
+                  [0.005, 0.005, np.hypot(0.3, 0.005)],                      # at the elbow: a tie of the two bones
+                  [0.35 + 0.35 * OVERSHOOT_WEIGHT, 0.05 + 0.05 * OVERSHOOT_WEIGHT, 0.05]])
+    expected = np.exp(-(d - d.min(1, keepdims=True)) / SIMILARITY_TEMPERATURE)
+    expected /= expected.sum(1, keepdims=True)
+    dense = np.zeros((3, 3))
+    np.add.at(dense, (np.repeat(np.arange(3), 4), index.ravel()), weight.ravel())
+    np.testing.assert_allclose(dense, expected, atol=1e-5)
+    for chunk in (1, 2):
+        np.testing.assert_array_equal(distance_skin(points, ARM, ARM_PARENTS, chunk=chunk)[1], weight)
 
 
 def test_candidate_targets_renormalise_the_mass_on_the_candidates():

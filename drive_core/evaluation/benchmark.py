@@ -55,7 +55,7 @@ from drive_core.axes import AXES
 from drive_core.data.sample import read_sample
 from drive_core.rigging.checkpoints import load_checkpoint
 from drive_core.rigging.predictors import predictor_registry
-from drive_core.rigging.skinning import initial_weights, nearest_bones, top4
+from drive_core.rigging.skinning import distance_skin, nearest_bones
 from drive_core.training.trainset import load_trainset
 
 #: (key, file under the models folder, stage, label) of each body-joint baseline.
@@ -144,18 +144,10 @@ def baseline_weights(points: np.ndarray, skeleton: Skeleton, chunk: int = 8192) 
 
     joints = torch.from_numpy(skeleton.positions.astype(np.float32))
     parents = torch.from_numpy(skeleton.parents.astype(np.int64))
-    s_index, s_weight, near = [], [], []
-    for s in range(0, len(points), chunk):
-        p = torch.from_numpy(np.ascontiguousarray(points[s:s + chunk], dtype=np.float32))
-        j, w = top4(*initial_weights(p, joints, parents))
-        s_index.append(j.numpy())
-        s_weight.append(w.numpy())
-        near.append(nearest_bones(p, joints, parents, 1).index[:, 0].numpy())
-    if not near:
-        return {"s_init": (np.zeros((0, 4), np.int64), np.zeros((0, 4), np.float32)),
-                "nearest": (np.zeros((0, 1), np.int64), np.zeros((0, 1), np.float32))}
-    nearest = np.concatenate(near)[:, None]
-    return {"s_init": (np.concatenate(s_index), np.concatenate(s_weight)),
+    p = torch.from_numpy(np.ascontiguousarray(points, dtype=np.float32)).reshape(-1, 3)
+    near = [nearest_bones(p[s:s + chunk], joints, parents, 1).index[:, 0].numpy() for s in range(0, len(p), chunk)]
+    nearest = (np.concatenate(near) if near else np.zeros(0, np.int64))[:, None]
+    return {"s_init": distance_skin(p, joints, parents, chunk),
             "nearest": (nearest, np.ones(nearest.shape, np.float32))}
 
 

@@ -34,7 +34,8 @@ few directions).
 
 Per file, whatever the predictor: skinning L1 with the reference skeleton given and the
 orientation given (+Y, +Z) over `skin_points` of the Gaussians (a fixed random subset):
-"learned" (`Rigger.skin`), "nearest" (all weight on the nearest bone, a floor) and "s_init";
+"learned" (`Rigger.skin`: SkinNet, or S_init's distance weights for a reference skeleton that
+names no humanoid body joint), "nearest" (all weight on the nearest bone, a floor) and "s_init";
 ORIENTATION under the 24 axis-aligned turns (`orientation_turns`: the Gaussians turned by each
 CUBE_ROTATIONS[k], only the rigger's orientation step run, counted right when it brings back +Y
 up and +Z facing).
@@ -382,7 +383,8 @@ LEGEND = ("bIoU: body-joint IoU at {tol:g}% of H; MJE: body mean joint error (sa
           "the character (>= {hits} of 14 rays meet a splat within {radius:g}% H before {reach:g}% H); "
           "GSDiff and regression: full rig, orientation detected; template: mean synthetic T-pose body "
           "skeleton stretched over the bounding box, orientation GIVEN (+Y up, +Z facing); skin L1 with the "
-          "reference skeleton and orientation given, learned (SkinNet) and nearest bone, over {skin} Gaussians; "
+          "reference skeleton and orientation given, learned (SkinNet; S_init for a skeleton with no body joint "
+          "names) and nearest bone, over {skin} Gaussians; "
           "turns: orientation right under k of the 24 axis-aligned turns; all values in %, except n, L1, turns")
 
 

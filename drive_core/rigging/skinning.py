@@ -218,6 +218,17 @@ def initial_weights(points: torch.Tensor, joints: torch.Tensor, parents: torch.T
     return c.index, log_similarity(c.distance).exp()
 
 
+def distance_skin(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,
+                  chunk: int = CHUNK) -> tuple[np.ndarray, np.ndarray]:
+    """S_init's top-4 rows, no network: points (N, 3), joints (J, 3), parents (J,) -> joint_index
+    (N, 4) int32 and joint_weight (N, 4) float32 (rows sum to 1), `chunk` points at a time."""
+    index, weight = np.zeros((len(points), 4), np.int32), np.zeros((len(points), 4), np.float32)
+    for s in range(0, len(points), chunk):
+        j, w = top4(*initial_weights(points[s:s + chunk], joints, parents))
+        index[s:s + chunk], weight[s:s + chunk] = j.numpy(), w.numpy()
+    return index, weight
+
+
 def candidate_targets(index: torch.Tensor, skin_index: torch.Tensor, skin_weight: torch.Tensor) -> torch.Tensor:
     """Ground-truth weight on each candidate: index (N, k) candidate joints, skin_index (N, 4) and
     skin_weight (N, 4) the ground-truth rows -> (N, k) rows summing to 1. Ground-truth weight on
