@@ -173,9 +173,12 @@ def test_real_set_rows_are_grouped_by_category(real_report):
     broken = rows[0]
     assert "broken.glb" in broken["error"] and "\n" not in broken["error"]
     toon = rows[1]
-    assert toon["humanoid"] and set(toon["methods"]) == {"gsdiff", "regression", "template"}
-    for figures in toon["methods"].values():
-        assert 0 <= figures["body"]["iou"] <= 1 and figures["body_mje"] >= 0 and 0 <= figures["inside"] <= 1
+    assert toon["humanoid"] and set(toon["methods"]) == {"gsdiff", "regression", "template", "shape"}
+    for key, figures in toon["methods"].items():
+        if key == "shape":  # joints along the shape, none named as the body's: all-joint figures only
+            assert 0 <= figures["all"]["iou"] <= 1 and figures["joints"] > 5 and figures["body_mje"] is None
+        else:
+            assert 0 <= figures["body"]["iou"] <= 1 and figures["body_mje"] >= 0 and 0 <= figures["inside"] <= 1
     assert toon["methods"]["template"]["joints"] == 25 and toon["methods"]["template"]["body"]["iou"] > 0.3
     assert 0 <= toon["orientation"]["turns_ok"] <= 24 and toon["orientation"]["turns"] == 24
     assert toon["skin"]["nearest"]["points"] == toon["skin"]["learned"]["points"] == 300

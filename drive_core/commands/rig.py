@@ -110,6 +110,9 @@ class RigSettings:
         if args.steps is not None and args.steps < 1:
             raise DriveValueError("--steps must be at least 1")
         up, facing = _axes(args)
+        if args.joints == "shape" and (args.keep or args.density or args.predictor):
+            raise DriveValueError("--joints shape builds every joint from the shape: --keep, --density and "
+                                  "--predictor do not apply")
         return cls(models=args.models, joints=args.joints, predictor=args.predictor,
                    no_pull_inside=args.no_pull_inside, steps=args.steps, seed=args.seed, up=up, facing=facing,
                    density=parse_density(args.density), keep=args.keep, resample=parse_groups(args.resample),
@@ -138,12 +141,28 @@ def rig_one(rigger: Callable, settings: RigSettings, source: Path, output: Path)
 
     keep = settings.keep_skeleton(source)
     g, points, what = load_input(str(source))
+    if settings.joints == "shape":
+        return _shape_one(g, points, what, source, output)
     rigger = rigger()
     t0 = time.perf_counter()
     result = rigger.rig(g, skin_points=points, steps=settings.steps, seed=settings.seed, up=settings.up,
                         facing=settings.facing, source=source.name, density=settings.density, keep=keep,
                         resample=settings.resample, fill=settings.fill)
     rig_s = time.perf_counter() - t0
+    write_rig(output, result.rig)
+    return result, len(points), what, rig_s
+
+
+def _shape_one(g, points, what: str, source: Path, output: Path) -> tuple:
+    """`--joints shape`: rig_one's answer from the shape skeleton and distance skinning (no models)."""
+    from drive_core.rig import write_rig
+    from drive_core.rigging.rigger import RigResult
+    from drive_core.rigging.shape_skeleton import shape_rig
+
+    t0 = time.perf_counter()
+    result = RigResult(shape_rig(g, points, source=source.name))
+    rig_s = time.perf_counter() - t0
+    result.timings["shape skeleton and skinning"] = rig_s
     write_rig(output, result.rig)
     return result, len(points), what, rig_s
 
@@ -201,7 +220,7 @@ def cmd_rig(args) -> int:
 
     out = Path(args.output) if args.output else default_output(args.input)
     result, count, what, rig_s = rig_one(rigger, settings, Path(args.input), out)
-    load_s = loaded[0][1]
+    load_s = loaded[0][1] if loaded else 0.0
     for w in result.warnings:
         print(f"drive: warning: {w}", file=sys.stderr)
     sk = result.rig.skeleton
@@ -262,9 +281,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=int, help="denoising steps of both diffusion models (default: 4 for the body "
                                              "and for hair and cloth, chosen on the validation split)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--joints", choices=("gsdiff", "regression"), default="gsdiff",
-                   help="joint predictor: GSDiff (default, the paper's method) or the direct-regression "
-                        "baseline (docs/results.md compares them)")
+    p.add_argument("--joints", choices=("gsdiff", "regression", "shape"), default="gsdiff",
+                   help="joint predictor: GSDiff (default, the paper's method), the direct-regression "
+                        "baseline (docs/results.md compares them), or shape: for a character that is not "
+                        "humanoid (an animal, a fish), joints along its shape (a Reeb graph of geodesic "
+                        "distance) skinned by distance, no models")
     p.add_argument("--predictor", choices=("gsdiff", "regression"),
                    help="secondary (hair, cloth) joint predictor alone: GSDiff's consensus of 48 samples or "
                         "the one-pass regression baseline (default: as --joints)")

@@ -21,6 +21,8 @@ the file's units), H = the reference's +Y extent of its skin points
   box as fractions (0..1 per axis), then averaged), stretched per axis over the file's robust
   bounding box (`Gaussians.robust_bounds`) in the reference's orientation (+Y up, +Z facing):
   its orientation is GIVEN, not detected.
+* "shape": `drive rig --joints shape`'s skeleton (drive_core.rigging.shape_skeleton: joints along
+  the shape, for characters that are not humanoid), from the file's opaque means; no models.
 
 Figures of a predictor (`joint_figures`): body and all-joint skeleton scores (IoU at `tolerance`
 H, drive_core.metrics), the body MEAN JOINT ERROR (`mean_joint_error`: mean distance between
@@ -68,7 +70,9 @@ from drive_core.progress import Progress
 from drive_core.rig import Rig
 from drive_core.rigging.orientation import CUBE_ROTATIONS
 from drive_core.rigging.refine import INSIDE_MIN_HITS, INSIDE_RADIUS, INSIDE_REACH, inside_mask
+from drive_core.rigging.inputs import MIN_OPACITY
 from drive_core.rigging.rigger import Rigger, default_model_dir
+from drive_core.rigging.shape_skeleton import shape_skeleton
 from drive_core.skeleton import BODY_JOINTS, CORE_BODY_JOINTS, Skeleton
 
 RIGGED_SUFFIXES = (".glb", ".gltf", ".vrm")
@@ -77,7 +81,7 @@ CATEGORIES = ("realistic", "stylised", "nonhuman")
 HUMANOID_CATEGORIES = ("realistic", "stylised", "humanoid")
 #: index.json formats the glTF importer reads (the others are skipped).
 READ_FORMATS = ("glb", "gltf", "vrm0", "vrm1", "vrm")
-PREDICTORS = (("gsdiff", "GSDiff"), ("regression", "regression"), ("template", "template"))
+PREDICTORS = (("gsdiff", "GSDiff"), ("regression", "regression"), ("template", "template"), ("shape", "shape"))
 TEMPLATE_SEEDS = tuple(range(8))
 TEMPLATE_SPLATS = 4000
 #: Gaussians of a file scored for skinning (a fixed random subset; 0: all).
@@ -253,6 +257,8 @@ def evaluate_file(riggers: dict, entry: Entry, template: np.ndarray, n_splats: i
             detected = {"up": up, "facing": facing, "ok": (up, facing) == ("+Y", "+Z"),
                         "confidence": float(result.orientation_confidence), "warnings": list(result.warnings)}
     methods["template"] = joint_figures(template_skeleton(template, g), ref, g.means, height, tolerance)
+    methods["shape"] = joint_figures(shape_skeleton(g.means[g.opacities >= MIN_OPACITY]), ref, g.means, height,
+                                     tolerance)
     keep = _skin_subset(len(g), skin_points, seed)
     row.update(methods=methods, rig_seconds=seconds, orientation={
         **(detected or {}), "turns_ok": orientation_turns(rigger_orientation(riggers["gsdiff"]), g),
@@ -382,7 +388,8 @@ LEGEND = ("bIoU: body-joint IoU at {tol:g}% of H; MJE: body mean joint error (sa
           "aIoU: all-joint IoU; n: predicted joints (ref: the file's); in%: predicted core body joints inside "
           "the character (>= {hits} of 14 rays meet a splat within {radius:g}% H before {reach:g}% H); "
           "GSDiff and regression: full rig, orientation detected; template: mean synthetic T-pose body "
-          "skeleton stretched over the bounding box, orientation GIVEN (+Y up, +Z facing); skin L1 with the "
+          "skeleton stretched over the bounding box, orientation GIVEN (+Y up, +Z facing); shape: "
+          "`--joints shape`, joints along the shape, for nonhuman files; skin L1 with the "
           "reference skeleton and orientation given, learned (SkinNet; S_init for a skeleton with no body joint "
           "names) and nearest bone, over {skin} Gaussians; "
           "turns: orientation right under k of the 24 axis-aligned turns; all values in %, except n, L1, turns")
@@ -403,7 +410,8 @@ def _columns(regression: bool) -> list[tuple[str, str, str, str]]:
     keys = [k for k, _ in PREDICTORS if k != "regression" or regression]
     cols = [("", "ref", "reference_joints", "count")]
     for key in keys:
-        cols += [(key, h, f"{key}.{k}", kind) for h, k, kind in PREDICTOR_COLUMNS if key != "template" or k != "joints"]
+        cols += [(key, h, f"{key}.{k}", kind) for h, k, kind in PREDICTOR_COLUMNS
+                 if (key != "template" or k != "joints") and (key != "shape" or k in ("all_iou", "joints"))]
     return cols + [("skin", "learn", "skin.learned", "l1"), ("skin", "near", "skin.nearest", "l1"),
                    ("", "turns", "turns_ok", "count")]
 
@@ -430,7 +438,7 @@ def _line(label: str, figures: dict, cols, name_width: int) -> str:
 
 
 def _headers(cols, name_width: int) -> list[str]:
-    titles = {"gsdiff": "GSDiff", "regression": "regression", "template": "template, axes given",
+    titles = {"gsdiff": "GSDiff", "regression": "regression", "template": "template, axes given", "shape": "shape",
               "skin": "skin L1"}
     head, i = " " * (name_width + 1), 0
     while i < len(cols):
