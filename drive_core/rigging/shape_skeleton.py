@@ -13,9 +13,9 @@ the joints of a Reeb graph of geodesic distance over the splats' surface.
    Parts of fewer than MIN_SHARE of the points are dropped (their children go to their parent).
 
 Nothing is learned, and geodesic distance does not depend on the axes, so the file's own frame is
-used as it is. On the 9 real val nonhuman files this scores all-joint IoU 10.0 at STEP 0.06
-against 1.9 for the humanoid GSDiff rig (docs/results.md). `shape_rig` skins it by distance
-(`drive rig --joints shape`).
+used as it is. On the 9 real val nonhuman files (100k splats each) this scores all-joint IoU 5.9
+against 1.9 for the humanoid GSDiff rig and 1.9 for the template (docs/results.md).
+`shape_rig` skins it by distance (`drive rig --joints shape`).
 """
 
 from __future__ import annotations
