@@ -107,7 +107,8 @@ models: setup
 	# Real characters: the licensed set (docs/data/real_characters.md; from the web unless --mirrors
 	# names local git mirrors), its humanoids as samples with the manifest's splits, synthetic
 	# characters in generator 3's rest poses and T-posed ones; body, orientation and skinning are
-	# fine-tuned on them (the secondary model stays synthetic-only: docs/method.md).
+	# fine-tuned on them (the secondary model stays synthetic-only: docs/method.md; it is fine-tuned
+	# with the posed, T-posed and super-deformed synthetic characters last).
 	$(DRIVE) dataset fetch-real --out data/real --formats glb,gltf,vrm
 	$(DRIVE) dataset build --from data/real --categories realistic,stylised --out data/real_humanoid --workers 2
 	$(DRIVE) dataset build --from data/real --categories stylised --out data/real_stylised --workers 2
@@ -150,6 +151,10 @@ models: setup
 	$(DRIVE) train --data "data/real_humanoid*2,data/real_stylised*6,data/posed500,data/chibi600" --stage skin \
 	  --out runs/skin_chibi --encoder assets/models/skin.pt --init assets/models/skin.pt --epochs 4 --lr 0.0003 --threads 1
 	$(DRIVE) publish runs/skin_chibi --to assets/models/skin.pt --title "Skinning refinement"
+	$(DRIVE) train --data "data/posed500,data/tpose300,data/chibi600" --stage other --out runs/other_posed \
+	  --encoder assets/models/baselines/other_regression.pt --init assets/models/other.pt --epochs 4 --lr 0.0001 \
+	  --ema 0.995 --self-condition --threads 1
+	$(DRIVE) publish runs/other_posed --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache
