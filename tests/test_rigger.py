@@ -234,7 +234,7 @@ def test_an_up_the_body_model_cannot_fit_loses_to_the_runner_up(rigger, characte
     for upright_share, expected in ((0.3, 0), (0.5 * rigger_module.UP_CHECK_SHARE, flipped)):
         probs = np.zeros(24)
         probs[0], probs[flipped] = upright_share, 1.0 - upright_share
-        rotation, confidence = rigger._checked_up(g, probs)
+        rotation, confidence, _ = rigger._checked_up(g, probs)
         np.testing.assert_allclose(rotation, CUBE_ROTATIONS[expected].T, atol=1e-12)
         assert confidence == pytest.approx(probs[expected])
 

@@ -141,28 +141,20 @@ def rig_one(rigger: Callable, settings: RigSettings, source: Path, output: Path)
 
     keep = settings.keep_skeleton(source)
     g, points, what = load_input(str(source))
-    if settings.joints == "shape":
-        return _shape_one(g, points, what, source, output)
-    rigger = rigger()
-    t0 = time.perf_counter()
-    result = rigger.rig(g, skin_points=points, steps=settings.steps, seed=settings.seed, up=settings.up,
-                        facing=settings.facing, source=source.name, density=settings.density, keep=keep,
-                        resample=settings.resample, fill=settings.fill)
+    if settings.joints == "shape":  # no models: joints along the shape, skinned by distance
+        from drive_core.rigging.rigger import RigResult
+        from drive_core.rigging.shape_skeleton import shape_rig
+
+        t0 = time.perf_counter()
+        result = RigResult(shape_rig(g, points, source=source.name))
+        result.timings["shape skeleton and skinning"] = time.perf_counter() - t0
+    else:
+        rigger = rigger()
+        t0 = time.perf_counter()
+        result = rigger.rig(g, skin_points=points, steps=settings.steps, seed=settings.seed, up=settings.up,
+                            facing=settings.facing, source=source.name, density=settings.density, keep=keep,
+                            resample=settings.resample, fill=settings.fill)
     rig_s = time.perf_counter() - t0
-    write_rig(output, result.rig)
-    return result, len(points), what, rig_s
-
-
-def _shape_one(g, points, what: str, source: Path, output: Path) -> tuple:
-    """`--joints shape`: rig_one's answer from the shape skeleton and distance skinning (no models)."""
-    from drive_core.rig import write_rig
-    from drive_core.rigging.rigger import RigResult
-    from drive_core.rigging.shape_skeleton import shape_rig
-
-    t0 = time.perf_counter()
-    result = RigResult(shape_rig(g, points, source=source.name))
-    rig_s = time.perf_counter() - t0
-    result.timings["shape skeleton and skinning"] = rig_s
     write_rig(output, result.rig)
     return result, len(points), what, rig_s
 

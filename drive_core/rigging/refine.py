@@ -125,16 +125,23 @@ def _parts_around_nearest(offsets: np.ndarray, squared: np.ndarray, height: floa
     return [part.mean(axis=0) for part in parts if len(part) >= MIN_SECTION]
 
 
+def tested_points(points: np.ndarray) -> np.ndarray:
+    """Gaussian means (N, 3) -> (min(N, PULL_POINTS), 3) float64: those the inside test runs
+    against (a seeded subset of a larger cloud)."""
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    if len(points) > PULL_POINTS:
+        points = points[np.random.default_rng(0).choice(len(points), PULL_POINTS, replace=False)]
+    return points
+
+
 def pull_inside(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np.ndarray:
     """body (25, 3) joints in BODY_JOINTS order, Gaussian means (N, 3), height H -> (25, 3) with
     the core joints outside the cloud (PULL_POINTS of its means) moved to the centre of their
     cross-section."""
     out = np.asarray(body, np.float64).copy()
-    points = np.asarray(points, np.float64).reshape(-1, 3)
+    points = tested_points(points)
     if len(points) == 0:
         return out
-    if len(points) > PULL_POINTS:
-        points = points[np.random.default_rng(0).choice(len(points), PULL_POINTS, replace=False)]
     tree = cKDTree(points)
     for j in PULLED[~inside_mask(out[PULLED], points, height, tree=tree)]:
         near = points[tree.query_ball_point(out[j], RING * height)]

@@ -27,7 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
-from drive_core.rigging.refine import PULL_POINTS, PULLED, inside_mask, pull_inside
+from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -35,7 +35,7 @@ from drive_core.metrics import point_segment_distances, skeleton_segments
 from drive_core.render.offscreen import render_images, to_uint8
 from drive_core.render.views import VIEW_NAMES, canonical_cameras
 from drive_core.resources import asset_path
-from drive_core.rigging.orientation import CUBE_ROTATIONS, UP_OF_CLASS as _UP_OF_CLASS, detect_orientation
+from drive_core.rigging.orientation import CUBE_ROTATIONS, UP_OF_CLASS, detect_orientation
 from drive_core.rigging.skinning import distance_skin, skin_points
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
@@ -93,7 +93,9 @@ _BODY_NAMES = frozenset(BODY_JOINTS)
 #: 317 characters (real humanoid train and val rows, 50 super-deformed and 42 posed synthetic
 #: val characters): 24 checked, 4 of the 5 wrong ups corrected (inside shares 0.45-0.64
 #: against 0.68-0.95; the fifth gave its runner-up 0.008), no right one broken (the closest:
-#: the runner-up as good, 0.0 ahead). A check costs two body samples, about 1 s at 100k.
+#: the runner-up as good, 0.0 ahead). A check costs two body samples, each with its own views,
+#: about 1.1 s at 100k; the rig (seed 0) and `skin` then reuse the chosen rotation's views and
+#: sampling (0.2-0.3 s).
 UP_CHECK_SHARE = 0.05
 UP_CHECK_MARGIN = 0.1
 
@@ -228,47 +230,58 @@ class Rigger:
 
     def orientation(self, g: Gaussians, up: str | None, facing: str | None) -> tuple[np.ndarray, float]:
         """(3, 3) rotation taking the file's axes to +Y up / +Z facing, and its confidence."""
+        return self._oriented(g, up, facing)[:2]
+
+    def _oriented(self, g: Gaussians, up: str | None,
+                  facing: str | None) -> tuple[np.ndarray, float, RigInputs | None]:
+        """`orientation`, and the seed-0 canonical inputs of the rotation chosen when the up check
+        (`_checked_up`) computed them, else None."""
 
         if up is not None and facing is not None:
-            return axes_rotation(up, facing), 1.0
+            return axes_rotation(up, facing), 1.0, None
         # (ORIENTATION_DRAWS, n): equal sizes, n = min(pool, opaque count)
         pools = np.stack([_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)])
         rot, conf, probs = detect_orientation(self.models["orientation"], g.means[pools], g.base_colors[pools])
         if up is None and facing is None:
             return self._checked_up(g, probs)
         if up is not None:  # keep the detected facing among those perpendicular to the given up
-            return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf)
-        if facing is not None:
-            return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf)
-        return rot, float(conf)
+            return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf), None
+        return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf), None
 
-    def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float]:
+    def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float, RigInputs | None]:
         """The classifier's rotation (3, 3) and probability, from its probabilities (24,) over
         CUBE_ROTATIONS, or the best rotation under the runner-up up axis where the body model
-        fits the character clearly better there (UP_CHECK_SHARE, UP_CHECK_MARGIN)."""
+        fits the character clearly better there (UP_CHECK_SHARE, UP_CHECK_MARGIN); with the
+        chosen rotation's seed-0 inputs when the check ran (None when it did not)."""
         top = int(np.argmax(probs))
-        share = np.bincount(_UP_OF_CLASS, probs, minlength=6)
-        share[_UP_OF_CLASS[top]] = -1.0
+        share = np.bincount(UP_OF_CLASS, probs, minlength=6)
+        share[UP_OF_CLASS[top]] = -1.0
         second = int(np.argmax(share))
+        inputs = None
         if share[second] >= UP_CHECK_SHARE:
-            other = int(np.argmax(np.where(_UP_OF_CLASS == second, probs, -1.0)))
-            inside = [self.body_inside(g, CUBE_ROTATIONS[k].T) for k in (top, other)]
-            if inside[1] > inside[0] + UP_CHECK_MARGIN:
+            other = int(np.argmax(np.where(UP_OF_CLASS == second, probs, -1.0)))
+            checked = {k: self._body_inside(g, CUBE_ROTATIONS[k].T) for k in (top, other)}
+            if checked[other][0] > checked[top][0] + UP_CHECK_MARGIN:
                 top = other
-        return CUBE_ROTATIONS[top].T.copy(), float(probs[top])
+            inputs = checked[top][1]
+        return CUBE_ROTATIONS[top].T.copy(), float(probs[top]), inputs
 
-    @torch.no_grad()
     def body_inside(self, g: Gaussians, rotation: np.ndarray) -> float:
         """Share of the body model's core joints (one sample, seed 0) inside g (refine.inside_mask)
         when g is turned by `rotation` (3, 3, file axes -> +Y up / +Z facing)."""
+        return self._body_inside(g, rotation)[0]
+
+    @torch.no_grad()
+    def _body_inside(self, g: Gaussians, rotation: np.ndarray) -> tuple[float, RigInputs]:
+        """`body_inside`, and the seed-0 canonical inputs it rendered and sampled."""
         gc = g.transformed(self._to_canonical(g, rotation))
-        enc = self.encodings(self._canonical_inputs(gc, _Clock(), 0))
-        body = self.stages["body"].predict(self.models["body"], enc["body"], DEFAULT_STEPS["body"],
-                                           torch.Generator().manual_seed(0))[0].numpy()
-        cloud = gc.means[gc.opacities >= MIN_OPACITY]
-        if len(cloud) > PULL_POINTS:
-            cloud = cloud[np.random.default_rng(0).choice(len(cloud), PULL_POINTS, replace=False)]
-        return float(inside_mask(body[PULLED], cloud, 1.0).mean())
+        inputs = self._canonical_inputs(gc, _Clock(), 0)
+        body = self._predict_body(self.encodings(inputs), DEFAULT_STEPS["body"], torch.Generator().manual_seed(0))
+        return float(inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0).mean()), inputs
+
+    def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
+        """(25, 3) float32 canonical body joints of the body model (no pull)."""
+        return self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
 
     # -- prediction -----------------------------------------------------------------------------
 
@@ -318,8 +331,7 @@ class Rigger:
             enc[stage]
         clock.lap("encoders")
         if kept is None:
-            body = self.stages["body"].predict(self.models["body"], enc["body"], steps or DEFAULT_STEPS["body"],
-                                               gen)[0].numpy()
+            body = self._predict_body(enc, steps or DEFAULT_STEPS["body"], gen)
             if cloud is not None and self.pull_inside:
                 body = pull_inside(body, cloud).astype(np.float32)
         else:
@@ -366,18 +378,12 @@ class Rigger:
 
     @torch.no_grad()
     def skin_canonical(self, enc: Encodings, skeleton: Skeleton, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Top-4 rows (joint_index (N, 4), joint_weight (N, 4)) for canonical points (N, 3): the
-        learned skinning, or S_init's distance weights for a skeleton that names no humanoid
-        body joint (an animal's or a fish's, given to `skin`), which the model never saw: on
-        the three such real val files S_init's L1 is 0.61 against 0.87 learned."""
+        """SkinNet's top-4 rows (joint_index (N, 4), joint_weight (N, 4)) for canonical points (N, 3)."""
 
-        joints = torch.from_numpy(skeleton.positions.astype(np.float32))
-        parents = torch.from_numpy(skeleton.parents.astype(np.int64))
-        if not _BODY_NAMES.intersection(skeleton.names):
-            return distance_skin(torch.from_numpy(points.astype(np.float32)), joints, parents)
         uv = view_coordinates(points)
         groups = np.array([GROUPS.index(g) for g in skeleton.groups])
-        return skin_points(self.models["skin"].head, enc["skin"], joints, parents, torch.from_numpy(groups),
+        return skin_points(self.models["skin"].head, enc["skin"], torch.from_numpy(skeleton.positions.astype(np.float32)),
+                           torch.from_numpy(skeleton.parents.astype(np.int64)), torch.from_numpy(groups),
                            torch.from_numpy(points.astype(np.float32)), torch.from_numpy(uv))
 
     def canonical_transform(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
@@ -412,10 +418,16 @@ class Rigger:
         if keep is not None:
             keep = _kept_joints(keep, resample, fill)
         clock = _Clock(progress)
-        to_canonical, rot, conf = self.canonical_transform(g, up, facing)
+        rot, conf, checked = self._oriented(g, up, facing)
+        to_canonical = self._to_canonical(g, rot)
         clock.lap("orientation")
         gc = g.transformed(to_canonical)
-        inputs = self._canonical_inputs(gc, clock, seed)
+        if checked is not None and seed == 0:  # the up check rendered and sampled this frame already
+            inputs = checked
+            clock.lap("views")
+            clock.lap("sampling")
+        else:
+            inputs = self._canonical_inputs(gc, clock, seed)
         to_file = np.linalg.inv(to_canonical)
         kept_c = None if keep is None else keep.transformed(to_canonical)
         samples, enc = self.sample(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY], kept_c, resample)
@@ -438,12 +450,19 @@ class Rigger:
         _check_input(g)
         if len(skeleton) == 0:
             raise DriveValueError("the skeleton has no joints")
-        to_canonical, _, _ = self.canonical_transform(g, up, facing)
-        gc = g.transformed(to_canonical)
-        inputs = self._canonical_inputs(gc, _Clock(), 0)
-        enc = self.encodings(inputs)
+        rot, _, checked = self._oriented(g, up, facing)
+        to_canonical = self._to_canonical(g, rot)
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
-        index, weight = self.skin_canonical(enc, skeleton.transformed(to_canonical), _apply(to_canonical, pts))
+        skeleton_c, pts_c = skeleton.transformed(to_canonical), _apply(to_canonical, pts)
+        if _BODY_NAMES.intersection(skeleton.names):
+            inputs = checked if checked is not None else self._canonical_inputs(g.transformed(to_canonical), _Clock(), 0)
+            index, weight = self.skin_canonical(self.encodings(inputs), skeleton_c, pts_c)
+        else:
+            # a skeleton naming no humanoid body joint (an animal's, a fish's), which SkinNet never
+            # saw: S_init's distance weights (on the three such real val files S_init's L1 is
+            # 0.61 against 0.87 for SkinNet), and no views or encoders needed
+            index, weight = distance_skin(torch.from_numpy(pts_c), torch.from_numpy(skeleton_c.positions.astype(np.float32)),
+                                          torch.from_numpy(skeleton_c.parents.astype(np.int64)))
         return SkinWeights(pts.astype(np.float32), index, weight)
 
 
