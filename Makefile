@@ -3,12 +3,12 @@ SHELL := /bin/bash
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri xvfb xauth
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1 libgl1-mesa-dri xvfb xauth assimp-utils
 DEMO := assets/demo/demo_character.ply
 
 .PHONY: setup system-packages demo test test-all bench models clean
 
-# Debian packages for headless GL (EGL + Mesa llvmpipe) and for window tests (Xvfb).
+# Debian packages for headless GL (EGL + Mesa llvmpipe), for window tests (Xvfb) and for reading FBX (assimp).
 system-packages:
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo -n "$$p "; done); \
 	if [ -n "$$missing" ]; then \

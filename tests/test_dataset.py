@@ -175,8 +175,8 @@ def test_build_from_real_rigged_files(tmp_path):
 
 
 def test_a_fetched_real_folder_keeps_its_manifest_split_and_category(tmp_path):
-    """`--from` a `dataset fetch-real` folder: the rows' own splits and categories, fbx rows and
-    failed rows left out, `categories` picking some; an unknown category is refused by name."""
+    """`--from` a `dataset fetch-real` folder: the rows' own splits and categories, FBX rows kept,
+    rows of other formats and failed rows left out, `categories` picking some; an unknown category is refused by name."""
     from skinned_gltf_builder import build, write_glb
 
     real = tmp_path / "real"
@@ -187,12 +187,14 @@ def test_a_fetched_real_folder_keeps_its_manifest_split_and_category(tmp_path):
         write_glb(path, build())
         rows.append({"split": split, "category": category, "file": str(path.relative_to(real)), "status": "present"})
     rows.append({"split": "train", "category": "realistic", "file": "train/realistic/x/x.fbx", "status": "present"})
+    rows.append({"split": "train", "category": "realistic", "file": "train/realistic/z/z.blend", "status": "present"})
     rows.append({"split": "train", "category": "realistic", "file": "train/realistic/y/y.glb", "status": "failed"})
     (real / "index.json").write_text(json.dumps({"rows": rows}))
     samples = dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real)))
     assert [(s["split"], s["category"]) for s in samples] == [("val", "realistic"), ("train", "nonhuman"),
-                                                               ("test", "stylised")]
-    assert all(s["origin"].endswith(f"c{i}.glb") for i, s in enumerate(samples))
+                                                               ("test", "stylised"), ("train", "realistic")]
+    assert all(s["origin"].endswith(f"c{i}.glb") for i, s in enumerate(samples[:3]))
+    assert samples[3]["origin"].endswith("x.fbx")
     picked = dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real), categories=("stylised",)))
     assert [s["category"] for s in picked] == ["stylised"]
     with pytest.raises(DriveError, match="no category animal"):

@@ -132,6 +132,7 @@ def tiny_real(tmp_path_factory):
     _humanoid_glb(add("val", "stylised", "toon", "toon.glb", "glb"), 2)
     write_glb(add("val", "nonhuman", "ladder", "ladder.glb", "glb"), build())
     add("val", "nonhuman", "beast", "beast.fbx", "fbx").write_bytes(b"FBX")
+    add("val", "nonhuman", "lost", "lost.glb", "glb", status="failed")  # in the index, never fetched
     add("val", "realistic", "broken", "broken.glb", "glb").write_bytes(b"not a glb")
     write_glb(add("test", "stylised", "hidden", "hidden.glb", "glb"), build())
     (root / "index.json").write_text(json.dumps({"rows": rows}))
@@ -166,10 +167,12 @@ def test_real_set_rows_are_grouped_by_category(real_report):
     rows = rc["real"]["rows"]
     assert rc["real"]["split"] == "val" and [r["file"] for r in rows] == [
         "val/realistic/broken/broken.glb", "val/stylised/toon/toon.glb", "val/nonhuman/beast/beast.fbx",
-        "val/nonhuman/ladder/ladder.glb"]  # by category, the test split left out
+        "val/nonhuman/ladder/ladder.glb", "val/nonhuman/lost/lost.glb"]  # by category, the test split left out
     status = {r["file"].split("/")[-1]: r["status"] for r in rows}
-    assert status == {"broken.glb": "failed", "toon.glb": "scored", "beast.fbx": "skipped", "ladder.glb": "scored"}
-    assert rc["real"]["counts"] == {"scored": 2, "failed": 1, "skipped": 1}
+    assert status == {"broken.glb": "failed", "toon.glb": "scored", "beast.fbx": "failed", "ladder.glb": "scored",
+                      "lost.glb": "skipped"}
+    assert rc["real"]["counts"] == {"scored": 2, "failed": 2, "skipped": 1}
+    assert "beast.fbx: not an FBX file" in rows[2]["error"]  # FBX rows are read (through assimp)
     broken = rows[0]
     assert "broken.glb" in broken["error"] and "\n" not in broken["error"]
     toon = rows[1]
@@ -196,7 +199,7 @@ def test_real_set_rows_are_grouped_by_category(real_report):
 def test_real_set_table(real_report):
     _, text = real_report
     assert text.count("bIoU") >= 2 and "template, axes given" in text
-    for line in ("mean humanoid (realistic + stylised, 1)", "SKIPPED: fbx", "FAILED:", "  mean nonhuman (1)"):
+    for line in ("mean humanoid (realistic + stylised, 1)", "SKIPPED: not fetched", "FAILED:", "  mean nonhuman (1)"):
         assert line in text
     table = text[text.index("Real characters in"):]
     assert table.index("realistic") < table.index("stylised") < table.index("nonhuman")

@@ -1,4 +1,4 @@
-"""`drive import`: a skinned glTF/GLB/VRM file's own skeleton and weights as a rig file."""
+"""`drive import`: a skinned glTF/GLB/VRM/FBX file's own skeleton and weights as a rig file."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def cmd_import(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("import", help="write a skinned glTF/GLB/VRM file's skeleton and weights as a rig file")
-    p.add_argument("file", help="skinned .glb, .gltf or .vrm")
+    p = sub.add_parser("import", help="write a skinned glTF/GLB/VRM/FBX file's skeleton and weights as a rig file")
+    p.add_argument("file", help="skinned .glb, .gltf, .vrm or .fbx (FBX through the assimp tool)")
     p.add_argument("-o", "--output", required=True, help="NAME.rig.json (weights go to NAME.rig.npz beside it)")
     p.set_defaults(func=cmd_import)

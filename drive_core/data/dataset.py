@@ -39,12 +39,12 @@ from drive_core.errors import DriveError, DriveFormatError
 from drive_core.atomic import write_atomic
 from drive_core.progress import Progress
 from drive_core.data.real_characters import FETCHED, read_index
+from drive_core.io.rigged_document import DOCUMENT_EXTENSIONS
 from drive_core.data.sample import encode_sample, write_sample
 from drive_core.data.synthetic import GENERATOR_VERSION
 
 FORMAT = "drive-dataset"
 VERSION = 1
-RIGGED_EXTENSIONS = (".glb", ".gltf", ".vrm")
 #: Rest poses of a synthetic build -> the origin kind of its samples.
 REST_POSES = {"random": "synthetic", "tpose": "synthetic-tpose"}
 #: Proportions of a synthetic build: "anime" (MakeHuman's, with the anime targets) or "chibi"
@@ -117,9 +117,9 @@ def plan(spec: BuildSpec) -> list[dict]:
             raise DriveError(f"{folder}: not a folder of rigged files")
         if (folder / "index.json").is_file():
             return _plan_fetched(folder, spec.categories)
-        files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in RIGGED_EXTENSIONS)
+        files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in DOCUMENT_EXTENSIONS)
         if not files:
-            raise DriveError(f"{folder}: no .glb, .gltf or .vrm files")
+            raise DriveError(f"{folder}: no .glb, .gltf, .vrm or .fbx files")
         origins = [f"file:{p.resolve()}" for p in files]
     splits = assign_splits(len(origins), spec.seed, spec.val_fraction, spec.test_fraction)
     return [{"index": i, "file": f"samples/{i:06d}.npz", "split": s, "origin": o}
@@ -127,7 +127,7 @@ def plan(spec: BuildSpec) -> list[dict]:
 
 
 def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
-    """The sample list of a `drive dataset fetch-real` folder: its fetched glTF/VRM rows (in
+    """The sample list of a `drive dataset fetch-real` folder: its fetched glTF/VRM/FBX rows (in
     index order) with the manifest's split and category."""
     rows = read_index(folder)
     known = {str(r.get("category")) for r in rows}
@@ -136,10 +136,10 @@ def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
         raise DriveError(f"{folder / 'index.json'}: no category {', '.join(sorted(unknown))} "
                          f"(it has {', '.join(sorted(known))})")
     keep = [r for r in rows if r.get("status") in FETCHED
-            and Path(str(r.get("file", ""))).suffix.lower() in RIGGED_EXTENSIONS
+            and Path(str(r.get("file", ""))).suffix.lower() in DOCUMENT_EXTENSIONS
             and (not categories or r.get("category") in categories)]
     if not keep:
-        raise DriveError(f"{folder / 'index.json'}: no fetched .glb, .gltf or .vrm rows to build from")
+        raise DriveError(f"{folder / 'index.json'}: no fetched .glb, .gltf, .vrm or .fbx rows to build from")
     return [{"index": i, "file": f"samples/{i:06d}.npz", "split": r["split"], "category": r["category"],
              "origin": f"file:{(folder / r['file']).resolve()}"} for i, r in enumerate(keep)]
 

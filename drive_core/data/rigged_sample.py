@@ -18,8 +18,8 @@ import numpy as np
 from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.io.gltf import RiggedMesh, rigged_from_document
-from drive_core.io.gltf_document import read_gltf
 from drive_core.io.gltf_scene import bind_pose_scene
+from drive_core.io.rigged_document import read_document
 from drive_core.io.mesh import mesh_to_gaussians
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import Skeleton
@@ -45,7 +45,7 @@ def rigged_sample(source: str | os.PathLike | RiggedMesh, n_splats: int = 100_00
     """Gaussians, skeleton and weights of a skinned glTF/GLB/VRM file (or an already loaded
     RiggedMesh) in the normalised frame. The same seed gives the same bytes."""
 
-    doc = None if isinstance(source, RiggedMesh) else read_gltf(source)
+    doc = None if isinstance(source, RiggedMesh) else read_document(source)
     rigged = source if doc is None else rigged_from_document(doc)
     facing = rigged.facing_matrix.astype(np.float64)
     vertices = rigged.vertices.astype(np.float64) @ facing[:3, :3].T + facing[:3, 3]

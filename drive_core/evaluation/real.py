@@ -3,8 +3,8 @@ one row per file, means per category, one table per set.
 
 **Sets.** `--real ROOT`: the rows of ROOT/index.json (`rows`: split, category, format, file
 relative to ROOT, status) of one split, optionally of some categories only (realistic, stylised,
-nonhuman); fbx rows and rows whose file was not fetched are listed as skipped. `--rigged DIR`:
-every .glb/.gltf/.vrm file of a folder; its category is "humanoid" when the importer finds a
+nonhuman); rows whose file was not fetched (or an FBX where assimp is missing) are listed as skipped or
+failed. `--rigged DIR`: every .glb/.gltf/.vrm/.fbx file of a folder; its category is "humanoid" when the importer finds a
 humanoid (`RiggedMesh.humanoid`), else "nonhuman". The humanoid mean pools the categories in
 HUMANOID_CATEGORIES (realistic + stylised, or humanoid).
 
@@ -67,6 +67,7 @@ from drive_core.gaussians import Gaussians
 from drive_core.io.gltf import load_rigged
 from drive_core.metrics import JOINT_TOLERANCE, character_height
 from drive_core.progress import Progress
+from drive_core.io.rigged_document import DOCUMENT_EXTENSIONS
 from drive_core.rig import Rig
 from drive_core.rigging.orientation import CUBE_ROTATIONS
 from drive_core.rigging.refine import INSIDE_MIN_HITS, INSIDE_RADIUS, INSIDE_REACH, inside_mask
@@ -75,12 +76,11 @@ from drive_core.rigging.rigger import Rigger, default_model_dir
 from drive_core.rigging.shape_skeleton import shape_skeleton
 from drive_core.skeleton import BODY_JOINTS, CORE_BODY_JOINTS, Skeleton
 
-RIGGED_SUFFIXES = (".glb", ".gltf", ".vrm")
 CATEGORIES = ("realistic", "stylised", "nonhuman")
 #: Categories pooled in the humanoid mean ("humanoid" is a --rigged folder's own category).
 HUMANOID_CATEGORIES = ("realistic", "stylised", "humanoid")
-#: index.json formats the glTF importer reads (the others are skipped).
-READ_FORMATS = ("glb", "gltf", "vrm0", "vrm1", "vrm")
+#: index.json formats the importer reads (the others are skipped); fbx through assimp.
+READ_FORMATS = ("glb", "gltf", "vrm0", "vrm1", "vrm", "fbx")
 PREDICTORS = (("gsdiff", "GSDiff"), ("regression", "regression"), ("template", "template"), ("shape", "shape"))
 TEMPLATE_SEEDS = tuple(range(8))
 TEMPLATE_SPLATS = 4000
@@ -176,7 +176,7 @@ def rigged_files(folder: Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise DriveError(f"{folder}: no such folder of rigged files")
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in RIGGED_SUFFIXES)
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in DOCUMENT_EXTENSIONS)
 
 
 def folder_entries(folder: Path) -> list[Entry]:
@@ -196,7 +196,7 @@ def index_entries(root: Path, split: str, categories=CATEGORIES, limit: int = 0)
             path = Path(root) / r["file"]
             skip = ""
             if r.get("format") not in READ_FORMATS:
-                skip = f"{r.get('format')}: not read by the glTF importer"
+                skip = f"{r.get('format')}: not read by the importer"
             elif r.get("status") not in FETCHED or not path.is_file():
                 skip = f"not fetched (status {r.get('status')})"
             out.append(Entry(path, r["file"], category, str(r.get("format")), skip))

@@ -37,8 +37,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from drive_core.errors import DriveFormatError, DriveValueError
-from drive_core.io.gltf_document import MALFORMED, GltfDocument, read_gltf
+from drive_core.io.gltf_document import MALFORMED, GltfDocument
 from drive_core.io.humanoid import body_names, facing_matrix
+from drive_core.io.rigged_document import read_document
 from drive_core.io.vrm_springs import vrm_springs
 from drive_core.rig import SkinWeights
 from drive_core.skeleton import CORE_BODY_JOINTS, Skeleton
@@ -486,11 +487,12 @@ def _load(doc: GltfDocument) -> RiggedMesh:
 
 
 def load_rigged(path: str | os.PathLike) -> RiggedMesh:
-    """Read a skinned .glb/.gltf/.vrm file (see the module docstring for the coordinates).
+    """Read a skinned .glb/.gltf/.vrm file, or an .fbx through assimp (drive_core.io.fbx); see the
+    module docstring for the coordinates.
 
     Raises DriveFormatError naming the file for anything malformed (compressed data that does not
     decode included), for files without skins, and for required extensions it cannot read."""
-    return rigged_from_document(read_gltf(path))
+    return rigged_from_document(read_document(path))
 
 
 def rigged_from_document(doc: GltfDocument) -> RiggedMesh:

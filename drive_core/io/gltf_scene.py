@@ -17,14 +17,15 @@ import numpy as np
 
 from drive_core.errors import DriveError, DriveValueError
 from drive_core.io.gltf import RiggedMesh
-from drive_core.io.gltf_document import GltfDocument, read_gltf
+from drive_core.io.gltf_document import GltfDocument
 from drive_core.io.gltf_materials import METADATA_KEY, SurfaceColour, primitive_colours
+from drive_core.io.rigged_document import read_document
 
 
 def _file_colours(rigged: RiggedMesh, doc: GltfDocument | None) -> list[SurfaceColour | None]:
     """Per MeshPart, the colour of its primitive in the file (`doc`, read again when None), or None."""
     try:
-        doc = read_gltf(rigged.path) if doc is None else doc
+        doc = read_document(rigged.path) if doc is None else doc
     except DriveError as exc:  # the file changed since it was imported; colours are optional
         warnings.warn(f"{exc}; using a neutral colour", stacklevel=3)
         return [None] * len(rigged.parts)

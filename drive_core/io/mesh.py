@@ -1,4 +1,4 @@
-"""Meshes (OBJ, glTF/GLB, VRM, mesh PLY, STL, OFF, ...) turned into flat Gaussian discs.
+"""Meshes (OBJ, glTF/GLB, VRM, FBX, mesh PLY, STL, OFF, ...) turned into flat Gaussian discs.
 
 The surface is sampled area-uniformly; each sample becomes a disc in the plane of its
 triangle (two in-plane scales near the sample spacing, a tiny one along the face normal),
@@ -10,7 +10,7 @@ The triangle and barycentric coordinates of every sample are returned so labels 
 A skinned glTF/GLB/VRM file is sampled at its bind pose as `drive_core.io.gltf` imports it
 (`drive_core.io.gltf_scene`), coloured from the file's materials by our own glTF reader, and its
 `vertices` are the importer's: the points a rig made by `drive import` or `drive rig` for that
-file skins.
+file skins. An FBX is read as assimp converts it to a GLB (`drive_core.io.fbx`).
 """
 
 from __future__ import annotations
@@ -27,11 +27,12 @@ from drive_core.gaussians import Gaussians
 from drive_core.rotation import matrix_to_quat
 from drive_core.sh import rgb_to_sh_dc
 from drive_core.io.gltf import rigged_from_document
-from drive_core.io.gltf_document import read_gltf
 from drive_core.io.gltf_materials import METADATA_KEY, SurfaceColour
 from drive_core.io.gltf_scene import bind_pose_scene
+from drive_core.io.fbx import fbx_as_glb, is_fbx_path
+from drive_core.io.rigged_document import DOCUMENT_EXTENSIONS, read_document
 
-MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".vrm", ".ply", ".stl", ".off")
+MESH_EXTENSIONS = (".obj", ".glb", ".gltf", ".vrm", ".fbx", ".ply", ".stl", ".off")
 _FILE_TYPES = {".vrm": "glb"}  # extensions trimesh does not know by name
 MAX_REFERENCED_BYTES = 1 << 30  # a material library, texture or buffer a mesh file names
 
@@ -121,16 +122,18 @@ def _folder_resolver(source):
 
 
 def _skinned_file(path: str | None):
-    """(the imported RiggedMesh, its GltfDocument) of a skinned glTF/GLB/VRM file at `path`, else
-    None. Its bind pose is the surface: trimesh would place a skinned mesh by its node's
-    transform, which glTF says to ignore. A file the strict glTF reader refuses, or a skinned one
-    the importer refuses (with a warning), is left to trimesh."""
+    """(the imported RiggedMesh, its GltfDocument) of a skinned glTF/GLB/VRM/FBX file at `path`,
+    else None. Its bind pose is the surface: trimesh would place a skinned mesh by its node's
+    transform, which glTF says to ignore. A glTF file the strict reader refuses, or a skinned one
+    the importer refuses (with a warning), is left to trimesh; an FBX that does not convert raises."""
 
-    if path is None or os.path.splitext(path)[1].lower() not in (".glb", ".gltf", ".vrm"):
+    if path is None or os.path.splitext(path)[1].lower() not in DOCUMENT_EXTENSIONS:
         return None
     try:
-        doc = read_gltf(path)
+        doc = read_document(path)
     except DriveError:
+        if is_fbx_path(path):  # nothing else reads an FBX
+            raise
         return None
     if not doc.gltf.skins:
         return None
@@ -231,7 +234,13 @@ def mesh_to_gaussians(source, n_splats: int = 100_000, seed: int | np.random.Gen
     rigged, doc = _skinned_file(path) or (None, None)
 
     try:
-        parts = _parts(_load_scene(source, path) if rigged is None else bind_pose_scene(rigged, doc=doc)[0])
+        if rigged is not None:
+            parts = _parts(bind_pose_scene(rigged, doc=doc)[0])
+        elif path is not None and is_fbx_path(path):  # an FBX without skins: trimesh reads its conversion
+            with fbx_as_glb(path) as glb:
+                parts = _parts(_load_scene(glb, path))
+        else:
+            parts = _parts(_load_scene(source, path))
     except DriveError:
         raise
     except Exception as exc:  # trimesh and PIL raise anything from KeyError to struct.error
