@@ -205,7 +205,9 @@ def rig_panel(job: "RigPrediction", document: "DocumentState", settings: "ViewSe
                 job.predictor = name
         imgui.end_combo()
     imgui.set_item_tooltip("What predicts the hair and cloth joints: GSDiff (48 diffusion samples and their "
-                           "consensus) or the regression baseline (one pass)")
+                           "consensus) or the regression baseline (one pass); or, for an animal, a fish or "
+                           "another character that is not humanoid, Shape: every joint along the shape, "
+                           "no models, weights by distance")
     if imgui.button("Predict"):
         job.predict()
     imgui.set_item_tooltip("Rig the splats as shown (orientation included)")
@@ -272,10 +274,14 @@ def _secondary_joints(job: "RigPrediction", document: "DocumentState") -> None:
     imgui.separator_text("Secondary joints")
     source = job.density_source()
     regression = source is not None and source.info.predictor == "regression"
+    info = document.state.rig_info
+    shape = info is not None and info.predictor == "shape"
     imgui.begin_disabled(source is None or regression)
     _density_slider(job, "Density", None)
     if regression:
         why = "The regression baseline's joints all have p = 1: density does not change them"
+    elif shape:
+        why = "The shape skeleton is built whole from the shape: it has no samples to re-decode"
     elif source is None:
         why = "Predict a rig first: only a rig predicted here has the samples to re-decode"
     else:
@@ -292,7 +298,7 @@ def _secondary_joints(job: "RigPrediction", document: "DocumentState") -> None:
     if sk is not None:
         counts = ", ".join(f"{sum(g == group for g in sk.groups)} {group}" for group in DENSITY_GROUPS)
         imgui.text_disabled(counts + (f"; re-decoded in {job.redecode_ms:.0f} ms" if job.redecode_ms else ""))
-    imgui.begin_disabled(job.busy or sk is None)
+    imgui.begin_disabled(job.busy or sk is None or job.predictor == "shape")  # shape rigs have no samples
     for i, group in enumerate(GROUP_SLIDERS):
         if i:
             imgui.same_line()

@@ -34,7 +34,7 @@ from drive_core.skeleton import Skeleton
 DEFAULT_STEPS = 0  # 0: each diffusion model's own default (drive_core.rigging.rigger.DEFAULT_STEPS)
 STEPS_RANGE = (0, 50)
 RIG_ERROR = "Cannot rig"
-PREDICTOR_LABELS = {"gsdiff": "GSDiff", "regression": "Regression baseline"}  # PREDICTORS, for the combo
+PREDICTOR_LABELS = {"gsdiff": "GSDiff", "regression": "Regression baseline", "shape": "Shape (not humanoid)"}  # PREDICTORS, for the combo
 DEFAULT_DENSITY = 0.5  # drive_core.rigging.consensus.DEFAULT_DENSITY: the expected-IoU choice
 #: The secondary groups (drive_core.rigging.gsdiff.SECONDARY_GROUPS); the per-group sliders are
 #: the first two, the one density slider sets all three.

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, Callable
 
 import numpy as np
 
-from drive_core.errors import DriveError
+from drive_core.errors import DriveError, DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.rig import Rig, SkinWeights
 from drive_core.skeleton import Skeleton
@@ -49,8 +49,9 @@ OUT_OF_MEMORY = "out of memory while rigging (close other programs or rig fewer 
 #: while a rig is predicted, gets a core at once when it draws one, and the child every cycle the
 #: UI leaves.
 WORKER_NICENESS = 10
-#: The secondary-joint predictors (Rigger.from_pretrained(secondary=...)), the default first.
-PREDICTORS = ("gsdiff", "regression")
+#: The predictors, the default first: the secondary-joint models (Rigger.from_pretrained(secondary=...))
+#: and "shape", every joint along the shape of a character that is not humanoid (ShapeRigger).
+PREDICTORS = ("gsdiff", "regression", "shape")
 
 
 @dataclass(frozen=True)
@@ -73,9 +74,34 @@ def worker_threads() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+class ShapeRigger:
+    """`Rigger.rig` for the "shape" predictor: no models, the joints along the splats' shape and
+    distance weights (drive_core.rigging.shape_skeleton.shape_rig), as `drive rig --joints shape`."""
+
+    def rig(self, g: Gaussians, steps: int | None = None, seed: int = 0, progress=None, keep=None,
+            resample: tuple[str, ...] = (), fill: bool = False):
+        """steps and seed do not apply (the shape skeleton is not sampled); keep, resample and fill
+        (re-sampling a group or a chain) are refused with one line."""
+        import time
+
+        from drive_core.rigging.rigger import STAGES, RigResult
+        from drive_core.rigging.shape_skeleton import shape_rig
+
+        if keep is not None or resample or fill:
+            raise DriveValueError("the shape skeleton is built whole from the shape: it has no samples to "
+                                  "re-sample a group or chain from (pick GSDiff for that)")
+        t0 = time.perf_counter()
+        rig = shape_rig(g)
+        if progress is not None:
+            progress(STAGES[-1], 1.0)
+        return RigResult(rig, timings={"shape skeleton and skinning": time.perf_counter() - t0})
+
+
 def load_rigger(predictor: str = PREDICTORS[0]):
-    """The shipped Rigger with `worker_threads()` torch threads and `predictor` (PREDICTORS)
-    for the secondary joints."""
+    """What rigs for `predictor` (PREDICTORS): the shipped Rigger with `worker_threads()` torch
+    threads and that secondary-joint model, or a ShapeRigger."""
+    if predictor == "shape":
+        return ShapeRigger()
     from drive_core.rigging.rigger import Rigger
 
     return Rigger.from_pretrained(threads=worker_threads(), secondary=predictor)

@@ -211,3 +211,46 @@ def test_samples_come_back_whole_and_a_request_picks_its_predictor_and_kept_join
         assert again.error is None and again.outcome.load_seconds == 0.0 and again.outcome.result.samples.kept is None
     finally:
         job.shutdown()
+
+
+def test_the_shape_predictor_rigs_along_the_shape_without_models_and_refuses_resampling():
+    """The studio's "shape" predictor: `load_rigger` gives a ShapeRigger (no models), which the
+    rigging process serves like a Rigger: on a bent tube every joint lies on the tube's axis and
+    every splat is skinned; re-sampling a group is refused with one line."""
+    import io
+
+    from app.rig_worker import (PREDICTORS, ShapeRigger, arrays_skeleton, gaussians_arrays, load_rigger,
+                                read_message, rig_options, serve, write_message)
+    from drive_core.skeleton import Skeleton as Sk
+
+    assert "shape" in PREDICTORS and isinstance(load_rigger("shape"), ShapeRigger)
+    rng = np.random.default_rng(3)
+    t = rng.uniform(0.0, 2.0, 3000)  # an L: 1 along +X, then 1 up +Y, radius 0.05
+    axis = np.where(t[:, None] < 1.0, np.stack([t, 0 * t, 0 * t], 1), np.stack([1 + 0 * t, t - 1.0, 0 * t], 1))
+    points = axis + rng.normal(0.0, 0.02, (len(t), 3))
+    n = len(points)
+    g = Gaussians.from_activated(points, np.full((n, 3), 0.01), np.tile([1.0, 0, 0, 0], (n, 1)), np.full(n, 0.9),
+                                 colors=np.full((n, 3), 0.5))
+    keep = Sk(("root",), np.array([-1]), points[:1], ("body",))
+    requests, replies = io.BytesIO(), io.BytesIO()
+    write_message(requests, ("rig", gaussians_arrays(g), rig_options(0, 0, "shape", None, ())))
+    write_message(requests, ("rig", gaussians_arrays(g), rig_options(0, 1, "shape", keep, ("hair",))))
+    requests.seek(0)
+    assert serve(lambda predictor: ShapeRigger(), requests, replies) == 0
+    replies.seek(0)
+    messages = []
+    while True:
+        try:
+            messages.append(read_message(replies))
+        except EOFError:
+            break
+    assert [m[0] for m in messages] == ["ready", "progress", "rigged", "failed"]
+    rig = messages[2][1]
+    joints = arrays_skeleton(rig).positions
+    corner = np.array([1.0, 0.0, 0.0])  # distance to the L: to the nearest point of either segment
+    along_x = np.stack([np.clip(joints[:, 0], 0.0, 1.0), 0 * joints[:, 0], 0 * joints[:, 0]], 1)
+    along_y = corner + np.stack([0 * joints[:, 1], np.clip(joints[:, 1], 0.0, 1.0), 0 * joints[:, 1]], 1)
+    off_axis = np.minimum(np.linalg.norm(joints - along_x, axis=1), np.linalg.norm(joints - along_y, axis=1))
+    assert len(joints) >= 6 and off_axis.max() < 0.1
+    assert rig["joint_index"].shape == (n, 4) and np.allclose(rig["joint_weight"].sum(axis=1), 1.0, atol=1e-5)
+    assert "\n" not in messages[3][1] and "no samples to re-sample" in messages[3][1]
