@@ -5,9 +5,11 @@
   alone (drive_core.animation.lbs.skin_gaussians: means, covariances, SH);
 * the spring-bone cost per frame for the character's hair and cloth chains;
 * end-to-end `drive animate` frames per second at 1280x720 (walk clip, orbit camera) for a
-  character of --animate-splats splats.
+  character of --animate-splats splats, the median of --rounds runs, beside the same runs drawing
+  into the RGBA16F target still images use (the baseline), the two alternated.
 
     .venv/bin/python bench/animate.py [--sizes 100000 500000 1000000] [--frames 10] [--animate-splats 20000]
+                                      [--rounds 3]
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drive_core.workflows import animate
 from drive_core.workflows.animate import animate_file
 from drive_core.animation.lbs import skin_gaussians
 from drive_core.pose import skinning_matrices
@@ -84,6 +87,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="*", default=[100_000, 500_000, 1_000_000])
     parser.add_argument("--frames", type=int, default=10)
     parser.add_argument("--animate-splats", type=int, default=20_000)
+    parser.add_argument("--rounds", type=int, default=3)
     args = parser.parse_args()
     ctx = shared_headless_context()
     result = {"renderer": ctx.info["GL_RENDERER"], "machine": platform.machine(), "lbs": []}
@@ -107,11 +111,26 @@ def main() -> None:
         ply, rig = Path(tmp) / "char.ply", Path(tmp) / "char.rig.json"
         save_gaussians(ply, character.gaussians)
         write_rig(rig, Rig(character.skeleton, character.skin, source=ply.name))
-        t0 = time.perf_counter()
-        count = animate_file(ply, rig, WALK, output=Path(tmp) / "walk.mp4", camera="orbit", size=(1280, 720), fps=24)
-        seconds = time.perf_counter() - t0
-    result["animate_end_to_end"] = {"splats": len(character.gaussians), "frames": count, "seconds": seconds,
-                                    "fps": count / seconds, "size": [1280, 720]}
+        seconds = {True: [], False: []}  # VIDEO_TARGET_FLOAT -> seconds of each run
+        shipped = animate.VIDEO_TARGET_FLOAT
+        try:
+            for _ in range(args.rounds):
+                for float_target in (shipped, not shipped):
+                    animate.VIDEO_TARGET_FLOAT = float_target
+                    t0 = time.perf_counter()
+                    count = animate_file(ply, rig, WALK, output=Path(tmp) / "walk.mp4", camera="orbit",
+                                         size=(1280, 720), fps=24, progress=False)
+                    seconds[float_target].append(time.perf_counter() - t0)
+        finally:
+            animate.VIDEO_TARGET_FLOAT = shipped
+    median = {k: float(np.median(v)) for k, v in seconds.items()}
+    result["animate_end_to_end"] = {"splats": len(character.gaussians), "frames": count, "size": [1280, 720],
+                                    "video_target": "RGBA16F" if shipped else "RGBA8",
+                                    "seconds": median[shipped], "fps": count / median[shipped],
+                                    "runs_s": seconds[shipped],
+                                    "baseline_target": "RGBA8" if shipped else "RGBA16F",
+                                    "baseline_seconds": median[not shipped], "baseline_fps": count / median[not shipped],
+                                    "baseline_runs_s": seconds[not shipped]}
     print(json.dumps(result, indent=2))
 
 

@@ -75,6 +75,36 @@ def test_mid_walk_legs_differ_from_the_rest_pose(rigged, gl_ctx):
 
 
 @pytest.mark.gl
+def test_video_frames_match_the_float_target_image(rigged, gl_ctx):
+    """A frame drawn into the 8-bit video target is the RGBA16F render of the same pose and camera
+    to within rounding: the blend rounds at each layer instead of once."""
+    from drive_core.pose import skinning_matrices
+    from drive_core.render.offscreen import OffscreenTarget
+    from drive_core.render.splat_renderer import SplatRenderer
+    from drive_core.workflows.animate import camera_path
+
+    character = load_character(rigged.splats, rigged.splat_rig)
+    walk = clip_for_rig(character.skeleton, WALK, fps=10).subclip(3, 4)
+    frame = next(animation_frames(character, walk, "orbit", (160, 120), sort="cpu", progress=False)).astype(np.int32)
+    lo, hi = character.gaussians.robust_bounds(trim=0.01)
+    camera = camera_path(lo, hi, hips_path(walk), "orbit", walk.fps, 160, 120)[0]
+    renderer, target = SplatRenderer(gl_ctx, sort="cpu"), OffscreenTarget(gl_ctx, 160, 120, float_color=True)
+    try:
+        renderer.set_gaussians(character.gaussians)
+        renderer.set_skin(character.skin.joint_index, character.skin.joint_weight)
+        renderer.set_bone_matrices(skinning_matrices(walk, character.skeleton)[0])
+        target.begin((0.0, 0.0, 0.0, 1.0))
+        renderer.render(camera)
+        reference = target.read_rgb8().astype(np.int32)
+    finally:
+        target.release()
+        renderer.release()
+    assert _foreground(reference).mean() > 0.05
+    gap = np.abs(frame - reference)
+    assert gap.mean() < 0.3 and np.mean(gap > 2) < 0.02 and gap.max() <= 16
+
+
+@pytest.mark.gl
 def test_follow_camera_keeps_the_walker_centred(rigged, gl_ctx):
     character = load_character(rigged.splats, rigged.splat_rig)
     walk = clip_for_rig(character.skeleton, WALK, fps=8)

@@ -29,6 +29,11 @@ from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
 from drive_core.render.splat_renderer import SplatRenderer
 
 CAMERA_MODES = ("orbit", "front", "follow")
+#: Frames are drawn into an RGBA8 target, not the RGBA16F one still images use: the video is 8-bit,
+#: the blending rounds to 1/255 at each layer instead of at the end (on a 40k-splat character at
+#: 1280x720: mean difference 0.06 of a level, 0.2% of values more than 2 levels off, at most 8),
+#: and on llvmpipe a frame takes about a fifth less (the blend and the read-back are cheaper).
+VIDEO_TARGET_FLOAT = False
 #: How fast the orbit camera turns about the character, degrees per second.
 ORBIT_DEG_PER_S = 30.0
 _HIPS = "J_Bip_C_Hips"
@@ -67,7 +72,7 @@ def animation_frames(character: Character, motion: Motion, camera: str = "front"
     cameras = camera_path(lo, hi, hips_path(motion), camera, motion.fps, width, height)
     ctx = shared_headless_context()
     renderer = SplatRenderer(ctx, sort=sort)
-    target = OffscreenTarget(ctx, width, height)
+    target = OffscreenTarget(ctx, width, height, float_color=VIDEO_TARGET_FLOAT)
     try:
         renderer.set_gaussians(character.gaussians)
         renderer.set_skin(character.skin.joint_index, character.skin.joint_weight)
