@@ -4,7 +4,8 @@
   sampled at 100k, 500k and 1M splats (1280x720), the draw chunks used (1: back to front onto
   the framebuffer; more: front to back, skipping what opaque pixels hide; see
   drive_core/render/splat_renderer.py), and the frame time with that skipping off
-  (`skip_opaque=False`, every fragment blended);
+  (`skip_opaque=False`, every fragment blended), and with the back-to-front draw issued as one
+  draw instead of splat_renderer.DRAW_PARTS flushed parts;
 * GPU radix sort vs CPU argsort (read-back + argsort + upload) in the same frames;
 * the GLSL prepare stage vs its numpy twin;
 * ours vs the baseline method of common Python OpenGL viewers (bench/baseline_viewer.py) on the
@@ -28,7 +29,7 @@ import numpy as np
 from baseline_viewer import BaselineViewer
 from drive_core.data.demo_character import build_demo_gaussians
 from drive_core.io import load_gaussians
-from drive_core.render import twin
+from drive_core.render import splat_renderer, twin
 from drive_core.render.offscreen import OffscreenTarget, shared_headless_context
 from drive_core.render.splat_renderer import SplatRenderer
 from drive_core.render.views import framed_camera
@@ -51,9 +52,20 @@ def median_frame_ms(ctx, target: OffscreenTarget, draw, cameras) -> float:
     return float(np.median(frames))
 
 
-def time_renderer(ctx, g, cameras, sort: str, float_color: bool, skip_opaque: bool = True) -> tuple[dict, np.ndarray]:
+def time_renderer(ctx, g, cameras, sort: str, float_color: bool, skip_opaque: bool = True,
+                  draw_parts: int | None = None) -> tuple[dict, np.ndarray]:
     """Median stage times (synchronised per stage) and median unsynchronised frame time, and the
-    image from the first camera."""
+    image from the first camera; draw_parts: splat_renderer.DRAW_PARTS for these frames (None: as
+    shipped)."""
+    shipped = splat_renderer.DRAW_PARTS
+    splat_renderer.DRAW_PARTS = shipped if draw_parts is None else draw_parts
+    try:
+        return _time_renderer(ctx, g, cameras, sort, float_color, skip_opaque)
+    finally:
+        splat_renderer.DRAW_PARTS = shipped
+
+
+def _time_renderer(ctx, g, cameras, sort: str, float_color: bool, skip_opaque: bool) -> tuple[dict, np.ndarray]:
     cam0 = cameras[0]
     renderer = SplatRenderer(ctx, sort=sort, skip_opaque=skip_opaque)
     target = OffscreenTarget(ctx, cam0.width, cam0.height, float_color=float_color)
@@ -142,11 +154,18 @@ def main() -> None:
         gpu, _ = time_renderer(ctx, g, cameras, "gpu", float_color=False)
         cpu, _ = time_renderer(ctx, g, cameras, "cpu", float_color=False)
         every_fragment, _ = time_renderer(ctx, g, cameras, "gpu", float_color=False, skip_opaque=False)
+        parted, one_draw = [], []  # alternated, so that the machine's drift falls on both
+        for _ in range(2):
+            parted.append(time_renderer(ctx, g, cameras, "gpu", float_color=False)[0]["frame_ms"])
+            one_draw.append(time_renderer(ctx, g, cameras, "gpu", float_color=False, draw_parts=1)[0]["frame_ms"])
         result["scenes"].append({
             "splats": n,
             "gpu_sort": gpu,
             "cpu_sort": cpu,
             "skip_opaque_off_frame_ms": every_fragment["frame_ms"],
+            "draw_parts": splat_renderer.DRAW_PARTS,
+            "parts_frame_ms": float(np.median(parted)),
+            "one_draw_frame_ms": float(np.median(one_draw)),
             "sort_speedup_gpu_vs_cpu": cpu["sort_ms"] / gpu["sort_ms"],
             "numpy_prepare_ms": time_numpy_prepare(g, cameras[0]),
         })

@@ -84,6 +84,18 @@ def test_chunked_image_is_composited_over_the_framebuffer_like_back_to_front_ble
     np.testing.assert_allclose(corner, background, atol=1e-3)
 
 
+def test_back_to_front_draw_in_parts_gives_the_one_draw_image(gl_ctx, monkeypatch):
+    """The back-to-front draw issued as DRAW_PARTS draws (flushed in between) blends the same
+    fragments in the same order as one draw: the same image, bit for bit."""
+    g = dense_cloud(3001, seed=3)  # not a multiple of the parts
+    cam = view(160, 120, yaw=0.7)
+    parts, timings, _ = render(gl_ctx, g, cam, renderer={"skip_opaque": False})
+    monkeypatch.setattr(splat_renderer, "DRAW_PARTS", 1)
+    whole, _, _ = render(gl_ctx, g, cam, renderer={"skip_opaque": False})
+    assert timings.chunks == 1 and splat_renderer.DRAW_PARTS == 1 and (whole[..., 3] > 0.5).mean() > 0.05
+    np.testing.assert_array_equal(parts, whole)
+
+
 def test_chunked_draw_matches_the_numpy_twin(gl_ctx, monkeypatch):
     """A small dense scene forced through the chunked path against twin.rasterize (float64
     back to front). Opacities stay below 0.35, where the quads' 3σ cut removes nothing above

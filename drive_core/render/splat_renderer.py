@@ -2,8 +2,8 @@
 
 Where many splats pile up on few pixels the draw goes front to back into the renderer's own
 accumulation target in chunks, the following chunks skipping pixels and splats that became
-opaque, and the result is composited over the caller's framebuffer; otherwise in one chunk,
-back to front straight onto it. Both give the image back-to-front blending onto the
+opaque, and the result is composited over the caller's framebuffer; otherwise back to front
+straight onto it, in DRAW_PARTS consecutive draws. Both give the image back-to-front blending onto the
 framebuffer gives.
 
 Per frame the CPU uploads only uniforms (and bone matrices when a rig is bound); the splats
@@ -22,6 +22,7 @@ from drive_core.errors import DriveValueError
 from drive_core.gaussians import Gaussians
 from drive_core.render.accumulation import MAX_CULL_TILES, OPAQUE_TILE, AccumulationTarget
 from drive_core.render.camera import Camera
+from drive_core.render.gl_flush import gl_flush
 from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
 from drive_core.render.shader_loader import compute_shader, program, set_uniforms
 
@@ -33,6 +34,12 @@ MAX_CHUNKS = 32          # at most the local size of draw_chunks.comp
 CHUNK_PIXELS = 300_000  # pixels the passes between chunks may read a frame (covered rectangle x chunks)
 CHUNK_DEPTH = 100        # quad pixels per covered pixel below which skipping does not pay (surfaces)
 LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
+#: The back-to-front draw is issued as this many consecutive draws, each followed by a glFlush:
+#: Mesa's llvmpipe bins a draw's triangles on the calling thread and rasterises them on its own
+#: threads once the commands are flushed, so the threads rasterise one part while the next is
+#: binned instead of waiting for all of it (frames about 15% shorter at 40k splats, 1280x720, on
+#: 2 cores). The image is the same: the parts are drawn in order onto the same target.
+DRAW_PARTS = 8
 
 
 @dataclass(frozen=True)
@@ -260,7 +267,8 @@ class SplatRenderer:
         else:
             visible = self._sort_on_cpu()
         chunks = self._chunk_count()
-        self._split_chunks(chunks)
+        if chunks > 1:
+            self._split_chunks(chunks)
         t2 = self._clock(measure)
         if chunks > 1:
             self._accumulation.resize(camera.width, camera.height)
@@ -380,13 +388,18 @@ class SplatRenderer:
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
     def _draw_back_to_front(self, camera: Camera) -> None:
-        """The sorted splats far to near in one draw, blended onto the bound framebuffer."""
+        """The sorted splats far to near, blended onto the bound framebuffer, in DRAW_PARTS
+        consecutive draws (8 bytes read back for their sizes)."""
         self._gather_sorted(reverse=True)
         self._draw["u_viewport"] = (float(camera.width), float(camera.height))
         self._buffers["sorted"].bind_to_storage_buffer(6)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        self._quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=0)
+        edges = np.linspace(0, self.visible_count(), DRAW_PARTS + 1).astype(np.int64)
+        for start, stop in zip(edges[:-1], edges[1:]):
+            if stop > start:
+                self._quads.render(mode=moderngl.TRIANGLES, vertices=int(6 * (stop - start)), first=int(6 * start))
+                gl_flush()
 
     def _draw_front_to_back(self, camera: Camera, chunks: int) -> None:
         """The sorted list in `chunks` chunks into the accumulation target, marking opaque pixels
