@@ -144,6 +144,7 @@ class SplatRenderer:
         self._quads: moderngl.VertexArray | None = None         # fixed indices: every sorted splat
         self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices, clipped
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
+        self._part_commands = ctx.buffer(reserve=20 * MAX_CHUNKS * DRAW_PARTS)
         self._chunk_groups = ctx.buffer(reserve=16 * MAX_CHUNKS)
         self._bounds = ctx.buffer(reserve=20)
         self._accumulation = AccumulationTarget(ctx)
@@ -363,7 +364,10 @@ class SplatRenderer:
         self._command.bind_to_storage_buffer(5)
         self._chunk_commands.bind_to_storage_buffer(7)
         self._chunk_groups.bind_to_storage_buffer(8)
-        set_uniforms(self._chunker, u_chunks=chunks, u_chunk_growth=chunk_growth(chunks))
+        if self._part_commands.size < 20 * chunks * DRAW_PARTS:
+            self._part_commands.orphan(20 * chunks * DRAW_PARTS)
+        self._part_commands.bind_to_storage_buffer(10)
+        set_uniforms(self._chunker, u_chunks=chunks, u_chunk_growth=chunk_growth(chunks), u_parts=DRAW_PARTS)
         self._chunker.run(1)
 
     def _gather_sorted(self, reverse: bool) -> None:
@@ -415,7 +419,9 @@ class SplatRenderer:
             self._accumulation.use_for_splats()
             self._buffers["sorted"].bind_to_storage_buffer(6)
             quads = self._culled_quads if chunk else self._quads
-            quads.render_indirect(self._chunk_commands, mode=moderngl.TRIANGLES, count=1, first=chunk)
+            for part in range(chunk * DRAW_PARTS, (chunk + 1) * DRAW_PARTS):
+                quads.render_indirect(self._part_commands, mode=moderngl.TRIANGLES, count=1, first=part)
+                gl_flush()
 
     # ------------------------------------------------------------------ cleanup
     def _release_buffers(self) -> None:
@@ -427,7 +433,7 @@ class SplatRenderer:
         self._release_buffers()
         for obj in (self._prepare, self._draw, self._draw_clipped, self._cull, self._chunker, self._gather, self._quads,
                     self._culled_quads, self._command,
-                    self._chunk_commands, self._chunk_groups, self._bounds, self._bones):
+                    self._chunk_commands, self._part_commands, self._chunk_groups, self._bounds, self._bones):
             if obj is not None:
                 obj.release()
         self._accumulation.release()
