@@ -28,6 +28,7 @@ from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
+from drive_core.rigging.symmetry import symmetric_body
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -197,17 +198,19 @@ class Encodings:
 class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
-    def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True):
-        """pull_inside: move body joints that land outside the character into it (`rig`)."""
+    def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True):
+        """pull_inside: move body joints that land outside the character into it (`rig`);
+        symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py)."""
         self.stages, self.models, self.cards = stages, models, cards
-        self.pull_inside = pull_inside
+        self.pull_inside, self.symmetric = pull_inside, symmetric
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
-                        joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None) -> "Rigger":
+                        joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None,
+                        symmetric: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
-        alone (default: as `joints`); pull_inside: see Rigger."""
+        alone (default: as `joints`); pull_inside, symmetric: see Rigger."""
         for choice in (joints, secondary or joints):
             if choice not in JOINT_MODELS:
                 raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
@@ -224,7 +227,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards, pull_inside)
+        return cls(stages, models, cards, pull_inside, symmetric)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -280,8 +283,10 @@ class Rigger:
         return float(inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0).mean()), inputs
 
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
-        """(25, 3) float32 canonical body joints of the body model (no pull)."""
-        return self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
+        """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
+        so (with `self.symmetric`; no pull)."""
+        body = self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
+        return symmetric_body(body) if self.symmetric else body
 
     # -- prediction -----------------------------------------------------------------------------
 
