@@ -521,7 +521,8 @@ def _humanoid_warnings(skeleton: Skeleton, points: np.ndarray, confidence: float
     gap = float(np.median(point_segment_distances(points, starts, ends).min(axis=1))) if len(starts) else np.inf
     if gap > MAX_BONE_GAP:
         out.append(f"the surface lies far from the predicted body bones (median {gap:.3f} of the height): "
-                   "the input may not be humanoid; the rig is a best guess")
+                   "the input may not be humanoid; the rig is a best guess (for an animal or another shape that is "
+                   "not humanoid, --joints shape or the studio's Shape predictor builds joints along the shape)")
     return out
 
 
