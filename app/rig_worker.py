@@ -30,6 +30,7 @@ import os
 import pickle
 import signal
 import sys
+import time
 import traceback
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, BinaryIO, Callable
@@ -82,8 +83,6 @@ class ShapeRigger:
             resample: tuple[str, ...] = (), fill: bool = False):
         """steps and seed do not apply (the shape skeleton is not sampled); keep, resample and fill
         (re-sampling a group or a chain) are refused with one line."""
-        import time
-
         from drive_core.rigging.rigger import STAGES, RigResult
         from drive_core.rigging.shape_skeleton import shape_rig
 

@@ -1,23 +1,22 @@
-"""`glFlush`, which moderngl does not expose: found once in the system's OpenGL library (the
-GLVND dispatch libraries on Linux, which reach whatever context is current on the thread, EGL or
-GLX), a no-op where none is found."""
+"""`glFlush`, which moderngl does not expose: found once in the system's OpenGL library (on Linux
+the GLVND dispatch library, which reaches the context current on the calling thread; measured
+with the EGL contexts of drive_core.render.offscreen), a no-op where none is found."""
 
 from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 from typing import Callable
 
 _LIBRARIES = ("libOpenGL.so.0", "libGL.so.1", "opengl32", "/System/Library/Frameworks/OpenGL.framework/OpenGL")
-_flush: Callable[[], None] | None = None
-_looked = False
 
 
-def _find() -> Callable[[], None] | None:
+@functools.cache
+def _gl_flush_function() -> Callable[[], None] | None:
     for name in _LIBRARIES + tuple(filter(None, (ctypes.util.find_library("GL"),))):
         try:
-            library = ctypes.CDLL(name)
-            function = library.glFlush
+            function = ctypes.CDLL(name).glFlush
         except (OSError, AttributeError):
             continue
         function.restype, function.argtypes = None, []
@@ -27,8 +26,6 @@ def _find() -> Callable[[], None] | None:
 
 def gl_flush() -> None:
     """Hand the commands issued so far on the current context to the driver (glFlush)."""
-    global _flush, _looked
-    if not _looked:
-        _flush, _looked = _find(), True
-    if _flush is not None:
-        _flush()
+    function = _gl_flush_function()
+    if function is not None:
+        function()
