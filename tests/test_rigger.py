@@ -257,3 +257,26 @@ def test_a_skeleton_without_humanoid_names_is_skinned_by_distance(rigger, charac
     np.testing.assert_allclose(skin.joint_weight, weight, atol=1e-6)
     learned = rigger.skin(g, sk, skin_points=pts, up="+Y", facing="+Z")
     assert np.abs(learned.joint_weight - weight).max() > 0.1
+
+
+def test_the_up_check_draw_is_reused_and_changes_nothing(rigger, character, monkeypatch):
+    """With the up check forced on (UP_CHECK_SHARE 0), the rig reuses the check's views, encodings
+    and body draw: its joints and weights are those of a rig given the same axes, which draws
+    everything afresh. The upright character's first rotation has almost all of its joints
+    inside, so the runner-up (which could not win by UP_CHECK_MARGIN) is not run."""
+    from drive_core.rigging import rigger as rigger_module
+
+    calls = []
+    body_inside = rigger_module.Rigger._body_inside
+    monkeypatch.setattr(rigger_module, "UP_CHECK_SHARE", 0.0)
+    monkeypatch.setattr(rigger_module.Rigger, "_body_inside",
+                        lambda self, g, rotation: calls.append(rotation) or body_inside(self, g, rotation))
+    checked = rigger.rig(character.gaussians)
+    assert len(calls) == 1 and rigger.body_inside(character.gaussians, calls[0]) + rigger_module.UP_CHECK_MARGIN >= 1.0
+    fresh = rigger.rig(character.gaussians, up="+Y", facing="+Z")
+    np.testing.assert_allclose(checked.rotation, np.eye(3), atol=1e-12)
+    np.testing.assert_array_equal(checked.rig.skeleton.positions, fresh.rig.skeleton.positions)
+    np.testing.assert_array_equal(checked.rig.skin.joint_index, fresh.rig.skin.joint_index)
+    np.testing.assert_array_equal(checked.rig.skin.joint_weight, fresh.rig.skin.joint_weight)
+    skin = rigger.skin(character.gaussians, fresh.rig.skeleton)
+    np.testing.assert_array_equal(skin.joint_weight, fresh.rig.skin.joint_weight)

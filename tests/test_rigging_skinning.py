@@ -144,6 +144,18 @@ def test_skin_points_gives_valid_rows_for_points_beyond_the_sampled_ones():
     whole = skin_points(net, enc, joints, parents, groups, points, point_uv, chunk=n)
     np.testing.assert_array_equal(whole[0], index)
     np.testing.assert_allclose(whole[1], weight, atol=1e-5)
+    # the chunks on two threads of one torch thread each: the rows of one thread, threads restored
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        alone = skin_points(net, enc, joints, parents, groups, points, point_uv, chunk=300)
+        torch.set_num_threads(2)
+        pooled = skin_points(net, enc, joints, parents, groups, points, point_uv, chunk=300)
+        assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(threads)
+    np.testing.assert_array_equal(pooled[0], alone[0])
+    np.testing.assert_array_equal(pooled[1], alone[1])
     # a skeleton with fewer than 4 joints still gives 4 slots
     small_index, small_weight = skin_points(net, enc, ARM, ARM_PARENTS, torch.zeros(3, dtype=torch.long),
                                             points[:10], point_uv[:, :10])

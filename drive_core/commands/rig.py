@@ -279,7 +279,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "humanoid (an animal, a fish), joints along its shape (a Reeb graph of geodesic "
                         "distance) skinned by distance, no models")
     p.add_argument("--predictor", choices=("gsdiff", "regression"),
-                   help="secondary (hair, cloth) joint predictor alone: GSDiff's consensus of 48 samples or "
+                   help="secondary (hair, cloth) joint predictor alone: GSDiff's consensus of 24 samples or "
                         "the one-pass regression baseline (default: as --joints)")
     p.add_argument("--density", metavar="D",
                    help="how many secondary joints, 0-1: 0 only the joints every sample agrees on, 1 every "

@@ -30,7 +30,7 @@ SURFACE_GAP = 0.02
 #: 48 samples at 4 steps, 0.524 with 32 at 4, 0.516 with 32 at 3 (on the 20 validation characters
 #: of data/tpose240: 0.523 with 48 at 4, 0.503 with 32 at 4). The other joints of a 100k rig take
 #: 1.4 s of one core (bench/rig.py --threads 1). Training validation samples as many.
-CONSENSUS_SAMPLES, CONSENSUS_MERGE = 48, 0.025
+CONSENSUS_SAMPLES, CONSENSUS_MERGE = 24, 0.025
 #: The body model's answer is the mean of BODY_SAMPLES sampled skeletons (one batch): on all 200
 #: validation characters the shipped model scores body IoU 0.9856 / CD 0.82% with 8 samples at
 #: 4 steps, 0.9850 at 10, 0.9816 / 0.85% with one sample at 2 steps, 0.9760

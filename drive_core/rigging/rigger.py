@@ -96,7 +96,8 @@ _BODY_NAMES = frozenset(BODY_JOINTS)
 #: against 0.68-0.95; the fifth gave its runner-up 0.008), no right one broken (the closest:
 #: the runner-up as good, 0.0 ahead). A check costs two body samples, each with its own views,
 #: about 1.1 s at 100k; the rig (seed 0) and `skin` then reuse the chosen rotation's views and
-#: sampling (0.2-0.3 s).
+#: sampling (0.2-0.3 s). The runner-up is not run when the first already has 1 - UP_CHECK_MARGIN
+#: of its joints inside (it could not win), which halves the check on most upright characters.
 UP_CHECK_SHARE = 0.05
 UP_CHECK_MARGIN = 0.1
 
@@ -195,6 +196,20 @@ class Encodings:
         return self._done[id(encoders)]
 
 
+@dataclass(frozen=True)
+class _BodyDraw:
+    """What the up check computed under one rotation, for the rig to reuse: the canonical
+    Gaussians, their seed-0 inputs and encodings, the body joints (25, 3) of seed 0 at the default
+    steps (symmetric, not pulled inside), and the generator's state after that draw (the
+    secondary joints are drawn next)."""
+
+    canonical: Gaussians
+    inputs: RigInputs
+    enc: Encodings
+    body: np.ndarray
+    generator_state: torch.Tensor
+
+
 class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
@@ -236,9 +251,9 @@ class Rigger:
         return self._oriented(g, up, facing)[:2]
 
     def _oriented(self, g: Gaussians, up: str | None,
-                  facing: str | None) -> tuple[np.ndarray, float, RigInputs | None]:
-        """`orientation`, and the seed-0 canonical inputs of the rotation chosen when the up check
-        (`_checked_up`) computed them, else None."""
+                  facing: str | None) -> tuple[np.ndarray, float, _BodyDraw | None]:
+        """`orientation`, and the up check's draw (`_checked_up`) under the chosen rotation when
+        the check ran, else None."""
 
         if up is not None and facing is not None:
             return axes_rotation(up, facing), 1.0, None
@@ -251,23 +266,25 @@ class Rigger:
             return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf), None
         return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf), None
 
-    def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float, RigInputs | None]:
+    def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float, _BodyDraw | None]:
         """The classifier's rotation (3, 3) and probability, from its probabilities (24,) over
         CUBE_ROTATIONS, or the best rotation under the runner-up up axis where the body model
         fits the character clearly better there (UP_CHECK_SHARE, UP_CHECK_MARGIN); with the
-        chosen rotation's seed-0 inputs when the check ran (None when it did not)."""
+        chosen rotation's draw when the check ran (None when it did not)."""
         top = int(np.argmax(probs))
         share = np.bincount(UP_OF_CLASS, probs, minlength=6)
         share[UP_OF_CLASS[top]] = -1.0
         second = int(np.argmax(share))
-        inputs = None
+        drawn = None
         if share[second] >= UP_CHECK_SHARE:
             other = int(np.argmax(np.where(UP_OF_CLASS == second, probs, -1.0)))
-            checked = {k: self._body_inside(g, CUBE_ROTATIONS[k].T) for k in (top, other)}
-            if checked[other][0] > checked[top][0] + UP_CHECK_MARGIN:
-                top = other
-            inputs = checked[top][1]
-        return CUBE_ROTATIONS[top].T.copy(), float(probs[top]), inputs
+            inside, drawn = self._body_inside(g, CUBE_ROTATIONS[top].T)
+            # a share is at most 1: from 1 - UP_CHECK_MARGIN on, the runner-up cannot win
+            if inside + UP_CHECK_MARGIN < 1.0:
+                other_inside, other_drawn = self._body_inside(g, CUBE_ROTATIONS[other].T)
+                if other_inside > inside + UP_CHECK_MARGIN:
+                    top, drawn = other, other_drawn
+        return CUBE_ROTATIONS[top].T.copy(), float(probs[top]), drawn
 
     def body_inside(self, g: Gaussians, rotation: np.ndarray) -> float:
         """Share of the body model's core joints (one sample, seed 0) inside g (refine.inside_mask)
@@ -275,12 +292,14 @@ class Rigger:
         return self._body_inside(g, rotation)[0]
 
     @torch.no_grad()
-    def _body_inside(self, g: Gaussians, rotation: np.ndarray) -> tuple[float, RigInputs]:
-        """`body_inside`, and the seed-0 canonical inputs it rendered and sampled."""
+    def _body_inside(self, g: Gaussians, rotation: np.ndarray) -> tuple[float, _BodyDraw]:
+        """`body_inside`, and the draw it made."""
         gc = g.transformed(self._to_canonical(g, rotation))
         inputs = self._canonical_inputs(gc, _Clock(), 0)
-        body = self._predict_body(self.encodings(inputs), DEFAULT_STEPS["body"], torch.Generator().manual_seed(0))
-        return float(inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0).mean()), inputs
+        enc, gen = self.encodings(inputs), torch.Generator().manual_seed(0)
+        body = self._predict_body(enc, DEFAULT_STEPS["body"], gen)
+        share = float(inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0).mean())
+        return share, _BodyDraw(gc, inputs, enc, body, gen.get_state())
 
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
         """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
@@ -324,19 +343,26 @@ class Rigger:
     @torch.no_grad()
     def sample(self, inputs: RigInputs, steps: int | None = None, seed: int = 0, clock: _Clock | None = None,
                cloud: np.ndarray | None = None, kept: Skeleton | None = None,
-               resample: tuple[str, ...] = SECONDARY_GROUPS) -> tuple[SecondarySamples, Encodings]:
+               resample: tuple[str, ...] = SECONDARY_GROUPS,
+               drawn: _BodyDraw | None = None) -> tuple[SecondarySamples, Encodings]:
         """The body joints and the secondary samples of one character (canonical frame), and the
         encodings. kept: joints to keep (canonical; all 25 body joints and any secondary ones):
         the body is not sampled, only clusters of the `resample` groups become new joints (the
-        secondary sampler is given the kept secondary joints only when INPAINT_MODE is set)."""
+        secondary sampler is given the kept secondary joints only when INPAINT_MODE is set).
+        drawn: the up check's draw of these inputs (seed 0, default body steps), whose encodings
+        and body joints are reused: the same answer as drawing them again."""
         clock = clock or _Clock()
-        enc = self.encodings(inputs)
+        enc = self.encodings(inputs) if drawn is None else drawn.enc
         gen = torch.Generator().manual_seed(seed)
         for stage in ("body", "other", "boneflow", "skin"):
             enc[stage]
         clock.lap("encoders")
         if kept is None:
-            body = self._predict_body(enc, steps or DEFAULT_STEPS["body"], gen)
+            if drawn is None:
+                body = self._predict_body(enc, steps or DEFAULT_STEPS["body"], gen)
+            else:
+                body = drawn.body
+                gen.set_state(drawn.generator_state)
             if cloud is not None and self.pull_inside:
                 body = pull_inside(body, cloud).astype(np.float32)
         else:
@@ -426,16 +452,20 @@ class Rigger:
         rot, conf, checked = self._oriented(g, up, facing)
         to_canonical = self._to_canonical(g, rot)
         clock.lap("orientation")
-        gc = g.transformed(to_canonical)
+        drawn = None
         if checked is not None and seed == 0:  # the up check rendered and sampled this frame already
-            inputs = checked
+            gc, inputs = checked.canonical, checked.inputs
+            if steps in (None, DEFAULT_STEPS["body"]):
+                drawn = checked
             clock.lap("views")
             clock.lap("sampling")
         else:
+            gc = g.transformed(to_canonical)
             inputs = self._canonical_inputs(gc, clock, seed)
         to_file = np.linalg.inv(to_canonical)
         kept_c = None if keep is None else keep.transformed(to_canonical)
-        samples, enc = self.sample(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY], kept_c, resample)
+        samples, enc = self.sample(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY], kept_c, resample,
+                                   drawn)
         samples = samples.in_frame(to_file)
         if keep is not None:
             samples = replace(samples, kept=ordered_kept(keep))  # the caller's exact positions, no round trip
@@ -460,8 +490,9 @@ class Rigger:
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         skeleton_c, pts_c = skeleton.transformed(to_canonical), _apply(to_canonical, pts)
         if _BODY_NAMES.intersection(skeleton.names):
-            inputs = checked if checked is not None else self._canonical_inputs(g.transformed(to_canonical), _Clock(), 0)
-            index, weight = self.skin_canonical(self.encodings(inputs), skeleton_c, pts_c)
+            enc = (checked.enc if checked is not None
+                   else self.encodings(self._canonical_inputs(g.transformed(to_canonical), _Clock(), 0)))
+            index, weight = self.skin_canonical(enc, skeleton_c, pts_c)
         else:
             # a skeleton naming no humanoid body joint (an animal's, a fish's), which SkinNet never
             # saw: S_init's distance weights (on the three such real val files S_init's L1 is

@@ -12,6 +12,7 @@ C encoder channels, V = 4 views.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -360,7 +361,10 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
     uv (V, N, 2) their view coordinates in [-1, 1]. Returns joint_index (N, 4) int32 (< J) and
     joint_weight (N, 4) float32 (rows sum to 1), as drive_core.rig.SkinWeights stores them.
     Points are processed `chunk` at a time, neighbours together (in the order of their
-    CANDIDATE_CELL cubes: each chunk then spans few cubes, and nearest_bones measures fewer bones)."""
+    CANDIDATE_CELL cubes: each chunk then spans few cubes, and nearest_bones measures fewer bones).
+    With T > 1 torch threads the chunks run on T threads of one torch thread each: most of a
+    chunk's operations are too small for torch to split across threads (100k points: 0.75 s
+    against 1.0 s on 2 threads, the same rows)."""
     joints, groups = torch.as_tensor(joints).float(), torch.as_tensor(groups).long()
     points, uv = torch.as_tensor(points).float(), torch.as_tensor(uv).float()
     index, weight = np.zeros((len(points), 4), np.int32), np.zeros((len(points), 4), np.float32)
@@ -368,7 +372,9 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
         return index, weight
     project = PointProjection(model, enc)
     order = torch.argsort(candidate_cells(points)[0], stable=True)
-    for s in range(0, len(points), chunk):
+
+    @torch.no_grad()  # the decorator's grad mode is the calling thread's only
+    def skin_chunk(s: int) -> None:
         rows = order[s:s + chunk]
         p = points[rows]
         c = nearest_bones(p, joints, parents, model.k)
@@ -376,4 +382,16 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
         probs = torch.softmax(model.score_candidates(project(p, uv[:, rows]), c, groups[c.index], log_init), dim=-1)
         j, w = top4(c.index, probs)
         index[rows.numpy()], weight[rows.numpy()] = j.numpy(), w.numpy()
+
+    starts, threads = range(0, len(points), chunk), torch.get_num_threads()
+    if threads == 1 or len(starts) == 1:
+        for s in starts:
+            skin_chunk(s)
+        return index, weight
+    torch.set_num_threads(1)
+    try:
+        with ThreadPoolExecutor(threads) as pool:
+            list(pool.map(skin_chunk, starts))
+    finally:
+        torch.set_num_threads(threads)
     return index, weight
