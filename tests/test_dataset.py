@@ -199,3 +199,25 @@ def test_a_fetched_real_folder_keeps_its_manifest_split_and_category(tmp_path):
     assert [s["category"] for s in picked] == ["stylised"]
     with pytest.raises(DriveError, match="no category animal"):
         dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real), categories=("animal",)))
+
+
+def test_humanoid_rigs_keeps_the_files_whose_rigs_import_as_humanoid(tmp_path):
+    """`--humanoid-rigs` over a fetched folder: Godette (every core body joint named) stays and
+    CesiumMan (no shoulders) goes, whatever the manifest's category; the build's parameters say so."""
+    from tests.conftest import shared_file
+
+    folder = shared_file("rigged")
+    real = tmp_path / "real"
+    rows = []
+    for split, name in (("train", "khronos_CesiumMan.glb"), ("val", "godotvrm_Godette_vrm_v4.vrm")):
+        path = real / split / "nonhuman" / name.split(".")[0] / name
+        path.parent.mkdir(parents=True)
+        path.symlink_to(folder / name)
+        rows.append({"split": split, "category": "nonhuman", "file": str(path.relative_to(real)), "status": "present"})
+    (real / "index.json").write_text(json.dumps({"rows": rows}))
+    spec = dataset.BuildSpec(out=tmp_path / "ds", source=str(real), categories=("nonhuman",), humanoid_rigs=True)
+    samples = dataset.plan(spec)
+    assert [(s["split"], s["category"]) for s in samples] == [("val", "nonhuman")]
+    assert samples[0]["origin"].endswith("godotvrm_Godette_vrm_v4.vrm")
+    assert spec.parameters()["humanoid_rigs"] is True
+    assert len(dataset.plan(dataset.BuildSpec(out=tmp_path / "ds", source=str(real)))) == 2

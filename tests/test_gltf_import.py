@@ -175,6 +175,19 @@ def test_fuzzy_hips_is_the_named_hips_when_the_legs_hang_from_a_root():
     assert named["UpperLeg.L"] == "J_Bip_L_UpperLeg" and named["Foot.R"] == "J_Bip_R_Foot"
 
 
+def test_fuzzy_hands_are_the_palms_of_quaternius_arms():
+    # UpperArm -> LowerArm -> Palm -> MiddleHand -> Fingers, Palm -> Thumb1: the palm is the hand
+    names = ["Hips", "Torso", "Neck", "Head", "UpperLeg.L", "UpperLeg.R", "Shoulder.L", "UpperArm.L", "LowerArm.L",
+             "Palm.L", "MiddleHand.L", "Fingers.L", "Thumb1.L"]
+    parents = np.array([-1, 0, 1, 2, 0, 0, 1, 6, 7, 8, 9, 10, 9])
+    positions = np.array([[0, 1.0, 0], [0, 1.3, 0], [0, 1.5, 0], [0, 1.6, 0], [0.1, 1.0, 0], [-0.1, 1.0, 0],
+                          [0.05, 1.45, 0], [0.15, 1.45, 0], [0.4, 1.45, 0], [0.65, 1.45, 0], [0.72, 1.45, 0],
+                          [0.78, 1.45, 0], [0.7, 1.45, 0.03]])
+    named = {names[j]: v for j, v in fuzzy_body_names(names, parents, positions).items()}
+    assert named["Palm.L"] == "J_Bip_L_Hand" and named["LowerArm.L"] == "J_Bip_L_LowerArm"
+    assert not {"MiddleHand.L", "Fingers.L", "Thumb1.L"} & set(named)
+
+
 def test_fuzzy_names_give_no_hips_to_a_root_at_the_floor():
     # a short-legged mini: the root at the floor holds the legs and the torso, nothing sits at the hips
     names = ["root", "leg-left", "leg-right", "torso", "arm-left", "arm-right", "head"]

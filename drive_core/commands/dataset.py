@@ -14,7 +14,8 @@ def cmd_build(args) -> int:
     spec = BuildSpec(out=Path(args.out), source="synthetic" if args.synthetic is not None else str(args.source),
                      count=args.synthetic or 0, seed=args.seed, splats=args.splats, view_size=args.view_size,
                      points=args.points, rest_poses=args.rest_poses, proportions=args.proportions,
-                     categories=tuple(c for c in (args.categories or "").split(",") if c))
+                     categories=tuple(c for c in (args.categories or "").split(",") if c),
+                     humanoid_rigs=args.humanoid_rigs)
     manifest = build(spec, workers=args.workers)
     counts = {s: sum(1 for x in manifest["samples"] if x["split"] == s) for s in ("train", "val", "test")}
     built = sum(1 for x in manifest["samples"] if (Path(args.out) / x["file"]).exists())
@@ -113,6 +114,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "super-deformed: heads up to half the height over short, thick bodies")
     b.add_argument("--categories", metavar="LIST",
                    help="with --from a `dataset fetch-real` folder: only these categories, e.g. realistic,stylised")
+    b.add_argument("--humanoid-rigs", action="store_true",
+                   help="with --from a `dataset fetch-real` folder: only the files whose rig imports as humanoid "
+                        "(every core body joint named), whatever their category")
     b.set_defaults(func=cmd_build)
 
     s = dsub.add_parser("show", help="a sample's front and side views with its skeleton")

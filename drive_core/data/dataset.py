@@ -18,7 +18,9 @@ super-deformed character in a random rest pose: drive_core.data.proportions) or 
 The split is deterministic: a seeded permutation of the indices gives the first
 round(N·test_fraction) to "test", the next round(N·val_fraction) to "val", the rest to "train".
 A folder written by `drive dataset fetch-real` (it has an index.json) keeps the split and the
-category of its manifest instead (`categories` picks some of them; samples carry "category").
+category of its manifest instead (`categories` picks some of them; samples carry "category";
+`humanoid_rigs` keeps only the files whose rig the importer reads as humanoid, every core body
+joint named, whatever their category: the human figures filed as nonhuman).
 Sample files are written atomically, so an interrupted build resumes by skipping the files that
 exist; the manifest is written before any sample, and a build with other parameters into the
 same folder is refused.
@@ -71,6 +73,7 @@ class BuildSpec:
     rest_poses: str = "random"
     categories: tuple[str, ...] = ()
     proportions: str = "anime"
+    humanoid_rigs: bool = False
 
     def __post_init__(self):
         if self.rest_poses not in REST_POSES:
@@ -89,7 +92,8 @@ class BuildSpec:
                 "seed": self.seed, "splats": self.splats,
                 "view_size": self.view_size, "points": self.points,
                 "val_fraction": self.val_fraction, "test_fraction": self.test_fraction,
-                **({"categories": list(self.categories)} if self.categories else {})}
+                **({"categories": list(self.categories)} if self.categories else {}),
+                **({"humanoid_rigs": True} if self.humanoid_rigs else {})}
 
 
 def character_seed(seed: int, index: int) -> int:
@@ -116,7 +120,7 @@ def plan(spec: BuildSpec) -> list[dict]:
         if not folder.is_dir():
             raise DriveError(f"{folder}: not a folder of rigged files")
         if (folder / "index.json").is_file():
-            return _plan_fetched(folder, spec.categories)
+            return _plan_fetched(folder, spec.categories, spec.humanoid_rigs)
         files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in DOCUMENT_EXTENSIONS)
         if not files:
             raise DriveError(f"{folder}: no .glb, .gltf, .vrm or .fbx files")
@@ -126,9 +130,10 @@ def plan(spec: BuildSpec) -> list[dict]:
             for i, (o, s) in enumerate(zip(origins, splits))]
 
 
-def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
+def _plan_fetched(folder: Path, categories: tuple[str, ...], humanoid_rigs: bool = False) -> list[dict]:
     """The sample list of a `drive dataset fetch-real` folder: its fetched glTF/VRM/FBX rows (in
-    index order) with the manifest's split and category."""
+    index order) with the manifest's split and category; with humanoid_rigs only those whose rig
+    imports as humanoid (each file is read: minutes for a hundred FBX files)."""
     rows = read_index(folder)
     known = {str(r.get("category")) for r in rows}
     unknown = set(categories) - known
@@ -138,10 +143,24 @@ def _plan_fetched(folder: Path, categories: tuple[str, ...]) -> list[dict]:
     keep = [r for r in rows if r.get("status") in FETCHED
             and Path(str(r.get("file", ""))).suffix.lower() in DOCUMENT_EXTENSIONS
             and (not categories or r.get("category") in categories)]
+    if humanoid_rigs:
+        keep = [r for r in keep if _imports_as_humanoid(folder / r["file"])]
     if not keep:
         raise DriveError(f"{folder / 'index.json'}: no fetched .glb, .gltf, .vrm or .fbx rows to build from")
     return [{"index": i, "file": f"samples/{i:06d}.npz", "split": r["split"], "category": r["category"],
              "origin": f"file:{(folder / r['file']).resolve()}"} for i, r in enumerate(keep)]
+
+
+def _imports_as_humanoid(path: Path) -> bool:
+    """Whether the rigged file at path imports with every core body joint named (RiggedMesh.humanoid);
+    False for a file that does not import."""
+    from drive_core.io.gltf import rigged_from_document
+    from drive_core.io.rigged_document import read_document
+
+    try:
+        return rigged_from_document(read_document(path)).humanoid
+    except DriveError:
+        return False
 
 
 def make_character(origin: str, splats: int):

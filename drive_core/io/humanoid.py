@@ -73,7 +73,8 @@ _EXCLUDE_TOKENS = {"finger", "thumb", "index", "middle", "ring", "pinky", "littl
 _LIMB_WORDS = (
     ("clavicle", "arm", "Shoulder"), ("collar", "arm", "Shoulder"), ("shoulder", "arm", "Shoulder"),
     ("upperarm", "arm", "UpperArm"), ("forearm", "arm", "LowerArm"), ("lowerarm", "arm", "LowerArm"),
-    ("elbow", "arm", "LowerArm"), ("hand", "arm", "Hand"), ("wrist", "arm", "Hand"), ("arm", "arm", None),
+    ("elbow", "arm", "LowerArm"), ("hand", "arm", "Hand"), ("wrist", "arm", "Hand"), ("palm", "arm", "Hand"),
+    ("arm", "arm", None),
     ("thigh", "leg", "UpperLeg"), ("upleg", "leg", "UpperLeg"), ("upperleg", "leg", "UpperLeg"),
     ("hip", "leg", "UpperLeg"), ("calf", "leg", "LowerLeg"), ("shin", "leg", "LowerLeg"),
     ("knee", "leg", "LowerLeg"), ("lowerleg", "leg", "LowerLeg"), ("foot", "leg", "Foot"),
@@ -134,7 +135,7 @@ def fuzzy_body_names(names: Sequence[str], parents: np.ndarray, positions: np.nd
     """Joint index -> VRoid core body name, read from keywords and the hierarchy.
 
     Limbs: a side is `left`/`l`/`right`/`r` among the name's words; keywords give the slot
-    (clavicle/collar/shoulder, upper arm, forearm/lower arm/elbow, hand/wrist; thigh/up leg/
+    (clavicle/collar/shoulder, upper arm, forearm/lower arm/elbow, hand/wrist/palm; thigh/up leg/
     upper leg/sided hip, calf/shin/knee/lower leg, foot/ankle, toe/ball). Joints named only
     `arm`/`leg` take slots by their order in the chain (three arm joints are upper arm, forearm,
     hand; leg joints fill upper leg, lower leg, foot, toes). Neck and head: `neck`/`head`
