@@ -27,15 +27,19 @@ MIRROR_PAIRS = np.array([(i, BODY_JOINTS.index(n.replace("_L_", "_R_"))) for i, 
 CENTRE_LINE = np.array([i for i, n in enumerate(BODY_JOINTS) if "_C_" in n and not n.endswith("_End")])
 
 
+def _mirrored(points: np.ndarray, plane: float) -> np.ndarray:
+    """points (..., 3) reflected about the plane x = plane."""
+    return points * [-1.0, 1.0, 1.0] + [2.0 * plane, 0.0, 0.0]
+
+
 def symmetric_body(body: np.ndarray, snap: float = SYMMETRY_SNAP) -> np.ndarray:
     """body: (25, 3) canonical joints in BODY_JOINTS order -> (25, 3) float32, each left/right
     pair within `snap` of mirroring made to mirror exactly about x = the centre line's median x."""
     out = np.asarray(body, dtype=np.float64).copy()
     plane = float(np.median(out[CENTRE_LINE, 0]))
-    left, right = out[MIRROR_PAIRS[:, 0]], out[MIRROR_PAIRS[:, 1]]
-    mirrored = right * [-1.0, 1.0, 1.0] + [2.0 * plane, 0.0, 0.0]
+    left, mirrored = out[MIRROR_PAIRS[:, 0]], _mirrored(out[MIRROR_PAIRS[:, 1]], plane)
     near = np.linalg.norm(left - mirrored, axis=1) < snap
-    mean = 0.5 * (left + mirrored)
-    out[MIRROR_PAIRS[near, 0]] = mean[near]
-    out[MIRROR_PAIRS[near, 1]] = mean[near] * [-1.0, 1.0, 1.0] + [2.0 * plane, 0.0, 0.0]
+    mean = 0.5 * (left[near] + mirrored[near])
+    out[MIRROR_PAIRS[near, 0]] = mean
+    out[MIRROR_PAIRS[near, 1]] = _mirrored(mean, plane)
     return out.astype(np.float32)
