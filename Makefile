@@ -155,6 +155,10 @@ models: setup
 	  --encoder assets/models/baselines/other_regression.pt --init assets/models/other.pt --epochs 4 --lr 0.0001 \
 	  --ema 0.995 --self-condition --threads 1
 	$(DRIVE) publish runs/other_posed --to assets/models/other.pt --title "GSDiff secondary (hair, cloth, accessory) joints"
+	# The part classifier on the secondary model's encoders, labelled by the synthetic skin weights.
+	$(DRIVE) train --data "data/posed500,data/tpose300,data/chibi600" --stage parts --out runs/parts2 \
+	  --encoder assets/models/other.pt --epochs 8 --threads 2
+	$(DRIVE) publish runs/parts2 --to assets/models/parts.pt --title "Part classifier (body, hair, cloth, accessory)"
 
 clean:
 	rm -rf $(VENV) out build *.egg-info .pytest_cache

@@ -145,7 +145,8 @@ def samples_arrays(samples: SecondarySamples) -> dict:
     return {"slots": samples.slots, "slot_groups": samples.slot_groups, "centres": c.centres, "p": c.p,
             "cluster_groups": c.groups, "chosen": c.chosen, "body": samples.body, "points": samples.points,
             "flow": samples.flow, "to_output": samples.to_output,
-            "kept": None if samples.kept is None else skeleton_arrays(samples.kept)}
+            "kept": None if samples.kept is None else skeleton_arrays(samples.kept),
+            "part_points": samples.part_points, "part_labels": samples.part_labels}
 
 
 def arrays_samples(arrays: dict) -> SecondarySamples:
@@ -156,7 +157,7 @@ def arrays_samples(arrays: dict) -> SecondarySamples:
     kept = None if arrays["kept"] is None else arrays_skeleton(arrays["kept"])
     clusters = Clusters(arrays["centres"], arrays["p"], arrays["cluster_groups"], arrays["chosen"])
     return SecondarySamples(arrays["slots"], arrays["slot_groups"], clusters, arrays["body"], arrays["points"],
-                            arrays["flow"], arrays["to_output"], kept)
+                            arrays["flow"], arrays["to_output"], kept, arrays["part_points"], arrays["part_labels"])
 
 
 def rig_arrays(rig: Rig, timings: dict[str, float], warnings, samples: SecondarySamples | None = None) -> dict:

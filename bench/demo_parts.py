@@ -25,19 +25,16 @@ from drive_core.io import load_gaussians
 from drive_core.rigging.rigger import Rigger
 
 REPO = Path(__file__).resolve().parents[1]
-PARTS = {name.lower(): np.array(getattr(demo, name)) for name in ("SKIN", "HAIR", "TOP", "SKIRT", "LEGS", "SHOES",
-                                                                   "EYES")}
 NEIGHBOURS = 8
 
 
 def joint_parts(positions: np.ndarray, means: np.ndarray, colors: np.ndarray) -> list[str]:
     """positions (J, 3), Gaussian means (N, 3) and base colours (N, 3) -> the part name of each
     joint: the most common part among its NEIGHBOURS nearest Gaussians."""
-    names = list(PARTS)
-    palette = np.stack([PARTS[n] for n in names])
-    part_of = np.argmin(((colors[:, None, :] - palette[None]) ** 2).sum(-1), axis=1)
+    names = list(demo.PART_COLORS)
+    part_of = demo.splat_parts(colors)
     _, near = cKDTree(means).query(positions, k=NEIGHBOURS)
-    return [names[np.bincount(part_of[row], minlength=len(names)).argmax()] for row in np.atleast_2d(near)]
+    return [max(names, key=lambda n: np.count_nonzero(part_of[row] == n)) for row in np.atleast_2d(near)]
 
 
 def report(rig, means: np.ndarray, colors: np.ndarray) -> dict:

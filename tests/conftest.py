@@ -46,6 +46,7 @@ _UNTRAINED_STAGES = (
     ("body", "baselines/body_noknn.pt", ("--local-k", "0")),
     ("boneflow", "boneflow.pt", ("--encoder", "{body}")),
     ("skin", "skin.pt", ("--encoder", "{body}")),
+    ("parts", "parts.pt", ("--encoder", "{other}")),
     ("orientation", "orientation.pt", ()),
 )
 
@@ -53,7 +54,7 @@ _UNTRAINED_STAGES = (
 @pytest.fixture(scope="session")
 def untrained_models(tiny_dataset, tmp_path_factory) -> Path:
     """A models folder as `Rigger.from_pretrained` and `drive eval --models` read it (body.pt,
-    other.pt, boneflow.pt, skin.pt, orientation.pt, baselines/regression.pt,
+    other.pt, boneflow.pt, skin.pt, parts.pt, orientation.pt, baselines/regression.pt,
     baselines/other_regression.pt and baselines/body_noknn.pt), each made by the real
     `drive train` (one optimiser step, width 32, one layer) and `drive publish`: the right
     format, meaningless weights."""
@@ -63,7 +64,7 @@ def untrained_models(tiny_dataset, tmp_path_factory) -> Path:
     models = root / "models"
     for stage, name, extra in _UNTRAINED_STAGES:
         run = root / "runs" / name.replace("/", "_").removesuffix(".pt")
-        options = [x.format(body=models / "body.pt") for x in extra]
+        options = [x.format(body=models / "body.pt", other=models / "other.pt") for x in extra]
         assert main(["train", "--data", str(tiny_dataset), "--stage", stage, "--out", str(run), "--epochs", "1",
                      "--batch-size", "2", "--max-steps", "1", "--width", "32", "--layers", "1", "--limit-val", "1",
                      "--threads", "1", *options]) == 0

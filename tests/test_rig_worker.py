@@ -82,7 +82,8 @@ def stand_in_samples(kept: Skeleton | None = None):
     to_output[:3, 3] = (0.5, 0.25, 0.125)
     return SecondarySamples(rng.normal(size=(3, 6, 4)).astype(np.float32), rng.integers(0, 3, (3, 6)), clusters,
                             rng.normal(size=(25, 3)).astype(np.float32), rng.normal(size=(9, 3)).astype(np.float32),
-                            rng.normal(size=(9, 3)).astype(np.float32), to_output, kept)
+                            rng.normal(size=(9, 3)).astype(np.float32), to_output, kept,
+                            rng.normal(size=(11, 3)).astype(np.float32), rng.integers(0, 4, 11))
 
 
 class KeepingRigger:

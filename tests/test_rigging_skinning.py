@@ -255,7 +255,7 @@ def test_point_projection_equals_the_projection_of_the_point_features():
         points = torch.rand((500, 3), generator=gen) - 0.5
         uv = torch.rand((4, 500, 2), generator=gen) * 2.4 - 1.2  # some outside the views (border padding)
         direct = net.point(point_features(enc, points[None], uv[None])[0])
-        torch.testing.assert_close(PointProjection(net, enc)(points, uv), direct, atol=2e-5, rtol=1e-5)
+        torch.testing.assert_close(PointProjection(net.point, enc)(points, uv), direct, atol=2e-5, rtol=1e-5)
 
 
 def test_s_init_l1_on_real_rows_is_well_below_uniform_weights():

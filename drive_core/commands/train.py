@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="dataset directory (with manifest.json), or several separated by commas; DIR*K shows "
                         "that folder's training rows K times an epoch")
     p.add_argument("--stage", required=True,
-                   help="body | other | boneflow | skin | orientation | regression | other_regression (the baselines)")
+                   help="body | other | boneflow | skin | parts | orientation | regression | other_regression (the baselines)")
     p.add_argument("--out", required=True, metavar="RUN", help="run directory (resumed if it exists)")
     p.add_argument("--epochs", type=int, default=12)
     p.add_argument("--batch-size", type=int, default=16)
@@ -45,8 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=2, help="torch threads in all (split across torchrun ranks)")
     p.add_argument("--encoder", metavar="MODEL.pt",
-                   help="checkpoint whose frozen encoders the stage reuses: the body's for boneflow/skin "
-                        "(required), any for body, other and the regression stages (optional: head only)")
+                   help="checkpoint whose frozen encoders the stage reuses: the body's for boneflow/skin, the "
+                        "other stage's for parts (required), any for body, other and the regression stages "
+                        "(optional: head only)")
     p.add_argument("--init", metavar="MODEL.pt", help="start from this checkpoint of the same stage (fine-tuning)")
     p.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
                    help="validate and keep an exponential moving average of the weights, e.g. 0.995 (default: off)")

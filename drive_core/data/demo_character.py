@@ -23,6 +23,18 @@ SHOES = (0.45, 0.12, 0.12)
 EYES = (0.10, 0.10, 0.20)
 
 
+#: The part colours by part name (the rig checks find each splat's part by its colour).
+PART_COLORS = {"skin": SKIN, "hair": HAIR, "top": TOP, "skirt": SKIRT, "legs": LEGS, "shoes": SHOES, "eyes": EYES}
+
+
+def splat_parts(colors: np.ndarray) -> np.ndarray:
+    """Base colours (N, 3) in [0, 1] of the demo's splats -> (N,) part names (PART_COLORS keys):
+    the part whose colour is nearest."""
+    names = list(PART_COLORS)
+    palette = np.array([PART_COLORS[n] for n in names])
+    return np.array(names)[np.argmin(((colors[:, None, :] - palette[None]) ** 2).sum(-1), axis=1)]
+
+
 def _part(mesh, rgb, translate=(0.0, 0.0, 0.0), rotate=None, scale=None):
     """Colour a trimesh primitive and place it (optional per-axis scale, then rotation, then offset)."""
     import trimesh

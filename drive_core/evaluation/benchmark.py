@@ -9,7 +9,8 @@ character height is 1 and distances are already fractions of it.
 * Reference skeleton: the packed row's joints (25 body joints in BODY_JOINTS order, then the
   secondary joints, up to MAX_JOINTS), body joints the source lacked (`body_present`) dropped.
 * GSDiff: `Rigger.predict_canonical` on the packed row (body + other joints, BoneFlow + MST
-  bones), scored on the body subset and on all joints.
+  bones; the part classifier labels the sample file's Gaussians, as `drive rig` labels the
+  input's; body joints are not pulled inside), scored on the body subset and on all joints.
 * Baselines: the regression baseline (`DIR/baselines/regression.pt`, stage "regression", body
   joints; with `DIR/baselines/other_regression.pt`, stage "other_regression", also the secondary
   joints, connected by the rigger's own BoneFlow + MST and scored on all joints like GSDiff) and
@@ -235,8 +236,9 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
             entry = {"row": row, "file": manifest["samples"][row]["file"]}
             ref = row_skeleton(ts.arrays, row)
             inputs = row_inputs(ts.arrays, row)
+            sample = read_sample(data / entry["file"])
             t0 = time.perf_counter()
-            pred, enc = rigger.predict_canonical(inputs, steps, seed)
+            pred, enc = rigger.predict_canonical(inputs, steps, seed, canonical=sample.gaussians)
             entry["seconds"] = time.perf_counter() - t0
             pb, rb = body_subsets(pred, ref)
             entry["gsdiff"] = {"body": skeleton_figures(pb, rb, 1.0, tolerance),
@@ -254,7 +256,6 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
                         pos, grp = other_stage.predict(other_model, other_model.encoders(*tensors))[0]
                     full = rigger.connect_joints(joints, pos.numpy(), grp.numpy(), inputs, enc)
                     entry[key]["all"] = skeleton_figures(full, ref, 1.0, tolerance)
-            sample = read_sample(data / entry["file"])
             points = sample.gaussians.means
             ref_skin = sample.skin
             weights = {"learned": rigger.skin_canonical(enc, sample.skeleton, points),
@@ -292,7 +293,7 @@ def run_benchmark(models: str | Path | None = None, data: str | Path | None = No
 
     models = Path(models) if models else default_model_dir()
     t0 = time.perf_counter()
-    rigger = Rigger.from_pretrained(models, threads=threads, symmetric=symmetric)
+    rigger = Rigger.from_pretrained(models, threads=threads, symmetric=symmetric, pull_inside=False)
     report = {"format": "drive-rig-benchmark", "version": 2, "models": str(models), "tolerance": tolerance,
               "steps": steps, "seed": seed, "symmetric": symmetric, "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
     if data is not None:

@@ -3,7 +3,8 @@
 `Rigger.rig` keeps what it sampled as `SecondarySamples` (plain arrays: the slots, their
 consensus clusters with probabilities, the body joints, the sampled surface and its BoneFlow):
 `decode(samples, density)` picks the clusters kept at that density (drive_core.rigging.consensus),
-connects them to the body by BoneFlow + MST and names them, in a few milliseconds.
+moves them onto their part (drive_core.rigging.parts), connects them to the body by BoneFlow + MST
+and names them, in a few milliseconds.
 
 Kept joints (`drive rig --keep`, joints edited in the studio) are part of the samples: they are
 given to the sampler (inpainting), their clusters never become new joints, and in the decoded
@@ -22,6 +23,7 @@ from drive_core.rigging.bones import connect, reindex_parents, topological_order
 from drive_core.rigging.consensus import Clusters, DEFAULT_DENSITY, density_choice, ordered_choice
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS
 from drive_core.rigging.naming import secondary_names
+from drive_core.rigging.parts import snap_to_parts
 from drive_core.rigging.predictors import CONSENSUS_MERGE
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 
@@ -39,7 +41,10 @@ class SecondarySamples:
     body: (25, 3) float32 body joints in BODY_JOINTS order. points: (P, 3) float32 the sampled
     surface; flow: (P, 3) float32 BoneFlow there. to_output: (4, 4) float64 canonical -> the
     rig's frame. kept: the kept joints in the rig's frame (all 25 body joints first, then kept
-    secondary ones), or None when every joint was predicted."""
+    secondary ones), or None when every joint was predicted. part_points: (Q, 3) float32
+    canonical points and part_labels: (Q,) int64 their parts (GROUPS) by the part classifier,
+    onto which new secondary joints are moved (drive_core.rigging.parts.snap_to_parts); None
+    without a part classifier."""
 
     slots: np.ndarray
     slot_groups: np.ndarray
@@ -49,6 +54,8 @@ class SecondarySamples:
     flow: np.ndarray
     to_output: np.ndarray
     kept: Skeleton | None = None
+    part_points: np.ndarray | None = None
+    part_labels: np.ndarray | None = None
 
     def in_frame(self, matrix: np.ndarray) -> "SecondarySamples":
         """The same samples decoding into another frame: `matrix` (4, 4) maps the rig's frame to it."""
@@ -91,6 +98,8 @@ def decode(samples: SecondarySamples, density: Density = None) -> Skeleton:
     c = samples.clusters
     chosen = ordered_choice(c, density_choice(c, density, SECONDARY_GROUPS))
     centres, groups = c.centres[chosen].astype(np.float32), c.groups[chosen]
+    if samples.part_labels is not None:
+        centres = snap_to_parts(centres, groups + 1, samples.part_points, samples.part_labels)
     if samples.kept is None:
         return named_skeleton(samples.body, centres, groups, samples.points, samples.flow).transformed(
             samples.to_output)

@@ -3,7 +3,7 @@ checkpoint's model config and predicts from encoded inputs. Training (drive_core
 subclasses these with the losses and validation; inference never imports training.
 
 Body and secondary joints are GSDiff heads (DDIM sampling, `sample_joints`) or their regression
-baselines; BoneFlow predicts a per-point flow; the skinning and orientation predictors only build
+baselines; BoneFlow predicts a per-point flow and PartNet a per-point part; the skinning and orientation predictors only build
 their networks (drive_core.rigging.skinning and drive_core.rigging.orientation run them).
 """
 
@@ -19,6 +19,7 @@ from drive_core.rigging.features import Encoded, Encoders, FrozenEncoderModel
 from drive_core.rigging.gsdiff import (BODY_COUNT, MERGE_DISTANCE, SECONDARY_GROUPS, SLOTS, Denoiser, DenoiserConfig,
                                        Regressor, merge_slots, to_canonical, to_normalised)
 from drive_core.rigging.orientation import OrientationNet
+from drive_core.rigging.parts import PartNet
 from drive_core.rigging.skinning import K_CANDIDATES, SkinNet
 
 #: Secondary joints farther than this (canonical units) from every sampled point are dropped.
@@ -238,6 +239,22 @@ class SkinPredictor:
         return FrozenEncoderModel(encoders, head)
 
 
+class PartPredictor:
+    """PartNet on another stage's frozen encoders: the part (GROUPS) of any points."""
+
+    name = "parts"
+    needs_encoder = True
+
+    def build(self, config: dict, encoders: Encoders) -> FrozenEncoderModel:
+        """config: {"hidden": width of the head's MLP (64)}; encoders: frozen here."""
+        return FrozenEncoderModel(encoders, PartNet(encoders.channels, hidden=config.get("hidden", 64)))
+
+    def predict_labels(self, model: FrozenEncoderModel, enc: Encoded, points: torch.Tensor,
+                       uv: torch.Tensor) -> torch.Tensor:
+        """One character: points (Q, 3) canonical, uv (V, Q, 2) -> (Q,) long into GROUPS."""
+        return model.head.labels(enc, points, uv)
+
+
 class OrientationPredictor:
     """The up/facing classifier (run by drive_core.rigging.orientation.detect_orientation)."""
 
@@ -250,5 +267,5 @@ class OrientationPredictor:
 def predictor_registry() -> dict:
     """Stage name -> predictor, for every stage a checkpoint can hold."""
     predictors = (BodyPredictor(), OtherPredictor(), RegressionPredictor(), OtherRegressionPredictor(),
-                  BoneFlowPredictor(), SkinPredictor(), OrientationPredictor())
+                  BoneFlowPredictor(), SkinPredictor(), PartPredictor(), OrientationPredictor())
     return {p.name: p for p in predictors}

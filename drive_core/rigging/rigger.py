@@ -27,6 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
+from drive_core.rigging.parts import segment_vote
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.symmetry import symmetric_body
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
@@ -40,7 +41,14 @@ from drive_core.rigging.orientation import CUBE_ROTATIONS, UP_OF_CLASS, detect_o
 from drive_core.rigging.skinning import distance_skin, skin_points
 
 STAGE_FILES = {"body": "body.pt", "other": "other.pt", "boneflow": "boneflow.pt", "skin": "skin.pt",
-               "orientation": "orientation.pt"}
+               "orientation": "orientation.pt", "parts": "parts.pt"}
+#: Stages a models folder may lack: without parts.pt the secondary joints stay where sampled
+#: (drive_core.rigging.parts), as in folders trained before the part classifier.
+OPTIONAL_STAGES = ("parts",)
+#: Opaque means the part classifier labels (a seeded random subset of larger inputs) for moving
+#: secondary joints onto their part: denser than the encoders' 1024 points, so a joint lands on
+#: the part's surface and not between samples.
+PART_POINTS = 32_768
 #: The joint predictors `Rigger.from_pretrained(joints=...)` can load: {slot: (file, stage)} in
 #: place of STAGE_FILES' body and other models. "regression" is the paper's "w/o diffusion"
 #: baseline (docs/results.md compares the two); bones, skinning and orientation are the same
@@ -201,13 +209,15 @@ class _BodyDraw:
     """What the up check computed under one rotation, for the rig to reuse: the canonical
     Gaussians, their seed-0 inputs and encodings, the body joints (25, 3) of seed 0 at the default
     steps (symmetric, not pulled inside), and the generator's state after that draw (the
-    secondary joints are drawn next)."""
+    secondary joints are drawn next). inside: (len(PULLED),) bool, which of the joints the pull
+    moves (refine.PULLED) lie inside the character."""
 
     canonical: Gaussians
     inputs: RigInputs
     enc: Encodings
     body: np.ndarray
     generator_state: torch.Tensor
+    inside: np.ndarray
 
 
 class Rigger:
@@ -234,10 +244,12 @@ class Rigger:
         directory = Path(directory) if directory else default_model_dir()
         registry = predictor_registry()
         stages, models, cards, known = {}, {}, {}, []
-        for name in ("body", "other", "boneflow", "skin", "orientation"):
+        for name in ("body", "other", "boneflow", "skin", "orientation", "parts"):
             chosen = (secondary or joints) if name == "other" else joints
             file, stage = JOINT_MODELS[chosen].get(name, (STAGE_FILES[name], name))
             path = directory / file
+            if not path.exists() and name in OPTIONAL_STAGES:
+                continue
             if not path.exists():
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
@@ -298,8 +310,8 @@ class Rigger:
         inputs = self._canonical_inputs(gc, _Clock(), 0)
         enc, gen = self.encodings(inputs), torch.Generator().manual_seed(0)
         body = self._predict_body(enc, DEFAULT_STEPS["body"], gen)
-        share = float(inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0).mean())
-        return share, _BodyDraw(gc, inputs, enc, body, gen.get_state())
+        inside = inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0)
+        return float(inside.mean()), _BodyDraw(gc, inputs, enc, body, gen.get_state(), inside)
 
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
         """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
@@ -328,13 +340,12 @@ class Rigger:
 
     @torch.no_grad()
     def predict_canonical(self, inputs: RigInputs, steps: int | None = None, seed: int = 0,
-                          clock: _Clock | None = None, cloud: np.ndarray | None = None,
+                          clock: _Clock | None = None, canonical: Gaussians | None = None,
                           density: Density = None) -> tuple[Skeleton, Encodings]:
         """Joints, bones and names in the canonical frame, and the encodings (for skinning).
-        cloud: (N, 3) canonical Gaussian means; with it and `self.pull_inside`, body joints
-        outside the character are pulled into it (drive_core.rigging.refine). density: see
-        drive_core.rigging.decoding.decode."""
-        samples, enc = self.sample(inputs, steps, seed, clock, cloud)
+        canonical: the character in the canonical frame (see `sample`; without it the sampled
+        points stand for it). density: see drive_core.rigging.decoding.decode."""
+        samples, enc = self.sample(inputs, steps, seed, clock, canonical)
         skeleton = decode(samples, density)
         if clock is not None:
             clock.lap("bones")
@@ -342,11 +353,14 @@ class Rigger:
 
     @torch.no_grad()
     def sample(self, inputs: RigInputs, steps: int | None = None, seed: int = 0, clock: _Clock | None = None,
-               cloud: np.ndarray | None = None, kept: Skeleton | None = None,
+               canonical: Gaussians | None = None, kept: Skeleton | None = None,
                resample: tuple[str, ...] = SECONDARY_GROUPS,
                drawn: _BodyDraw | None = None) -> tuple[SecondarySamples, Encodings]:
         """The body joints and the secondary samples of one character (canonical frame), and the
-        encodings. kept: joints to keep (canonical; all 25 body joints and any secondary ones):
+        encodings. canonical: the character in the canonical frame: with `self.pull_inside` body
+        joints outside its opaque Gaussians are pulled into them (drive_core.rigging.refine), and
+        the part classifier labels PART_POINTS of them (without it, the sampled points).
+        kept: joints to keep (canonical; all 25 body joints and any secondary ones):
         the body is not sampled, only clusters of the `resample` groups become new joints (the
         secondary sampler is given the kept secondary joints only when INPAINT_MODE is set).
         drawn: the up check's draw of these inputs (seed 0, default body steps), whose encodings
@@ -363,8 +377,9 @@ class Rigger:
             else:
                 body = drawn.body
                 gen.set_state(drawn.generator_state)
-            if cloud is not None and self.pull_inside:
-                body = pull_inside(body, cloud).astype(np.float32)
+            # a draw whose joints the up check found all inside has nothing to pull (the same test)
+            if canonical is not None and self.pull_inside and not (drawn is not None and drawn.inside.all()):
+                body = pull_inside(body, canonical.means[canonical.opacities >= MIN_OPACITY]).astype(np.float32)
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")
@@ -373,8 +388,28 @@ class Rigger:
         slots, slot_groups, clusters = self._secondary(enc["other"], steps or DEFAULT_STEPS["other"], gen, fixed)
         clock.lap("other joints")
         flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
-        samples = SecondarySamples(slots, slot_groups, clusters, body, inputs.points, flow, np.eye(4))
+        part_points, part_labels = self._parts(enc, inputs, canonical)
+        samples = SecondarySamples(slots, slot_groups, clusters, body, inputs.points, flow, np.eye(4),
+                                   part_points=part_points, part_labels=part_labels)
         return (samples if kept is None else samples.with_kept(kept, resample)), enc
+
+    def _parts(self, enc: Encodings, inputs: RigInputs,
+               canonical: Gaussians | None) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """(points (Q, 3), labels (Q,) into GROUPS): PART_POINTS of the opaque Gaussians of
+        `canonical` (a seeded random subset; without it the sampled points), labelled by the part
+        classifier and voted within colour segments (drive_core.rigging.parts); (None, None)
+        without a part classifier."""
+        if "parts" not in self.models:
+            return None, None
+        if canonical is None:
+            means, colors = inputs.points, inputs.colors
+        else:
+            pick = _opaque_pool(canonical, PART_POINTS, 0)
+            means, colors = canonical.means[pick], canonical.subset(pick).base_colors
+        points = np.ascontiguousarray(means, dtype=np.float32)
+        uv = torch.from_numpy(view_coordinates(points))
+        labels = self.stages["parts"].predict_labels(self.models["parts"], enc["parts"], torch.from_numpy(points), uv)
+        return points, segment_vote(points, np.asarray(colors, np.float32), labels.numpy())
 
     def _secondary(self, enc: Encoded, steps: int, gen: torch.Generator,
                    fixed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, Clusters]:
@@ -464,8 +499,7 @@ class Rigger:
             inputs = self._canonical_inputs(gc, clock, seed)
         to_file = np.linalg.inv(to_canonical)
         kept_c = None if keep is None else keep.transformed(to_canonical)
-        samples, enc = self.sample(inputs, steps, seed, clock, gc.means[gc.opacities >= MIN_OPACITY], kept_c, resample,
-                                   drawn)
+        samples, enc = self.sample(inputs, steps, seed, clock, gc, kept_c, resample, drawn)
         samples = samples.in_frame(to_file)
         if keep is not None:
             samples = replace(samples, kept=ordered_kept(keep))  # the caller's exact positions, no round trip

@@ -286,16 +286,17 @@ class SkinNet(nn.Module):
 
 
 class PointProjection:
-    """SkinNet's per-point projection `model.point(point_features(enc, points, uv))` of one
-    character (B = 1), rearranged by linearity: the projection's weights are applied once to the
-    encoded points' features (P, C) and to the view maps, and each point then interpolates
-    `width`-channel rows instead of C·(1 + V)-channel ones (inverse-distance weights and bilinear
-    sampling are linear in what they interpolate). The same values up to float rounding.
+    """A per-point projection `point(point_features(enc, points, uv))` of one character (B = 1),
+    where `point` is nn.Sequential(Linear, LayerNorm) (SkinNet's and PartNet's), rearranged by
+    linearity: the projection's weights are applied once to the encoded points' features (P, C)
+    and to the view maps, and each point then interpolates `width`-channel rows instead of
+    C·(1 + V)-channel ones (inverse-distance weights and bilinear sampling are linear in what
+    they interpolate). The same values up to float rounding.
 
     __call__(points (N, 3) canonical, uv (V, N, 2)) -> (N, width)."""
 
-    def __init__(self, model: SkinNet, enc: Encoded):
-        linear, self.norm = model.point
+    def __init__(self, point: nn.Sequential, enc: Encoded):
+        linear, self.norm = point
         c, v = enc.point_features.shape[-1], enc.view_maps.shape[1]
         weight = linear.weight  # (width, C·(1 + V)): the carried features' C columns, then each view's C
         self.points, self.bias = enc.points, linear.bias
@@ -370,7 +371,7 @@ def skin_points(model: SkinNet, enc: Encoded, joints: torch.Tensor, parents: tor
     index, weight = np.zeros((len(points), 4), np.int32), np.zeros((len(points), 4), np.float32)
     if len(points) == 0:
         return index, weight
-    project = PointProjection(model, enc)
+    project = PointProjection(model.point, enc)
     order = torch.argsort(candidate_cells(points)[0], stable=True)
 
     @torch.no_grad()  # the decorator's grad mode is the calling thread's only

@@ -30,6 +30,7 @@ from drive_core.rigging.features import Encoders
 from drive_core.training.stages.boneflow import BoneFlowStage
 from drive_core.training.stages.joints import BodyStage, OtherRegressionStage, OtherStage, RegressionStage
 from drive_core.training.stages.orientation import OrientationStage
+from drive_core.training.stages.parts import PartStage
 from drive_core.training.stages.skinning import SkinStage
 
 
@@ -70,7 +71,8 @@ class TrainConfig:
 def stage_registry() -> dict:
     """Stage name -> stage object (see drive_core.training.stages.joints for the protocol)."""
 
-    stages = (BodyStage(), OtherStage(), RegressionStage(), OtherRegressionStage(), BoneFlowStage(), SkinStage(), OrientationStage())
+    stages = (BodyStage(), OtherStage(), RegressionStage(), OtherRegressionStage(), BoneFlowStage(), SkinStage(), PartStage(),
+              OrientationStage())
     return {stage.name: stage for stage in stages}
 
 
@@ -146,7 +148,7 @@ def train(config: TrainConfig) -> dict:
     if config.encoder and not (needs_encoder or getattr(stage, "takes_encoder", False)):
         raise DriveValueError(f"stage {stage.name!r} trains its own encoders: leave out --encoder")
     if needs_encoder and not config.encoder:
-        raise DriveValueError(f"stage {stage.name!r} reuses the body stage's encoders: pass --encoder BODY/model.pt")
+        raise DriveValueError(f"stage {stage.name!r} reuses another stage's frozen encoders: pass --encoder MODEL.pt")
     if config.encoder:
         encoders, digest = frozen_encoders(config.encoder)
         extra = {"encoder_digest": digest}
