@@ -4,7 +4,8 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from drive_core.rigging.parts import PART_NEIGHBOURS, SNAP_RADIUS, part_targets, segment_vote, snap_to_parts
+from drive_core.rigging.parts import (MIN_JOINT_GAP, PART_NEIGHBOURS, SNAP_RADIUS, part_targets, segment_vote,
+                                     snap_to_parts)
 from drive_core.skeleton import GROUPS
 
 HAIR, CLOTH = GROUPS.index("hair"), GROUPS.index("cloth")
@@ -76,3 +77,10 @@ def test_a_textured_surface_keeps_its_own_labels():
     colors = rng.uniform(0, 1, size=(300, 3))                                 # no two neighbours alike
     labels = rng.integers(0, len(GROUPS), 300)
     np.testing.assert_array_equal(segment_vote(points, colors, labels), labels)
+
+
+def test_two_joints_off_their_part_never_land_on_one_point():
+    points, labels = _two_shells()
+    twins = np.array([[0.0, 0.045, 0.0], [0.0005, 0.045, 0.0]])   # both under the scalp, side by side
+    moved = snap_to_parts(twins, np.array([HAIR, HAIR]), points, labels)
+    assert np.linalg.norm(moved[0] - moved[1]) >= MIN_JOINT_GAP

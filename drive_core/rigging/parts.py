@@ -34,6 +34,9 @@ PART_NEIGHBOURS = 8
 ON_PART_SHARE = 1.0
 #: How far a joint may move onto its part (canonical units, height 1); farther, it stays.
 SNAP_RADIUS = 0.05
+#: A moved joint keeps at least this distance (canonical units: 4.8 mm on a 1.6 m figure) from every
+#: other secondary joint: two joints moved onto one point would make a bone of zero length.
+MIN_JOINT_GAP = 0.003
 #: Colour segments: each point is linked to its SEGMENT_NEIGHBOURS nearest points whose base
 #: colours (RGB in [0, 1]) differ from its own by less than SEGMENT_COLOUR_STEP.
 SEGMENT_NEIGHBOURS = 8
@@ -104,7 +107,8 @@ def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, la
     labels (Q,) into GROUPS -> the joints (K, 3), each one whose PART_NEIGHBOURS nearest points
     are less than ON_PART_SHARE of its group moved to the nearest point of its group that lies
     among points of that group (its own neighbours at least ON_PART_SHARE of it) within
-    SNAP_RADIUS; joints without such a point stay. Body joints (group 0) never move."""
+    SNAP_RADIUS and MIN_JOINT_GAP or more from the other joints; joints without such a point
+    stay. Body joints (group 0) never move."""
     joints = np.array(joints, dtype=np.float32, copy=True)
     groups = np.asarray(groups)
     if len(joints) == 0 or len(points) < PART_NEIGHBOURS:
@@ -118,7 +122,10 @@ def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, la
         if len(around) == 0:
             continue
         _, their_near = tree.query(points[around], k=PART_NEIGHBOURS)
-        among = around[(labels[their_near] == groups[i]).mean(axis=1) >= ON_PART_SHARE]
+        among = points[around[(labels[their_near] == groups[i]).mean(axis=1) >= ON_PART_SHARE]]
+        others = np.delete(joints, i, axis=0)
+        if len(others):
+            among = among[np.linalg.norm(among[:, None] - others[None], axis=2).min(axis=1) >= MIN_JOINT_GAP]
         if len(among):
-            joints[i] = points[among[np.argmin(np.linalg.norm(points[among] - joints[i], axis=1))]]
+            joints[i] = among[np.argmin(np.linalg.norm(among - joints[i], axis=1))]
     return joints
