@@ -84,3 +84,12 @@ def test_two_joints_off_their_part_never_land_on_one_point():
     twins = np.array([[0.0, 0.045, 0.0], [0.0005, 0.045, 0.0]])   # both under the scalp, side by side
     moved = snap_to_parts(twins, np.array([HAIR, HAIR]), points, labels)
     assert np.linalg.norm(moved[0] - moved[1]) >= MIN_JOINT_GAP
+
+
+def test_a_moved_joint_keeps_clear_of_the_kept_joints():
+    points, labels = _two_shells()
+    under = np.array([[0.0, 0.045, 0.0]])
+    free = snap_to_parts(under, np.array([HAIR]), points, labels)
+    kept = free.copy()                                            # a kept joint where it would land
+    moved = snap_to_parts(under, np.array([HAIR]), points, labels, fixed=kept)
+    assert np.linalg.norm(moved[0] - kept[0]) >= MIN_JOINT_GAP

@@ -99,7 +99,8 @@ def decode(samples: SecondarySamples, density: Density = None) -> Skeleton:
     chosen = ordered_choice(c, density_choice(c, density, SECONDARY_GROUPS))
     centres, groups = c.centres[chosen].astype(np.float32), c.groups[chosen]
     if samples.part_labels is not None:
-        centres = snap_to_parts(centres, groups + 1, samples.part_points, samples.part_labels)
+        kept = None if samples.kept is None else samples.kept.transformed(np.linalg.inv(samples.to_output)).positions
+        centres = snap_to_parts(centres, groups + 1, samples.part_points, samples.part_labels, kept)
     if samples.kept is None:
         return named_skeleton(samples.body, centres, groups, samples.points, samples.flow).transformed(
             samples.to_output)

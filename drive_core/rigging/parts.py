@@ -102,13 +102,15 @@ def segment_vote(points: np.ndarray, colors: np.ndarray, labels: np.ndarray) -> 
     return votes.argmax(axis=1)[segment]
 
 
-def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, labels: np.ndarray,
+                  fixed: np.ndarray | None = None) -> np.ndarray:
     """Secondary joints (K, 3) with groups (K,) into GROUPS, classified points (Q, 3) with their
     labels (Q,) into GROUPS -> the joints (K, 3), each one whose PART_NEIGHBOURS nearest points
     are less than ON_PART_SHARE of its group moved to the nearest point of its group that lies
     among points of that group (its own neighbours at least ON_PART_SHARE of it) within
-    SNAP_RADIUS and MIN_JOINT_GAP or more from the other joints; joints without such a point
-    stay. Body joints (group 0) never move."""
+    SNAP_RADIUS and MIN_JOINT_GAP or more from the other joints and the `fixed` ones (F, 3) (kept
+    joints, which never move); joints without such a point stay. Body joints (group 0) never
+    move."""
     joints = np.array(joints, dtype=np.float32, copy=True)
     groups = np.asarray(groups)
     if len(joints) == 0 or len(points) < PART_NEIGHBOURS:
@@ -123,7 +125,7 @@ def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, la
             continue
         _, their_near = tree.query(points[around], k=PART_NEIGHBOURS)
         among = points[around[(labels[their_near] == groups[i]).mean(axis=1) >= ON_PART_SHARE]]
-        others = np.delete(joints, i, axis=0)
+        others = np.delete(joints, i, axis=0) if fixed is None else np.concatenate([np.delete(joints, i, axis=0), fixed])
         if len(others):
             among = among[np.linalg.norm(among[:, None] - others[None], axis=2).min(axis=1) >= MIN_JOINT_GAP]
         if len(among):
