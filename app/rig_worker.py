@@ -146,7 +146,8 @@ def samples_arrays(samples: SecondarySamples) -> dict:
             "cluster_groups": c.groups, "chosen": c.chosen, "body": samples.body, "points": samples.points,
             "flow": samples.flow, "to_output": samples.to_output,
             "kept": None if samples.kept is None else skeleton_arrays(samples.kept),
-            "part_points": samples.part_points, "part_labels": samples.part_labels}
+            "part_points": samples.part_points, "part_labels": samples.part_labels,
+            "part_interior": samples.part_interior}
 
 
 def arrays_samples(arrays: dict) -> SecondarySamples:
@@ -157,7 +158,8 @@ def arrays_samples(arrays: dict) -> SecondarySamples:
     kept = None if arrays["kept"] is None else arrays_skeleton(arrays["kept"])
     clusters = Clusters(arrays["centres"], arrays["p"], arrays["cluster_groups"], arrays["chosen"])
     return SecondarySamples(arrays["slots"], arrays["slot_groups"], clusters, arrays["body"], arrays["points"],
-                            arrays["flow"], arrays["to_output"], kept, arrays["part_points"], arrays["part_labels"])
+                            arrays["flow"], arrays["to_output"], kept, arrays["part_points"], arrays["part_labels"],
+                            arrays["part_interior"])
 
 
 def rig_arrays(rig: Rig, timings: dict[str, float], warnings, samples: SecondarySamples | None = None) -> dict:

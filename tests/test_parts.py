@@ -4,8 +4,8 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from drive_core.rigging.parts import (MIN_JOINT_GAP, PART_NEIGHBOURS, SNAP_RADIUS, part_targets, segment_vote,
-                                     snap_to_parts)
+from drive_core.rigging.parts import (MIN_JOINT_GAP, PART_NEIGHBOURS, SNAP_RADIUS, interior_points, part_targets,
+                                     segment_vote, snap_to_parts, surface_neighbours)
 from drive_core.skeleton import GROUPS
 
 HAIR, CLOTH = GROUPS.index("hair"), GROUPS.index("cloth")
@@ -33,12 +33,16 @@ def _two_shells():
     return points.astype(np.float32), labels
 
 
+def _interior(points, labels):
+    return interior_points(surface_neighbours(points), labels)
+
+
 def test_a_hair_joint_under_the_scalp_moves_onto_the_hair_and_one_on_it_stays():
     points, labels = _two_shells()
     under = np.array([0.0, 0.045, 0.0])   # inside the head, below the top of the cap
     on = np.array([0.0, 0.08, 0.0])       # on the cap
     joints = np.stack([under, on])
-    moved = snap_to_parts(joints, np.array([HAIR, HAIR]), points, labels)
+    moved = snap_to_parts(joints, np.array([HAIR, HAIR]), points, labels, _interior(points, labels))
     _, near = cKDTree(points).query(moved, k=PART_NEIGHBOURS)
     assert (labels[near[0]] == HAIR).all()                    # now among hair points only
     assert np.linalg.norm(moved[0] - under) < 0.04            # the nearest such, not anywhere
@@ -49,14 +53,14 @@ def test_body_joints_and_joints_far_from_their_part_stay():
     points, labels = _two_shells()
     chin = np.array([0.0, -0.05, 0.0])                        # body joint among skin points
     far = np.array([0.0, -0.05 - SNAP_RADIUS - 0.05, 0.0])    # a hair joint far below any hair
-    moved = snap_to_parts(np.stack([chin, far]), np.array([0, HAIR]), points, labels)
+    moved = snap_to_parts(np.stack([chin, far]), np.array([0, HAIR]), points, labels, _interior(points, labels))
     np.testing.assert_array_equal(moved, np.stack([chin, far]).astype(np.float32))
 
 
 def test_a_character_with_no_points_of_the_group_keeps_its_joints():
     points, labels = _two_shells()
     joint = np.array([[0.0, 0.045, 0.0]])
-    np.testing.assert_array_equal(snap_to_parts(joint, np.array([CLOTH]), points, labels), joint.astype(np.float32))
+    np.testing.assert_array_equal(snap_to_parts(joint, np.array([CLOTH]), points, labels, _interior(points, labels)), joint.astype(np.float32))
 
 
 def test_a_region_of_one_colour_takes_the_label_most_of_its_points_have():
@@ -68,7 +72,7 @@ def test_a_region_of_one_colour_takes_the_label_most_of_its_points_have():
     labels = np.where(left, HAIR, 0)
     flipped = rng.random(600) < 0.3                                           # 30% mislabelled each side
     noisy = np.where(flipped, np.where(left, CLOTH, HAIR), labels)
-    np.testing.assert_array_equal(segment_vote(points, colors, noisy), labels)
+    np.testing.assert_array_equal(segment_vote(surface_neighbours(points), colors, noisy), labels)
 
 
 def test_a_textured_surface_keeps_its_own_labels():
@@ -76,20 +80,20 @@ def test_a_textured_surface_keeps_its_own_labels():
     points = rng.uniform(0, 0.2, size=(300, 3)).astype(np.float32)
     colors = rng.uniform(0, 1, size=(300, 3))                                 # no two neighbours alike
     labels = rng.integers(0, len(GROUPS), 300)
-    np.testing.assert_array_equal(segment_vote(points, colors, labels), labels)
+    np.testing.assert_array_equal(segment_vote(surface_neighbours(points), colors, labels), labels)
 
 
 def test_two_joints_off_their_part_never_land_on_one_point():
     points, labels = _two_shells()
     twins = np.array([[0.0, 0.045, 0.0], [0.0005, 0.045, 0.0]])   # both under the scalp, side by side
-    moved = snap_to_parts(twins, np.array([HAIR, HAIR]), points, labels)
+    moved = snap_to_parts(twins, np.array([HAIR, HAIR]), points, labels, _interior(points, labels))
     assert np.linalg.norm(moved[0] - moved[1]) >= MIN_JOINT_GAP
 
 
 def test_a_moved_joint_keeps_clear_of_the_kept_joints():
     points, labels = _two_shells()
     under = np.array([[0.0, 0.045, 0.0]])
-    free = snap_to_parts(under, np.array([HAIR]), points, labels)
+    free = snap_to_parts(under, np.array([HAIR]), points, labels, _interior(points, labels))
     kept = free.copy()                                            # a kept joint where it would land
-    moved = snap_to_parts(under, np.array([HAIR]), points, labels, fixed=kept)
+    moved = snap_to_parts(under, np.array([HAIR]), points, labels, _interior(points, labels), fixed=kept)
     assert np.linalg.norm(moved[0] - kept[0]) >= MIN_JOINT_GAP

@@ -83,7 +83,7 @@ def stand_in_samples(kept: Skeleton | None = None):
     return SecondarySamples(rng.normal(size=(3, 6, 4)).astype(np.float32), rng.integers(0, 3, (3, 6)), clusters,
                             rng.normal(size=(25, 3)).astype(np.float32), rng.normal(size=(9, 3)).astype(np.float32),
                             rng.normal(size=(9, 3)).astype(np.float32), to_output, kept,
-                            rng.normal(size=(11, 3)).astype(np.float32), rng.integers(0, 4, 11))
+                            rng.normal(size=(11, 3)).astype(np.float32), rng.integers(0, 4, 11), rng.random(11) < 0.5)
 
 
 class KeepingRigger:

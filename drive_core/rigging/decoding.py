@@ -4,7 +4,7 @@
 consensus clusters with probabilities, the body joints, the sampled surface and its BoneFlow):
 `decode(samples, density)` picks the clusters kept at that density (drive_core.rigging.consensus),
 moves them onto their part (drive_core.rigging.parts), connects them to the body by BoneFlow + MST
-and names them, in a few milliseconds.
+and names them: 0.04 s for a 100k-splat character (0.006 s without the part step).
 
 Kept joints (`drive rig --keep`, joints edited in the studio) are part of the samples: they are
 given to the sampler (inpainting), their clusters never become new joints, and in the decoded
@@ -42,9 +42,9 @@ class SecondarySamples:
     surface; flow: (P, 3) float32 BoneFlow there. to_output: (4, 4) float64 canonical -> the
     rig's frame. kept: the kept joints in the rig's frame (all 25 body joints first, then kept
     secondary ones), or None when every joint was predicted. part_points: (Q, 3) float32
-    canonical points and part_labels: (Q,) int64 their parts (GROUPS) by the part classifier,
-    onto which new secondary joints are moved (drive_core.rigging.parts.snap_to_parts); None
-    without a part classifier."""
+    canonical points, part_labels: (Q,) int64 their parts (GROUPS) by the part classifier and
+    part_interior: (Q,) bool those inside their part, onto which new secondary joints are moved
+    (drive_core.rigging.parts.snap_to_parts); None without a part classifier."""
 
     slots: np.ndarray
     slot_groups: np.ndarray
@@ -56,6 +56,7 @@ class SecondarySamples:
     kept: Skeleton | None = None
     part_points: np.ndarray | None = None
     part_labels: np.ndarray | None = None
+    part_interior: np.ndarray | None = None
 
     def in_frame(self, matrix: np.ndarray) -> "SecondarySamples":
         """The same samples decoding into another frame: `matrix` (4, 4) maps the rig's frame to it."""
@@ -100,7 +101,8 @@ def decode(samples: SecondarySamples, density: Density = None) -> Skeleton:
     centres, groups = c.centres[chosen].astype(np.float32), c.groups[chosen]
     if samples.part_labels is not None:
         kept = None if samples.kept is None else samples.kept.transformed(np.linalg.inv(samples.to_output)).positions
-        centres = snap_to_parts(centres, groups + 1, samples.part_points, samples.part_labels, kept)
+        centres = snap_to_parts(centres, groups + 1, samples.part_points, samples.part_labels, samples.part_interior,
+                                kept)
     if samples.kept is None:
         return named_skeleton(samples.body, centres, groups, samples.points, samples.flow).transformed(
             samples.to_output)

@@ -6,9 +6,9 @@ drags the face along with the hair's springs, and a skirt joint inside a leg ski
 diffusion model places joints near their part but not always on it, so a per-point classifier
 (PartNet, on another stage's frozen encoders) labels the surface, `segment_vote` gives every
 region of one colour the label most of its points got (a part is usually one material: the
-classifier alone calls the flat back of long hair a cape and the scalp skin), and
-`snap_to_parts` moves each secondary joint whose surroundings are not of its group onto the
-nearest points that are.
+classifier alone calls the flat back of long hair a cape and the scalp skin), `interior_points`
+marks the points inside a part (away from its edges), and `snap_to_parts` moves each secondary
+joint whose surroundings are not of its group onto the nearest of them.
 
 Labels for training come from the skin weights: a point belongs to the group of the joint that
 carries most of its weight (`part_targets`).
@@ -79,19 +79,27 @@ def part_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return F.cross_entropy(logits.flatten(0, 1), target.flatten())
 
 
-def segment_vote(points: np.ndarray, colors: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """points (Q, 3), base colours (Q, 3) in [0, 1], labels (Q,) into GROUPS -> (Q,) labels: each
-    colour segment (the connected components of the links between near points of near colours,
-    SEGMENT_NEIGHBOURS and SEGMENT_COLOUR_STEP) takes its most common label (ties: the lower
-    group). A textured surface falls apart into small segments that keep their own labels."""
+def surface_neighbours(points: np.ndarray) -> np.ndarray:
+    """points (Q, 3) -> (Q, k) int64: each point's nearest points, itself first, k = 1 +
+    SEGMENT_NEIGHBOURS (fewer for fewer points); the one neighbour table of `segment_vote` and
+    `interior_points`."""
+    k = min(SEGMENT_NEIGHBOURS + 1, len(points))
+    _, near = cKDTree(points).query(points, k=k, workers=-1)
+    return np.asarray(near, np.int64).reshape(len(points), k)
+
+
+def segment_vote(near: np.ndarray, colors: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The points' neighbour table (Q, k) (`surface_neighbours`), base colours (Q, 3) in [0, 1],
+    labels (Q,) into GROUPS -> (Q,) labels: each colour segment (the connected components of the
+    links between near points of near colours, SEGMENT_NEIGHBOURS and SEGMENT_COLOUR_STEP) takes
+    its most common label (ties: the lower group). A textured surface falls apart into small
+    segments that keep their own labels."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    q = len(points)
-    k = min(SEGMENT_NEIGHBOURS, q - 1)
+    q, k = near.shape[0], near.shape[1] - 1
     if k < 1:
         return np.asarray(labels).copy()
-    _, near = cKDTree(points).query(points, k=k + 1, workers=-1)
     a, b = np.repeat(np.arange(q), k), near[:, 1:].ravel()
     step = colors[a] - colors[b]
     linked = np.einsum("ij,ij->i", step, step) < SEGMENT_COLOUR_STEP ** 2
@@ -102,15 +110,22 @@ def segment_vote(points: np.ndarray, colors: np.ndarray, labels: np.ndarray) -> 
     return votes.argmax(axis=1)[segment]
 
 
+def interior_points(near: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """The neighbour table (Q, k) (`surface_neighbours`) and labels (Q,) -> (Q,) bool: points
+    whose PART_NEIGHBOURS nearest (the point itself among them) are at least ON_PART_SHARE of its
+    own label, the places a joint may be moved to."""
+    near = near[:, :PART_NEIGHBOURS]
+    return (labels[near] == labels[:, None]).mean(axis=1) >= ON_PART_SHARE
+
+
 def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, labels: np.ndarray,
-                  fixed: np.ndarray | None = None) -> np.ndarray:
+                  interior: np.ndarray, fixed: np.ndarray | None = None) -> np.ndarray:
     """Secondary joints (K, 3) with groups (K,) into GROUPS, classified points (Q, 3) with their
-    labels (Q,) into GROUPS -> the joints (K, 3), each one whose PART_NEIGHBOURS nearest points
-    are less than ON_PART_SHARE of its group moved to the nearest point of its group that lies
-    among points of that group (its own neighbours at least ON_PART_SHARE of it) within
-    SNAP_RADIUS and MIN_JOINT_GAP or more from the other joints and the `fixed` ones (F, 3) (kept
-    joints, which never move); joints without such a point stay. Body joints (group 0) never
-    move."""
+    labels (Q,) into GROUPS and `interior_points` (Q,) -> the joints (K, 3), each one whose
+    PART_NEIGHBOURS nearest points are less than ON_PART_SHARE of its group moved to the nearest
+    interior point of its group within SNAP_RADIUS and MIN_JOINT_GAP or more from the other joints
+    and the `fixed` ones (F, 3) (kept joints, which never move); joints without such a point stay.
+    Body joints (group 0) never move."""
     joints = np.array(joints, dtype=np.float32, copy=True)
     groups = np.asarray(groups)
     if len(joints) == 0 or len(points) < PART_NEIGHBOURS:
@@ -120,13 +135,9 @@ def snap_to_parts(joints: np.ndarray, groups: np.ndarray, points: np.ndarray, la
     share_at_joint = (labels[near] == groups[:, None]).mean(axis=1)
     for i in np.flatnonzero((groups != 0) & (share_at_joint < ON_PART_SHARE)):
         around = np.asarray(tree.query_ball_point(joints[i], SNAP_RADIUS), dtype=np.int64)
-        around = around[labels[around] == groups[i]]
-        if len(around) == 0:
-            continue
-        _, their_near = tree.query(points[around], k=PART_NEIGHBOURS)
-        among = points[around[(labels[their_near] == groups[i]).mean(axis=1) >= ON_PART_SHARE]]
+        among = points[around[(labels[around] == groups[i]) & interior[around]]]
         others = np.delete(joints, i, axis=0) if fixed is None else np.concatenate([np.delete(joints, i, axis=0), fixed])
-        if len(others):
+        if len(others) and len(among):
             among = among[np.linalg.norm(among[:, None] - others[None], axis=2).min(axis=1) >= MIN_JOINT_GAP]
         if len(among):
             joints[i] = among[np.argmin(np.linalg.norm(among - joints[i], axis=1))]

@@ -27,7 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
-from drive_core.rigging.parts import segment_vote
+from drive_core.rigging.parts import interior_points, segment_vote, surface_neighbours
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.symmetry import symmetric_body
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
@@ -388,19 +388,19 @@ class Rigger:
         slots, slot_groups, clusters = self._secondary(enc["other"], steps or DEFAULT_STEPS["other"], gen, fixed)
         clock.lap("other joints")
         flow = self.stages["boneflow"].predict_flow(self.models["boneflow"], enc["boneflow"])[0].numpy()
-        part_points, part_labels = self._parts(enc, inputs, canonical)
+        part_points, part_labels, part_interior = self._parts(enc, inputs, canonical)
         samples = SecondarySamples(slots, slot_groups, clusters, body, inputs.points, flow, np.eye(4),
-                                   part_points=part_points, part_labels=part_labels)
+                                   part_points=part_points, part_labels=part_labels, part_interior=part_interior)
         return (samples if kept is None else samples.with_kept(kept, resample)), enc
 
     def _parts(self, enc: Encodings, inputs: RigInputs,
-               canonical: Gaussians | None) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """(points (Q, 3), labels (Q,) into GROUPS): PART_POINTS of the opaque Gaussians of
-        `canonical` (a seeded random subset; without it the sampled points), labelled by the part
-        classifier and voted within colour segments (drive_core.rigging.parts); (None, None)
-        without a part classifier."""
+               canonical: Gaussians | None) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """(points (Q, 3), labels (Q,) into GROUPS, interior (Q,) bool): PART_POINTS of the opaque
+        Gaussians of `canonical` (a seeded random subset; without it the sampled points),
+        labelled by the part classifier and voted within colour segments, and which of them lie
+        inside their part (drive_core.rigging.parts); three Nones without a part classifier."""
         if "parts" not in self.models:
-            return None, None
+            return None, None, None
         if canonical is None:
             means, colors = inputs.points, inputs.colors
         else:
@@ -409,7 +409,9 @@ class Rigger:
         points = np.ascontiguousarray(means, dtype=np.float32)
         uv = torch.from_numpy(view_coordinates(points))
         labels = self.stages["parts"].predict_labels(self.models["parts"], enc["parts"], torch.from_numpy(points), uv)
-        return points, segment_vote(points, np.asarray(colors, np.float32), labels.numpy())
+        near = surface_neighbours(points)
+        voted = segment_vote(near, np.asarray(colors, np.float32), labels.numpy())
+        return points, voted, interior_points(near, voted)
 
     def _secondary(self, enc: Encoded, steps: int, gen: torch.Generator,
                    fixed: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, Clusters]:
