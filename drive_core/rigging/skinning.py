@@ -289,25 +289,45 @@ class PointProjection:
     """A per-point projection `point(point_features(enc, points, uv))` of one character (B = 1),
     where `point` is nn.Sequential(Linear, LayerNorm) (SkinNet's and PartNet's), rearranged by
     linearity: the projection's weights are applied once to the encoded points' features (P, C)
-    and to the view maps, and each point then interpolates `width`-channel rows instead of
-    C·(1 + V)-channel ones (inverse-distance weights and bilinear sampling are linear in what
-    they interpolate). The same values up to float rounding.
+    and to the view maps' cells (V·h·w, C), and each point then sums `width`-channel rows of that
+    one table: its 8 inverse-distance-weighted encoded points and, per view, the 4 cells of its
+    bilinear sample (grid_sample's align_corners=False with border padding, done as table rows:
+    one embedding_bag instead of a grid_sample over the small maps). The same values up to float
+    rounding.
 
     __call__(points (N, 3) canonical, uv (V, N, 2)) -> (N, width)."""
 
     def __init__(self, point: nn.Sequential, enc: Encoded):
         linear, self.norm = point
-        c, v = enc.point_features.shape[-1], enc.view_maps.shape[1]
+        c, (v, _, self.h, self.w) = enc.point_features.shape[-1], enc.view_maps.shape[1:]
         weight = linear.weight  # (width, C·(1 + V)): the carried features' C columns, then each view's C
         self.points, self.bias = enc.points, linear.bias
-        self.table = enc.point_features[0] @ weight[:, :c].T  # (P, width)
-        self.maps = torch.einsum("ovc,vchw->vohw", weight[:, c:].reshape(-1, v, c), enc.view_maps[0])
+        cells = torch.einsum("ovc,vchw->vhwo", weight[:, c:].reshape(-1, v, c), enc.view_maps[0])
+        self.table = torch.cat([enc.point_features[0] @ weight[:, :c].T, cells.reshape(-1, len(self.bias))])
 
     def __call__(self, points: torch.Tensor, uv: torch.Tensor) -> torch.Tensor:
         index, w = inverse_distance_weights(points[None], self.points)
-        carried = F.embedding_bag(index[0], self.table, per_sample_weights=w[0], mode="sum")
-        views = F.grid_sample(self.maps, uv[:, :, None, :], align_corners=False, padding_mode="border")
-        return self.norm(carried + views.sum(0)[..., 0].T + self.bias)
+        cell, cell_w = self._bilinear_cells(uv)
+        rows = torch.cat([index[0], cell + len(self.points[0])], dim=1)
+        carried = F.embedding_bag(rows, self.table, per_sample_weights=torch.cat([w[0], cell_w], dim=1), mode="sum")
+        return self.norm(carried + self.bias)
+
+    def _bilinear_cells(self, uv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """uv (V, N, 2) in grid_sample's [-1, 1] -> (cells (N, 4·V) long into the V·h·w map cells,
+        weights (N, 4·V)): each view's 4 bilinear taps, coordinates clamped to the map (border)."""
+        v, n = uv.shape[:2]
+        size = torch.tensor([self.w, self.h], dtype=uv.dtype)
+        pixel = torch.minimum(((uv + 1.0) * size - 1.0) * 0.5, size - 1.0).clamp_min(0.0)  # (V, N, 2) x, y
+        low = pixel.floor()
+        frac = pixel - low
+        low = low.long()
+        high = torch.minimum(low + 1, (size - 1).long())  # a tap past the edge has weight 0
+        x, y = (low[..., 0], high[..., 0]), (low[..., 1], high[..., 1])
+        wx, wy = (1.0 - frac[..., 0], frac[..., 0]), (1.0 - frac[..., 1], frac[..., 1])
+        base = (torch.arange(v) * (self.h * self.w))[:, None]
+        cells = torch.stack([base + y[j] * self.w + x[i] for j in (0, 1) for i in (0, 1)], dim=-1)  # (V, N, 4)
+        weights = torch.stack([wy[j] * wx[i] for j in (0, 1) for i in (0, 1)], dim=-1)
+        return cells.permute(1, 0, 2).reshape(n, 4 * v), weights.permute(1, 0, 2).reshape(n, 4 * v)
 
 
 def smoothness(weights: torch.Tensor, index: torch.Tensor, neighbours: torch.Tensor) -> torch.Tensor:
