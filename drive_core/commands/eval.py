@@ -185,7 +185,7 @@ def cmd_benchmark(args) -> int:
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-                                    symmetric=not args.no_symmetry))
+                                    symmetric=not args.no_symmetry, fingertips=not args.no_fingertips))
         for line in format_report(report):
             print(line)
     if args.rigged is not None or args.real is not None:
@@ -198,7 +198,8 @@ def cmd_benchmark(args) -> int:
             models=args.models, rigged=args.rigged, real=args.real, split=args.split or "val", categories=categories,
             limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
             n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside,
-            observe=collector.observe if collector else None, symmetric=not args.no_symmetry)
+            observe=collector.observe if collector else None, symmetric=not args.no_symmetry,
+            fingertips=not args.no_fingertips)
         for line in format_real(report["real_characters"]):
             print(line)
         if collector is not None:
@@ -329,4 +330,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--no-symmetry", action="store_true",
                    help="leave nearly mirrored left/right body joints as the model puts them "
                         "(drive_core/rigging/symmetry.py)")
+    b.add_argument("--no-fingertips", action="store_true",
+                   help="leave the hand tips where the model puts them, not at the ends of the hands "
+                        "(drive_core/rigging/tips.py)")
     p.set_defaults(func=cmd_eval)

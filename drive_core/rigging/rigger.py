@@ -30,6 +30,7 @@ from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRe
 from drive_core.rigging.parts import interior_points, segment_vote, surface_neighbours
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.symmetry import symmetric_body
+from drive_core.rigging.tips import hand_tips_to_fingertips
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -223,19 +224,21 @@ class _BodyDraw:
 class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
-    def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True):
+    def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True,
+                 fingertips: bool = True):
         """pull_inside: move body joints that land outside the character into it (`rig`);
-        symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py)."""
+        symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py);
+        fingertips: move the hand tips to the ends of the hands' Gaussians (tips.py)."""
         self.stages, self.models, self.cards = stages, models, cards
-        self.pull_inside, self.symmetric = pull_inside, symmetric
+        self.pull_inside, self.symmetric, self.fingertips = pull_inside, symmetric, fingertips
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
                         joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None,
-                        symmetric: bool = True) -> "Rigger":
+                        symmetric: bool = True, fingertips: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
-        alone (default: as `joints`); pull_inside, symmetric: see Rigger."""
+        alone (default: as `joints`); pull_inside, symmetric, fingertips: see Rigger."""
         for choice in (joints, secondary or joints):
             if choice not in JOINT_MODELS:
                 raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
@@ -254,7 +257,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards, pull_inside, symmetric)
+        return cls(stages, models, cards, pull_inside, symmetric, fingertips)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -358,7 +361,8 @@ class Rigger:
                drawn: _BodyDraw | None = None) -> tuple[SecondarySamples, Encodings]:
         """The body joints and the secondary samples of one character (canonical frame), and the
         encodings. canonical: the character in the canonical frame: with `self.pull_inside` body
-        joints outside its opaque Gaussians are pulled into them (drive_core.rigging.refine), and
+        joints outside its opaque Gaussians are pulled into them (drive_core.rigging.refine), with
+        `self.fingertips` the hand tips go to the ends of the hands (drive_core.rigging.tips), and
         the part classifier labels PART_POINTS of them (without it, the sampled points).
         kept: joints to keep (canonical; all 25 body joints and any secondary ones):
         the body is not sampled, only clusters of the `resample` groups become new joints (the
@@ -380,6 +384,8 @@ class Rigger:
             # a draw whose joints the up check found all inside has nothing to pull (the same test)
             if canonical is not None and self.pull_inside and not (drawn is not None and drawn.inside.all()):
                 body = pull_inside(body, canonical.means[canonical.opacities >= MIN_OPACITY]).astype(np.float32)
+            if canonical is not None and self.fingertips:
+                body = hand_tips_to_fingertips(body, canonical.means[canonical.opacities >= MIN_OPACITY])
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")

@@ -1,0 +1,67 @@
+"""Geometry after learning: the hand tips moved to the ends of the fingers.
+
+GSDiff places a hand tip (J_Bip_*_HandTip_End, the leaf past each hand) with the largest error of
+the body joints: its place along the hand is nearly right, its direction off by a few degrees,
+which at a hand's length is 2% of the height. The fingers' end is plain in the splats, so
+`hand_tips_to_fingertips` finds it: the Gaussians nearer to the hand's bone (hand to tip) than to
+any other body bone are the hand's; the tip goes to the mean of those within TIP_BAND of the
+farthest along the hand (the TIP_QUANTILE of their distances along it, which floaters and a
+stray splat do not move). A hand with fewer than MIN_HAND_POINTS such Gaussians, or whose new tip
+would be more than MAX_TIP_MOVE hand lengths away, keeps its tip.
+
+Shapes: body (25, 3) in BODY_JOINTS order; points (N, 3); canonical units (height 1).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
+
+#: Band (canonical units) below the hand's farthest extent whose Gaussians' mean is the new tip.
+TIP_BAND = 0.005
+#: The hand's extent along its direction: this quantile of its Gaussians' distances along it.
+TIP_QUANTILE = 0.99
+MIN_HAND_POINTS = 12
+#: A tip moves at most this many hand lengths (hand joint to the tip GSDiff gave).
+MAX_TIP_MOVE = 0.5
+#: Indices into BODY_JOINTS of (hand, its tip) for each side.
+HAND_TIPS = tuple((BODY_JOINTS.index(f"J_Bip_{s}_Hand"), BODY_JOINTS.index(f"J_Bip_{s}_HandTip_End")) for s in "LR")
+_BONES = np.array([(p, c) for c, p in enumerate(BODY_PARENTS) if p >= 0])  # (24, 2) parent, child
+
+
+def segment_distances(points: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> np.ndarray:
+    """points (M, 3), segments heads (S, 3) -> tails (S, 3) -> (M, S) Euclidean distance of each
+    point to each segment (a zero-length segment: to its point)."""
+    ab = tails - heads                                              # (S, 3)
+    length2 = np.einsum("sd,sd->s", ab, ab)
+    w = points[:, None, :] - heads[None]                            # (M, S, 3)
+    t = np.clip(np.einsum("msd,sd->ms", w, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+    return np.linalg.norm(w - t[..., None] * ab[None], axis=2)
+
+
+def hand_tips_to_fingertips(body: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """body (25, 3) canonical joints, the character's opaque Gaussian means (N, 3) -> (25, 3)
+    float32 with each hand tip at the end of its hand's Gaussians (module docstring); the other
+    joints unchanged."""
+    out = np.array(body, dtype=np.float64, copy=True)
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    bone_of_hand = {hand: int(np.flatnonzero((_BONES[:, 0] == hand))[0]) for hand, _ in HAND_TIPS}
+    for hand, tip in HAND_TIPS:
+        axis = out[tip] - out[hand]
+        length = float(np.linalg.norm(axis))
+        if length < 1e-6 or len(points) == 0:
+            continue
+        axis /= length
+        near = points[np.linalg.norm(points - out[hand], axis=1) <= 2.0 * length]
+        if len(near) < MIN_HAND_POINTS:
+            continue
+        nearest = segment_distances(near, out[_BONES[:, 0]], out[_BONES[:, 1]]).argmin(axis=1)
+        own = near[nearest == bone_of_hand[hand]]
+        if len(own) < MIN_HAND_POINTS:
+            continue
+        along = (own - out[hand]) @ axis
+        end = own[along >= np.quantile(along, TIP_QUANTILE) - TIP_BAND].mean(axis=0)
+        if np.linalg.norm(end - out[tip]) <= MAX_TIP_MOVE * length:
+            out[tip] = end
+    return out.astype(np.float32)
