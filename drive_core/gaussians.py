@@ -135,9 +135,7 @@ class Gaussians:
         `trim` fraction at each end of each axis (floaters)."""
         if len(self) == 0:
             raise DriveValueError("bounds of an empty Gaussian set")
-        pts = self.means[self.opacities >= min_opacity]
-        if len(pts) < 4:
-            pts = self.means
+        pts = self._opaque_means(min_opacity)
         return np.quantile(pts, trim, axis=0), np.quantile(pts, 1.0 - trim, axis=0)
 
     # ----------------------------------------------------------------- set operations
@@ -220,16 +218,40 @@ class Gaussians:
         )
 
     # ----------------------------------------------------------------- canonical frame
-    def canonical_frame(self, min_opacity: float = 0.05, trim: float = 0.002) -> "CanonicalFrame":
+    def canonical_frame(self, min_opacity: float = 0.05, trim: float = 0.002,
+                        centre: str = "bounds") -> "CanonicalFrame":
         """The similarity that puts the character in the canonical frame: feet at y=0,
         height 1, centred in x and z. Low-opacity splats and the `trim` fraction of outliers
-        at each end of each axis (floaters) are ignored when measuring the bounds."""
+        at each end of each axis (floaters) are ignored when measuring the bounds. centre:
+        "bounds" centres the bounds (the convention every model was trained in); "median" the
+        median (x, z) of those splats, which stays on the body when a long prop (a staff held
+        forward) stretches the bounds past it."""
+        if centre not in ("bounds", "median"):
+            raise DriveValueError(f"unknown centre {centre!r}: use bounds or median")
         lo, hi = self.robust_bounds(min_opacity, trim)
         height = float(hi[1] - lo[1])
         if not np.isfinite(height) or height <= 1e-9:
             raise DriveValueError("cannot frame a set with zero height")
-        offset = np.array([-(lo[0] + hi[0]) / 2, -lo[1], -(lo[2] + hi[2]) / 2])
-        return CanonicalFrame(scale=1.0 / height, offset=offset)
+        if centre == "bounds":
+            middle = (lo + hi) / 2
+        else:
+            middle = np.median(self._opaque_means(min_opacity).astype(np.float64), axis=0)
+        return CanonicalFrame(scale=1.0 / height, offset=np.array([-middle[0], -lo[1], -middle[2]]))
+
+    def centre_shift(self, min_opacity: float = 0.05, trim: float = 0.002) -> float:
+        """Distance in x-z between the "bounds" and the "median" centres of `canonical_frame`, as
+        a fraction of the height (0 for a set without height)."""
+        lo, hi = self.robust_bounds(min_opacity, trim)
+        height = float(hi[1] - lo[1])
+        if not np.isfinite(height) or height <= 1e-9:
+            return 0.0
+        median = np.median(self._opaque_means(min_opacity).astype(np.float64), axis=0)
+        return float(np.hypot(median[0] - (lo[0] + hi[0]) / 2, median[2] - (lo[2] + hi[2]) / 2) / height)
+
+    def _opaque_means(self, min_opacity: float) -> np.ndarray:
+        """(M, 3) means of the splats at least `min_opacity` opaque (all when fewer than 4)."""
+        pts = self.means[self.opacities >= min_opacity]
+        return pts if len(pts) >= 4 else self.means
 
 
 @dataclass(frozen=True)

@@ -119,6 +119,28 @@ def test_canonical_frame_ignores_faint_floaters():
     assert abs(g.canonical_frame().scale - 1 / 1.7) < 0.01
 
 
+def test_a_median_centred_frame_stays_on_the_body_beside_a_long_prop():
+    """A 1.7-high body 0.4 x 0.2 wide holding a staff 1.2 long forward (+z): the bounds' centre
+    lies 0.5 in front of the body (0.29 of the height); the median frame centres the body."""
+    rng = np.random.default_rng(5)
+    body = rng.uniform([-0.2, 0, -0.1], [0.2, 1.7, 0.1], size=(8000, 3))
+    staff = np.stack([np.full(600, 0.25), np.full(600, 1.0), rng.uniform(0.0, 1.2, 600)], axis=1)
+    pts = np.concatenate([body, staff])
+    g = Gaussians.from_activated(pts, np.full((len(pts), 3), 0.01), np.tile([1.0, 0, 0, 0], (len(pts), 1)),
+                                 np.full(len(pts), 0.9), colors=np.full((len(pts), 3), 0.5))
+    median = np.median(pts, axis=0)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    assert g.centre_shift(trim=0.0) == pytest.approx(np.hypot(*(median - (lo + hi) / 2)[[0, 2]]) / (hi[1] - lo[1]), rel=1e-5)
+    assert g.centre_shift(trim=0.0) > 0.25
+    c = g.canonical_frame(trim=0.0, centre="median").to_canonical(body)
+    assert abs(float(np.median(c[:, 0]))) < 0.02 and abs(float(np.median(c[:, 2]))) < 0.02
+    assert abs(c[:, 1].min()) < 1e-5 and g.canonical_frame(trim=0.0, centre="median").scale == pytest.approx(1 / (hi[1] - lo[1]))
+    c = g.canonical_frame(trim=0.0).to_canonical(pts)
+    assert abs(c[:, 2].min() + c[:, 2].max()) < 1e-5  # the bounds frame, as before
+    with pytest.raises(DriveValueError, match="centre"):
+        g.canonical_frame(centre="middle")
+
+
 def test_bad_shapes_and_empty_sets_raise_drive_errors():
     with pytest.raises(DriveValueError, match="quats"):
         Gaussians(np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((2, 4)), np.zeros(3), np.zeros((3, 1, 3)))

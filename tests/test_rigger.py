@@ -270,7 +270,8 @@ def test_the_up_check_draw_is_reused_and_changes_nothing(rigger, character, monk
     body_inside = rigger_module.Rigger._body_inside
     monkeypatch.setattr(rigger_module, "UP_CHECK_SHARE", 0.0)
     monkeypatch.setattr(rigger_module.Rigger, "_body_inside",
-                        lambda self, g, rotation: calls.append(rotation) or body_inside(self, g, rotation))
+                        lambda self, g, rotation, centre="bounds": calls.append(rotation)
+                        or body_inside(self, g, rotation, centre))
     checked = rigger.rig(character.gaussians)
     assert len(calls) == 1 and rigger.body_inside(character.gaussians, calls[0]) + rigger_module.UP_CHECK_MARGIN >= 1.0
     fresh = rigger.rig(character.gaussians, up="+Y", facing="+Z")
@@ -280,3 +281,37 @@ def test_the_up_check_draw_is_reused_and_changes_nothing(rigger, character, monk
     np.testing.assert_array_equal(checked.rig.skin.joint_weight, fresh.rig.skin.joint_weight)
     skin = rigger.skin(character.gaussians, fresh.rig.skeleton)
     np.testing.assert_array_equal(skin.joint_weight, fresh.rig.skin.joint_weight)
+
+
+def _with_staff(character, length: float = 1.0, count: int = 2500, seed: int = 0) -> Gaussians:
+    """The character holding a staff `length` x its height long in its right hand, pointing
+    forward (+Z) three quarters of it: the bounds' centre lies in front of the body."""
+    rng = np.random.default_rng(seed)
+    g, h = character.gaussians, _height(character)
+    hand = character.skeleton.positions[character.skeleton.index("J_Bip_R_Hand")].astype(np.float64)
+    along, around = rng.uniform(-0.25, 0.75, count) * length * h, rng.uniform(0, 2 * np.pi, count)
+    points = hand + np.stack([0.012 * h * np.cos(around), 0.012 * h * np.sin(around), along], axis=1)
+    staff = g.subset(rng.integers(0, len(g), count)).replace(
+        means=points.astype(np.float32), log_scales=np.full((count, 3), np.log(0.006 * h), np.float32))
+    return Gaussians.concat([g, staff])
+
+
+def test_a_character_holding_a_long_staff_is_framed_on_its_body(rigger, character):
+    """A staff held forward stretches the bounds past the body (their centre 0.24 of the height
+    in front of the splats' median): in the usual frame the body model draws the body beside the
+    splats (no core joint inside); the rigger then frames the character on the median, with the
+    axes detected or given, and the body joints come within 8% of the height of the truth, all
+    inside the character."""
+    from drive_core.evaluation.real import joint_figures
+
+    held = _with_staff(character)
+    assert held.centre_shift() > 0.2
+    assert rigger.body_inside(held, np.eye(3)) < 0.2
+    for axes in ({}, {"up": "+Y", "facing": "+Z"}):
+        result = rigger.rig(held, skin_points=held.means[:1], **axes)
+        figures = joint_figures(result.rig.skeleton, character.skeleton, character.gaussians.means,
+                                _height(character), 0.03)
+        assert figures["body_mje"] < 0.08 and figures["inside"] == 1.0
+        np.testing.assert_allclose(result.rotation, np.eye(3), atol=1e-12)
+    median_frame = held.canonical_frame(centre="median").matrix
+    np.testing.assert_allclose(rigger.canonical_transform(held, "+Y", "+Z")[0], median_frame, atol=1e-9)

@@ -109,6 +109,16 @@ _BODY_NAMES = frozenset(BODY_JOINTS)
 #: of its joints inside (it could not win), which halves the check on most upright characters.
 UP_CHECK_SHARE = 0.05
 UP_CHECK_MARGIN = 0.1
+#: When the up check's best reading has fewer than BODY_CENTRE_INSIDE of its core joints inside and
+#: the splats' median lies more than BODY_CENTRE_SHIFT of the height from their bounds' centre (a
+#: long prop: a staff held forward stretches the bounds past the body, and the body model, which
+#: expects the body at the centre, draws it beside the splats), the check is run again in the frame
+#: centred on the median (Gaussians.canonical_frame) and that frame is taken when more joints fall
+#: inside there, by UP_CHECK_MARGIN. A character that far off centre is checked even when the
+#: classifier leaves no doubt or the axes are given (one body draw, which the rig reuses). No real
+#: val or development humanoid lies that far off centre (all below 0.05), so none is framed anew.
+BODY_CENTRE_INSIDE = 0.5
+BODY_CENTRE_SHIFT = 0.05
 
 
 def default_model_dir() -> Path:
@@ -211,7 +221,8 @@ class _BodyDraw:
     Gaussians, their seed-0 inputs and encodings, the body joints (25, 3) of seed 0 at the default
     steps (symmetric, not pulled inside), and the generator's state after that draw (the
     secondary joints are drawn next). inside: (len(PULLED),) bool, which of the joints the pull
-    moves (refine.PULLED) lie inside the character."""
+    moves (refine.PULLED) lie inside the character. to_canonical: (4, 4) the file -> canonical
+    transform of that frame."""
 
     canonical: Gaussians
     inputs: RigInputs
@@ -219,6 +230,7 @@ class _BodyDraw:
     body: np.ndarray
     generator_state: torch.Tensor
     inside: np.ndarray
+    to_canonical: np.ndarray
 
 
 class Rigger:
@@ -267,39 +279,69 @@ class Rigger:
 
     def _oriented(self, g: Gaussians, up: str | None,
                   facing: str | None) -> tuple[np.ndarray, float, _BodyDraw | None]:
-        """`orientation`, and the up check's draw (`_checked_up`) under the chosen rotation when
-        the check ran, else None."""
+        """`orientation`, and the body draw under the chosen rotation when one was made (the up
+        check, `_checked_up`, or the frame of a character off centre, `_framed_choice`), else
+        None."""
 
         if up is not None and facing is not None:
-            return axes_rotation(up, facing), 1.0, None
+            rot = axes_rotation(up, facing)
+            return rot, 1.0, self._framed_choice(g, [rot], check_up=False)[1]
         # (ORIENTATION_DRAWS, n): equal sizes, n = min(pool, opaque count)
         pools = np.stack([_opaque_pool(g, ORIENTATION_POOL, seed) for seed in range(ORIENTATION_DRAWS)])
         rot, conf, probs = detect_orientation(self.models["orientation"], g.means[pools], g.base_colors[pools])
         if up is None and facing is None:
             return self._checked_up(g, probs)
         if up is not None:  # keep the detected facing among those perpendicular to the given up
-            return axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up)), float(conf), None
-        return axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing), float(conf), None
+            rot = axes_rotation(up, _closest_axis(rot.T @ np.array([0.0, 0.0, 1.0]), up))
+        else:
+            rot = axes_rotation(_closest_axis(rot.T @ np.array([0.0, 1.0, 0.0]), facing), facing)
+        return rot, float(conf), self._framed_choice(g, [rot], check_up=False)[1]
 
     def _checked_up(self, g: Gaussians, probs: np.ndarray) -> tuple[np.ndarray, float, _BodyDraw | None]:
         """The classifier's rotation (3, 3) and probability, from its probabilities (24,) over
         CUBE_ROTATIONS, or the best rotation under the runner-up up axis where the body model
         fits the character clearly better there (UP_CHECK_SHARE, UP_CHECK_MARGIN); with the
-        chosen rotation's draw when the check ran (None when it did not)."""
+        chosen rotation's draw when one was made (None when not; see `_framed_choice`)."""
         top = int(np.argmax(probs))
         share = np.bincount(UP_OF_CLASS, probs, minlength=6)
         share[UP_OF_CLASS[top]] = -1.0
         second = int(np.argmax(share))
-        drawn = None
+        classes = [top]
         if share[second] >= UP_CHECK_SHARE:
-            other = int(np.argmax(np.where(UP_OF_CLASS == second, probs, -1.0)))
-            inside, drawn = self._body_inside(g, CUBE_ROTATIONS[top].T)
-            # a share is at most 1: from 1 - UP_CHECK_MARGIN on, the runner-up cannot win
-            if inside + UP_CHECK_MARGIN < 1.0:
-                other_inside, other_drawn = self._body_inside(g, CUBE_ROTATIONS[other].T)
-                if other_inside > inside + UP_CHECK_MARGIN:
-                    top, drawn = other, other_drawn
-        return CUBE_ROTATIONS[top].T.copy(), float(probs[top]), drawn
+            classes.append(int(np.argmax(np.where(UP_OF_CLASS == second, probs, -1.0))))
+        chosen, drawn = self._framed_choice(g, [CUBE_ROTATIONS[k].T for k in classes], check_up=len(classes) > 1)
+        return CUBE_ROTATIONS[classes[chosen]].T.copy(), float(probs[classes[chosen]]), drawn
+
+    def _framed_choice(self, g: Gaussians, rotations: list[np.ndarray],
+                       check_up: bool) -> tuple[int, _BodyDraw | None]:
+        """The reading taken of `rotations` (3, 3 each: the first, then a runner-up) as (its
+        index, its body draw or None). With `check_up`, the body model is drawn under each
+        (`_better_up`). A character whose median lies off its bounds' centre (BODY_CENTRE_SHIFT)
+        is drawn under the first even without, and when fewer than BODY_CENTRE_INSIDE of the
+        joints of the reading fall inside, all are drawn again in the frame centred on the median,
+        which is taken when more fall inside there (by UP_CHECK_MARGIN); the draw carries its
+        frame."""
+        off_centre = _turned_means(g, rotations[0]).centre_shift() > BODY_CENTRE_SHIFT
+        if not (check_up or off_centre):
+            return 0, None
+        chosen, inside, drawn = self._better_up(g, rotations, "bounds")
+        if off_centre and inside < BODY_CENTRE_INSIDE:
+            again, again_inside, again_drawn = self._better_up(g, rotations, "median")
+            if again_inside > inside + UP_CHECK_MARGIN:
+                chosen, drawn = again, again_drawn
+        return chosen, drawn
+
+    def _better_up(self, g: Gaussians, rotations: list[np.ndarray], centre: str) -> tuple[int, float, _BodyDraw]:
+        """Of `rotations` (the first, then an optional runner-up), the one under which more of the
+        body model's core joints lie inside g (the runner-up by more than UP_CHECK_MARGIN), in
+        frames with `centre` (Gaussians.canonical_frame): (its index, its inside share, its draw)."""
+        inside, drawn = self._body_inside(g, rotations[0], centre)
+        # a share is at most 1: from 1 - UP_CHECK_MARGIN on, the runner-up cannot win
+        if len(rotations) > 1 and inside + UP_CHECK_MARGIN < 1.0:
+            other_inside, other_drawn = self._body_inside(g, rotations[1], centre)
+            if other_inside > inside + UP_CHECK_MARGIN:
+                return 1, other_inside, other_drawn
+        return 0, inside, drawn
 
     def body_inside(self, g: Gaussians, rotation: np.ndarray) -> float:
         """Share of the body model's core joints (one sample, seed 0) inside g (refine.inside_mask)
@@ -307,14 +349,15 @@ class Rigger:
         return self._body_inside(g, rotation)[0]
 
     @torch.no_grad()
-    def _body_inside(self, g: Gaussians, rotation: np.ndarray) -> tuple[float, _BodyDraw]:
-        """`body_inside`, and the draw it made."""
-        gc = g.transformed(self._to_canonical(g, rotation))
+    def _body_inside(self, g: Gaussians, rotation: np.ndarray, centre: str = "bounds") -> tuple[float, _BodyDraw]:
+        """`body_inside` in the frame with `centre` (Gaussians.canonical_frame), and the draw it made."""
+        to_canonical = self._to_canonical(g, rotation, centre)
+        gc = g.transformed(to_canonical)
         inputs = self._canonical_inputs(gc, _Clock(), 0)
         enc, gen = self.encodings(inputs), torch.Generator().manual_seed(0)
         body = self._predict_body(enc, DEFAULT_STEPS["body"], gen)
         inside = inside_mask(body[PULLED], tested_points(gc.means[gc.opacities >= MIN_OPACITY]), 1.0)
-        return float(inside.mean()), _BodyDraw(gc, inputs, enc, body, gen.get_state(), inside)
+        return float(inside.mean()), _BodyDraw(gc, inputs, enc, body, gen.get_state(), inside, to_canonical)
 
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
         """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
@@ -461,17 +504,15 @@ class Rigger:
                            torch.from_numpy(points.astype(np.float32)), torch.from_numpy(uv))
 
     def canonical_transform(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
-        """(file -> canonical (4, 4), rotation (3, 3), confidence)."""
-        rot, conf = self.orientation(g, up, facing)
-        return self._to_canonical(g, rot), rot, conf
+        """(file -> canonical (4, 4), rotation (3, 3), confidence): the frame `rig` and `skin` use."""
+        rot, conf, drawn = self._oriented(g, up, facing)
+        return (self._to_canonical(g, rot) if drawn is None else drawn.to_canonical), rot, conf
 
     @staticmethod
-    def _to_canonical(g: Gaussians, rotation: np.ndarray) -> np.ndarray:
-        """(4, 4) file -> canonical frame of g turned by `rotation` (3, 3)."""
-        r4 = np.eye(4)
-        r4[:3, :3] = rotation
-        # the frame depends on the turned means and opacities only: no need to turn the SH here
-        return g.replace(means=_apply(r4, g.means)).canonical_frame().matrix @ r4
+    def _to_canonical(g: Gaussians, rotation: np.ndarray, centre: str = "bounds") -> np.ndarray:
+        """(4, 4) file -> canonical frame (centred on `centre`, Gaussians.canonical_frame) of g
+        turned by `rotation` (3, 3)."""
+        return _turned_means(g, rotation).canonical_frame(centre=centre).matrix @ _rotation4(rotation)
 
     def rig(self, g: Gaussians, skin_points: np.ndarray | None = None, steps: int | None = None, seed: int = 0,
             up: str | None = None, facing: str | None = None, source: str = "",
@@ -493,7 +534,7 @@ class Rigger:
             keep = _kept_joints(keep, resample, fill)
         clock = _Clock(progress)
         rot, conf, checked = self._oriented(g, up, facing)
-        to_canonical = self._to_canonical(g, rot)
+        to_canonical = self._to_canonical(g, rot) if checked is None else checked.to_canonical
         clock.lap("orientation")
         drawn = None
         if checked is not None and seed == 0:  # the up check rendered and sampled this frame already
@@ -528,7 +569,7 @@ class Rigger:
         if len(skeleton) == 0:
             raise DriveValueError("the skeleton has no joints")
         rot, _, checked = self._oriented(g, up, facing)
-        to_canonical = self._to_canonical(g, rot)
+        to_canonical = self._to_canonical(g, rot) if checked is None else checked.to_canonical
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         skeleton_c, pts_c = skeleton.transformed(to_canonical), _apply(to_canonical, pts)
         if _BODY_NAMES.intersection(skeleton.names):
@@ -542,6 +583,19 @@ class Rigger:
             index, weight = distance_skin(torch.from_numpy(pts_c), torch.from_numpy(skeleton_c.positions.astype(np.float32)),
                                           torch.from_numpy(skeleton_c.parents.astype(np.int64)))
         return SkinWeights(pts.astype(np.float32), index, weight)
+
+
+def _rotation4(rotation: np.ndarray) -> np.ndarray:
+    """(4, 4) homogeneous form of a rotation (3, 3)."""
+    r4 = np.eye(4)
+    r4[:3, :3] = rotation
+    return r4
+
+
+def _turned_means(g: Gaussians, rotation: np.ndarray) -> Gaussians:
+    """g with its means turned by `rotation` (3, 3): what the canonical frame is measured on (its
+    bounds and median depend on the means and opacities only, so the SH are not turned)."""
+    return g.replace(means=_apply(_rotation4(rotation), g.means))
 
 
 def _kept_joints(keep: Skeleton, resample: tuple[str, ...], fill: bool = False) -> Skeleton:
