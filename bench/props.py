@@ -3,7 +3,7 @@
 Each of the first --count validation characters of a synthetic dataset (its canonical Gaussians
 and skeleton, height 1) is given a staff in its right hand: --length of the height long, three
 quarters of it in front of the hand, pointing within ±35° of +Z (seeded), a cylinder of 2,500
-brown Gaussians of radius 0.012. The full rigger (orientation detected) rigs it; the report gives,
+brown Gaussians of radius 0.012 (drive_core.data.props). The full rigger (orientation detected) rigs it; the report gives,
 per character and on average, body IoU, body MJE (fraction of the height), the share of body
 joints inside the character (drive_core.evaluation.real.joint_figures, scored against the
 character without its staff) and whether up and facing came out right.
@@ -25,33 +25,16 @@ import numpy as np
 
 from drive_core.evaluation.benchmark import detected_axes, load_trainset, read_sample
 from drive_core.evaluation.real import joint_figures
-from drive_core.gaussians import Gaussians
+from drive_core.data.props import with_staff
 from drive_core.rigging.rigger import Rigger
-from drive_core.sh import SH_C0
 
-STAFF_SPLATS = 2500
 STAFF_RADIUS = 0.012
-STAFF_RGB = np.array([0.45, 0.3, 0.15])
 
 
-def with_staff(g: Gaussians, hand: np.ndarray, length: float, rng: np.random.Generator) -> Gaussians:
-    """g (canonical, height 1) with a staff through `hand` (3,): `length` long, three quarters in
-    front of the hand, its direction within ±35° of +Z about +Y and ±0.2 in y before normalising."""
+def staff_direction(rng: np.random.Generator) -> np.ndarray:
+    """(3,) a staff's direction: within ±35° of +Z about +Y, ±0.2 in y before normalising."""
     turn = rng.uniform(-0.6, 0.6)
-    direction = np.array([np.sin(turn), rng.uniform(-0.2, 0.2), np.cos(turn)])
-    direction /= np.linalg.norm(direction)
-    across = np.cross(direction, [0.0, 1.0, 0.0])
-    across /= np.linalg.norm(across)
-    up = np.cross(direction, across)
-    along, around = rng.uniform(-0.25, 0.75, STAFF_SPLATS) * length, rng.uniform(0, 2 * np.pi, STAFF_SPLATS)
-    points = hand + along[:, None] * direction + STAFF_RADIUS * (np.cos(around)[:, None] * across
-                                                                 + np.sin(around)[:, None] * up)
-    source = g.subset(rng.integers(0, len(g), STAFF_SPLATS))
-    sh = np.zeros_like(source.sh)
-    sh[:, 0] = (STAFF_RGB - 0.5) / SH_C0
-    staff = source.replace(means=points.astype(np.float32), sh=sh,
-                           log_scales=np.full((STAFF_SPLATS, 3), np.log(0.006), np.float32))
-    return Gaussians.concat([g, staff])
+    return np.array([np.sin(turn), rng.uniform(-0.2, 0.2), np.cos(turn)])
 
 
 def main() -> None:
@@ -72,7 +55,7 @@ def main() -> None:
         sample = read_sample(data / manifest["samples"][int(row)]["file"])
         skeleton = sample.skeleton
         hand = skeleton.positions[skeleton.index("J_Bip_R_Hand")].astype(np.float64)
-        held = with_staff(sample.gaussians, hand, args.length, rng)
+        held = with_staff(sample.gaussians, hand, staff_direction(rng), args.length, STAFF_RADIUS, rng)
         result = rigger.rig(held, skin_points=held.means[:1], seed=0)
         figures = joint_figures(result.rig.skeleton, skeleton, sample.gaussians.means, 1.0, 0.03)
         out.append({"row": int(row), "body_iou": figures["body"]["iou"], "body_mje": figures["body_mje"],

@@ -240,13 +240,10 @@ class Gaussians:
 
     def centre_shift(self, min_opacity: float = 0.05, trim: float = 0.002) -> float:
         """Distance in x-z between the "bounds" and the "median" centres of `canonical_frame`, as
-        a fraction of the height (0 for a set without height)."""
-        lo, hi = self.robust_bounds(min_opacity, trim)
-        height = float(hi[1] - lo[1])
-        if not np.isfinite(height) or height <= 1e-9:
-            return 0.0
-        median = np.median(self._opaque_means(min_opacity).astype(np.float64), axis=0)
-        return float(np.hypot(median[0] - (lo[0] + hi[0]) / 2, median[2] - (lo[2] + hi[2]) / 2) / height)
+        a fraction of the height."""
+        bounds = self.canonical_frame(min_opacity, trim)
+        median = self.canonical_frame(min_opacity, trim, centre="median")
+        return float(np.hypot(*(bounds.offset - median.offset)[[0, 2]]) * bounds.scale)
 
     def _opaque_means(self, min_opacity: float) -> np.ndarray:
         """(M, 3) means of the splats at least `min_opacity` opaque (all when fewer than 4)."""

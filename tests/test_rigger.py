@@ -283,17 +283,14 @@ def test_the_up_check_draw_is_reused_and_changes_nothing(rigger, character, monk
     np.testing.assert_array_equal(skin.joint_weight, fresh.rig.skin.joint_weight)
 
 
-def _with_staff(character, length: float = 1.0, count: int = 2500, seed: int = 0) -> Gaussians:
-    """The character holding a staff `length` x its height long in its right hand, pointing
-    forward (+Z) three quarters of it: the bounds' centre lies in front of the body."""
-    rng = np.random.default_rng(seed)
-    g, h = character.gaussians, _height(character)
-    hand = character.skeleton.positions[character.skeleton.index("J_Bip_R_Hand")].astype(np.float64)
-    along, around = rng.uniform(-0.25, 0.75, count) * length * h, rng.uniform(0, 2 * np.pi, count)
-    points = hand + np.stack([0.012 * h * np.cos(around), 0.012 * h * np.sin(around), along], axis=1)
-    staff = g.subset(rng.integers(0, len(g), count)).replace(
-        means=points.astype(np.float32), log_scales=np.full((count, 3), np.log(0.006 * h), np.float32))
-    return Gaussians.concat([g, staff])
+def _with_staff(character) -> Gaussians:
+    """The character holding a staff as long as it is tall in its right hand, pointing forward (+Z)
+    three quarters of it: the bounds' centre lies in front of the body."""
+    from drive_core.data.props import with_staff
+
+    hand = character.skeleton.positions[character.skeleton.index("J_Bip_R_Hand")]
+    h = _height(character)
+    return with_staff(character.gaussians, hand, np.array([0.0, 0.0, 1.0]), h, 0.012 * h, np.random.default_rng(0))
 
 
 def test_a_character_holding_a_long_staff_is_framed_on_its_body(rigger, character):

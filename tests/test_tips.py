@@ -6,18 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from drive_core.data.synthetic import generate_character
-from drive_core.rigging.tips import HAND_TIPS, TIP_BAND, hand_tips_to_fingertips, segment_distances
+from drive_core.rigging.tips import HAND_TIPS, TIP_BAND, hand_tips_to_fingertips
 from drive_core.skeleton import BODY_JOINTS
 
 HAND, TIP = HAND_TIPS[0]  # the left hand
-
-
-def test_segment_distances_against_hand_computed_values():
-    points = np.array([[0.0, 1.0, 0.0], [2.0, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.5, 0.0, 3.0]])
-    heads = np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
-    tails = np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 1.0]])  # a unit segment along x; a point
-    expected = np.array([[1.0, np.sqrt(2.0)], [1.0, np.sqrt(3.0)], [1.0, np.sqrt(6.0)], [3.0, np.sqrt(5.25)]])
-    np.testing.assert_allclose(segment_distances(points, heads, tails), expected, rtol=1e-12)
 
 
 def _turned(v: np.ndarray, degrees: float) -> np.ndarray:

@@ -275,14 +275,19 @@ class Rigger:
 
     def orientation(self, g: Gaussians, up: str | None, facing: str | None) -> tuple[np.ndarray, float]:
         """(3, 3) rotation taking the file's axes to +Y up / +Z facing, and its confidence."""
-        return self._oriented(g, up, facing)[:2]
+        return self._reading(g, up, facing)[:2]
 
     def _oriented(self, g: Gaussians, up: str | None,
-                  facing: str | None) -> tuple[np.ndarray, float, _BodyDraw | None]:
-        """`orientation`, and the body draw under the chosen rotation when one was made (the up
+                  facing: str | None) -> tuple[np.ndarray, float, _BodyDraw | None, np.ndarray]:
+        """`orientation`, the body draw under the chosen rotation when one was made (the up
         check, `_checked_up`, or the frame of a character off centre, `_framed_choice`), else
-        None."""
+        None, and the file -> canonical (4, 4) transform: the draw's, else the bounds' frame."""
+        rot, conf, drawn = self._reading(g, up, facing)
+        return rot, conf, drawn, (self._to_canonical(g, rot) if drawn is None else drawn.to_canonical)
 
+    def _reading(self, g: Gaussians, up: str | None,
+                 facing: str | None) -> tuple[np.ndarray, float, _BodyDraw | None]:
+        """`_oriented`'s rotation, confidence and draw."""
         if up is not None and facing is not None:
             rot = axes_rotation(up, facing)
             return rot, 1.0, self._framed_choice(g, [rot], check_up=False)[1]
@@ -424,11 +429,12 @@ class Rigger:
             else:
                 body = drawn.body
                 gen.set_state(drawn.generator_state)
+            opaque = None if canonical is None else canonical.means[canonical.opacities >= MIN_OPACITY]
             # a draw whose joints the up check found all inside has nothing to pull (the same test)
-            if canonical is not None and self.pull_inside and not (drawn is not None and drawn.inside.all()):
-                body = pull_inside(body, canonical.means[canonical.opacities >= MIN_OPACITY]).astype(np.float32)
-            if canonical is not None and self.fingertips:
-                body = hand_tips_to_fingertips(body, canonical.means[canonical.opacities >= MIN_OPACITY])
+            if opaque is not None and self.pull_inside and not (drawn is not None and drawn.inside.all()):
+                body = pull_inside(body, opaque).astype(np.float32)
+            if opaque is not None and self.fingertips:
+                body = hand_tips_to_fingertips(body, opaque)
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")
@@ -505,8 +511,8 @@ class Rigger:
 
     def canonical_transform(self, g: Gaussians, up, facing) -> tuple[np.ndarray, np.ndarray, float]:
         """(file -> canonical (4, 4), rotation (3, 3), confidence): the frame `rig` and `skin` use."""
-        rot, conf, drawn = self._oriented(g, up, facing)
-        return (self._to_canonical(g, rot) if drawn is None else drawn.to_canonical), rot, conf
+        rot, conf, _, to_canonical = self._oriented(g, up, facing)
+        return to_canonical, rot, conf
 
     @staticmethod
     def _to_canonical(g: Gaussians, rotation: np.ndarray, centre: str = "bounds") -> np.ndarray:
@@ -533,8 +539,7 @@ class Rigger:
         if keep is not None:
             keep = _kept_joints(keep, resample, fill)
         clock = _Clock(progress)
-        rot, conf, checked = self._oriented(g, up, facing)
-        to_canonical = self._to_canonical(g, rot) if checked is None else checked.to_canonical
+        rot, conf, checked, to_canonical = self._oriented(g, up, facing)
         clock.lap("orientation")
         drawn = None
         if checked is not None and seed == 0:  # the up check rendered and sampled this frame already
@@ -568,8 +573,7 @@ class Rigger:
         _check_input(g)
         if len(skeleton) == 0:
             raise DriveValueError("the skeleton has no joints")
-        rot, _, checked = self._oriented(g, up, facing)
-        to_canonical = self._to_canonical(g, rot) if checked is None else checked.to_canonical
+        _, _, checked, to_canonical = self._oriented(g, up, facing)
         pts = g.means if skin_points is None else np.asarray(skin_points, dtype=np.float32)
         skeleton_c, pts_c = skeleton.transformed(to_canonical), _apply(to_canonical, pts)
         if _BODY_NAMES.intersection(skeleton.names):

@@ -15,7 +15,9 @@ Shapes: body (25, 3) in BODY_JOINTS order; points (N, 3); canonical units (heigh
 from __future__ import annotations
 
 import numpy as np
+import torch
 
+from drive_core.rigging.skinning import bone_distances
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
 
 #: Band (canonical units) below the hand's farthest extent whose Gaussians' mean is the new tip.
@@ -29,17 +31,7 @@ HAND_REACH = 1.5
 MAX_TIP_MOVE = 0.5
 #: Indices into BODY_JOINTS of (hand, its tip) for each side.
 HAND_TIPS = tuple((BODY_JOINTS.index(f"J_Bip_{s}_Hand"), BODY_JOINTS.index(f"J_Bip_{s}_HandTip_End")) for s in "LR")
-_BONES = np.array([(p, c) for c, p in enumerate(BODY_PARENTS) if p >= 0])  # (24, 2) parent, child
-
-
-def segment_distances(points: np.ndarray, heads: np.ndarray, tails: np.ndarray) -> np.ndarray:
-    """points (M, 3), segments heads (S, 3) -> tails (S, 3) -> (M, S) Euclidean distance of each
-    point to each segment (a zero-length segment: to its point)."""
-    ab = tails - heads                                              # (S, 3)
-    length2 = np.einsum("sd,sd->s", ab, ab)
-    w = points[:, None, :] - heads[None]                            # (M, S, 3)
-    t = np.clip(np.einsum("msd,sd->ms", w, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-    return np.linalg.norm(w - t[..., None] * ab[None], axis=2)
+_PARENTS = torch.tensor(BODY_PARENTS)
 
 
 def hand_tips_to_fingertips(body: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -59,12 +51,10 @@ def hand_tips_to_fingertips(body: np.ndarray, points: np.ndarray) -> np.ndarray:
         near = points[np.einsum("nd,nd->n", offset, offset) <= reach * reach]
         if len(near) < MIN_HAND_POINTS:
             continue
-        # a bone farther than 2·reach from the hand joint is farther from every point within reach
-        # than the hand's own bone (which passes through the joint): only the others are measured
-        bones = _BONES[segment_distances(out[hand][None], out[_BONES[:, 0]], out[_BONES[:, 1]])[0] <= 2.0 * reach]
-        joints = out.astype(np.float32)
-        nearest = bones[segment_distances(near, joints[bones[:, 0]], joints[bones[:, 1]]).argmin(axis=1)]
-        own = near[(nearest[:, 0] == hand) & (nearest[:, 1] == tip)]
+        # the hand's bone is the hand joint's (to the tip); the tip, a leaf, owns only its own
+        # point, which lies on that bone, so a point nearest to it is the hand's too
+        nearest = bone_distances(torch.from_numpy(near), torch.from_numpy(out), _PARENTS).argmin(dim=1).numpy()
+        own = near[(nearest == hand) | (nearest == tip)]
         if len(own) < MIN_HAND_POINTS:
             continue
         along = (own - out[hand]) @ axis
