@@ -2,9 +2,10 @@
 // Before each draw chunk after the first: write the chunk's indices, two triangles of each sorted
 // splat's 4 vertices, or for a splat whose drawn ellipse lies on opaque tiles only
 // (opaque_tiles.comp: nothing behind them shows) six copies of one vertex, a degenerate triangle
-// pair the rasteriser drops at once; and each drawn splat's clip rectangle, the tiles it reaches
-// that are not opaque (splat_draw.glsl draws that rectangle instead when it is smaller). Dispatched indirectly with the chunk's group count
-// (draw_chunks.comp).
+// pair the rasteriser drops at once; and where the tiles the drawn splat reaches that are not
+// opaque make a rectangle smaller than its quad, rewrite the quad's vertices (quad_vertices.comp)
+// as that rectangle (splat_draw.glsl drops what lies outside the quad). Dispatched indirectly
+// with the chunk's group count (draw_chunks.comp).
 
 layout(local_size_x = 128) in;
 
@@ -14,11 +15,12 @@ struct DrawElementsCommand {
     uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
 };
 
-layout(std430, binding = 6) readonly buffer Sorted { PreparedSplat sorted_splats[]; };  // near to far
+layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
+layout(std430, binding = 4) readonly buffer Order { uint order[]; };                   // near to far
+layout(std430, binding = 6) writeonly buffer Vertices { QuadVertex vertices[]; };      // 4 a sorted splat
 layout(std430, binding = 7) readonly buffer Chunks { DrawElementsCommand chunks[]; };
 layout(std430, binding = 11) readonly buffer OpaqueTiles { uint opaque_tiles[]; };     // (rows, columns)
 layout(std430, binding = 12) writeonly buffer Indices { uint indices[]; };             // 6 a sorted splat
-layout(std430, binding = 13) writeonly buffer Clips { vec4 clips[]; };                 // a sorted splat
 
 uniform uint u_chunk;
 uniform vec2 u_viewport;
@@ -48,13 +50,25 @@ void main() {
     uint i = first + gl_GlobalInvocationID.x;
     if (gl_GlobalInvocationID.x >= chunks[u_chunk].count / 6u) return;
     uint base = 6u * i;
-    vec4 clip = open_rect(sorted_splats[i].center_depth_radius.xy, length(sorted_splats[i].major_axis.xy));
+    PreparedSplat p = prepared[order[i]];
+    vec2 center = p.center_depth_radius.xy, major = p.major_axis.xy;
+    vec4 clip = open_rect(center, length(major));
     if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden
         for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * first;
         return;
     }
-    clips[i] = clip;
     uint v = 4u * i;
+    vec2 clip_size = clip.zw - clip.xy;
+    if (clip_size.x * clip_size.y < 4.0 * length(major) * p.color_minor.w) {
+        // the part of the quad not behind opaque tiles, as an axis-aligned rectangle
+        vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
+        for (uint c = 0u; c < 4u; ++c) {
+            vec2 pixel = mix(clip.xy, clip.zw, vec2(float(c & 1u), float(c >> 1u)));
+            vec2 offset = pixel - center;
+            vec2 axes = vec2(dot(offset, major) / dot(major, major), dot(offset, minor) / dot(minor, minor));
+            vertices[v + c].position_axes = vec4(clip_position(pixel, u_viewport), axes * p.major_axis.z);
+        }
+    }
     indices[base] = v; indices[base + 1u] = v + 1u; indices[base + 2u] = v + 2u;
     indices[base + 3u] = v + 2u; indices[base + 4u] = v + 1u; indices[base + 5u] = v + 3u;
 }

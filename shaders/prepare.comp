@@ -102,8 +102,8 @@ void main() {
     if (center.x + radius < 0.0 || center.x - radius > u_viewport.x ||
         center.y + radius < 0.0 || center.y - radius > u_viewport.y) return;
 
-    // Quad extent: where alpha falls below 1/255, at most 3 sigma, along each principal axis.
-    float k = min(3.0, sqrt(2.0 * log(255.0 * opacity)));
+    // Quad extent: where alpha falls below 1/255, at most MAX_EXTENT sigma, along each principal axis.
+    float k = min(MAX_EXTENT, sqrt(2.0 * log(255.0 * opacity)));
     vec2 axis = abs(cb) > 1e-9 * (ca + cc) ? normalize(vec2(cb, lambda_major - ca))
                                            : (ca >= cc ? vec2(1.0, 0.0) : vec2(0.0, 1.0));
 

@@ -9,6 +9,21 @@ struct PreparedSplat {
     vec4 major_axis;           // xy: major axis direction times its extent (px), z: extent in σ
 };
 
+// A quad's extent along each principal axis is where alpha falls below 1/255, at most this many σ.
+#define MAX_EXTENT 3.0
+
+// A corner of a splat's quad, 4 a sorted splat in draw order: written by quad_vertices.comp (and
+// cull_chunk.comp for a clipped quad), read by splat_draw.glsl as vertex attributes.
+struct QuadVertex {
+    vec4 position_axes;  // clip-space xy; offset from the splat's centre in σ along its principal axes
+    vec4 color;          // rgb, opacity
+};
+
+// Clip-space xy (depth aside) of `pixel` (x right, y down) in a viewport of that size.
+vec2 clip_position(vec2 pixel, vec2 viewport) {
+    return vec2(2.0 * pixel.x / viewport.x - 1.0, 1.0 - 2.0 * pixel.y / viewport.y);
+}
+
 // Draw command for glDrawArraysIndirect; prepare.comp counts visible splats into instance_count.
 #define DRAW_COMMAND_BUFFER(binding_point) \
     layout(std430, binding = binding_point) buffer DrawCommand { \

@@ -103,12 +103,24 @@ def segment_distance(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.nd
     return np.linalg.norm(x - (a + t[..., None] * ab), axis=-1), t
 
 
+def _segment_distances(x: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`segment_distance` of every point x (N, 3) to every segment a..b (C, 3), as (N, C) distances
+    and parameters, from (N, C) dot products alone (no (N, C, 3) offsets): |x - a - t·ab|² =
+    |x - a|² - 2t (x - a)·ab + t² |ab|²."""
+    ab = b - a
+    length2 = np.einsum("cd,cd->c", ab, ab)
+    along = x @ ab.T - np.einsum("cd,cd->c", a, ab)                                  # (x - a)·ab
+    t = np.clip(along / np.maximum(length2, 1e-18), 0.0, 1.0)
+    to_start2 = np.einsum("nd,nd->n", x, x)[:, None] - 2.0 * (x @ a.T) + np.einsum("cd,cd->c", a, a)
+    return np.sqrt(np.maximum(to_start2 - 2.0 * t * along + t * t * length2, 0.0)), t
+
+
 def _fitted(points: np.ndarray, starts: np.ndarray, ends: np.ndarray, rule: np.ndarray) -> np.ndarray:
     """(C,) radii: median distance of the points (N, 3) nearest each axis (C, 3)..(C, 3), within
     FIT_CLAMP of the rule radii (C,); an axis no point is nearest to keeps its rule radius."""
     if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
         raise DriveValueError(f"points must be finite (N, 3), got {points.shape}")
-    dist, t = segment_distance(points[:, None], starts[None], ends[None])  # (N, C)
+    dist, t = _segment_distances(points, starts, ends)  # (N, C)
     nearest = np.argmin(dist, axis=1)
     beside = (t > 0) & (t < 1) | (np.linalg.norm(ends - starts, axis=1) < 1e-9)[None]  # (N, C)
     out = rule.copy()

@@ -27,6 +27,7 @@ from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
 from drive_core.render.shader_loader import compute_shader, program, set_uniforms
 
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
+VERTEX_FLOATS = 8     # floats in a QuadVertex (shaders/splat_layout.glsl), 4 a splat
 PREPARE_GROUP = 128   # local_size_x of prepare.comp
 SPLATS_PER_CHUNK = 6250  # about this many splats a draw chunk; pixels opaque after one are skipped by the next
 MIN_CHUNKS = 4           # fewer would not pay for the accumulation target: one back-to-front draw instead
@@ -69,7 +70,8 @@ def pack_splats(g: Gaussians) -> np.ndarray:
     return out
 
 
-DRAW_INPUT_BARRIER = moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
+DRAW_INPUT_BARRIER = (moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
+                      | moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT)
 EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31), 0], dtype=np.int32).tobytes()
 
 
@@ -137,12 +139,11 @@ class SplatRenderer:
         self.sh_coeffs = 0
         self._prepare: moderngl.ComputeShader | None = None
         self._draw = program(ctx, "splat_draw.glsl")
-        self._draw_clipped = program(ctx, "splat_draw.glsl", {"CLIPPED": 1})
         self._cull = compute_shader(ctx, "cull_chunk.comp", {"TILE": OPAQUE_TILE, "MAX_CULL_TILES": MAX_CULL_TILES})
         self._chunker = compute_shader(ctx, "draw_chunks.comp")
-        self._gather = compute_shader(ctx, "gather_sorted.comp")
+        self._corners = compute_shader(ctx, "quad_vertices.comp")
         self._quads: moderngl.VertexArray | None = None         # fixed indices: every sorted splat
-        self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices, clipped
+        self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
         self._part_commands = ctx.buffer(reserve=20 * MAX_CHUNKS * DRAW_PARTS)
         self._chunk_groups = ctx.buffer(reserve=16 * MAX_CHUNKS)
@@ -175,13 +176,12 @@ class SplatRenderer:
             "splats": self.ctx.buffer(pack_splats(g).tobytes()),
             "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
             "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
-            "sorted": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
+            "vertices": self.ctx.buffer(reserve=4 * 4 * VERTEX_FLOATS * n),  # quad_vertices.comp writes them
             "keys": self.ctx.buffer(reserve=4 * n),
             "values": self.ctx.buffer(reserve=4 * n),
             "skin_index": self.ctx.buffer(reserve=16),
             "skin_weight": self.ctx.buffer(reserve=16),
             "lod_rank": self.ctx.buffer(lod_ranks(n).tobytes()),
-            "clips": self.ctx.buffer(reserve=16 * n),  # cull_chunk.comp writes them
         }
         self._sorter.reserve(n)
         quad = np.array([0, 1, 2, 2, 1, 3], dtype=np.uint32)
@@ -192,8 +192,9 @@ class SplatRenderer:
             if vao is not None:
                 vao.release()
         self._quads, self._culled_quads = (
-            self.ctx.vertex_array(prog, [], index_buffer=self._buffers[name], index_element_size=4)
-            for prog, name in ((self._draw, "quad_indices"), (self._draw_clipped, "culled_indices")))
+            self.ctx.vertex_array(self._draw, [(self._buffers["vertices"], "4f 4f", "in_position_axes", "in_color")],
+                                  index_buffer=self._buffers[name], index_element_size=4)
+            for name in ("quad_indices", "culled_indices"))
         self._skinned = False
         lo, hi = g.means.min(axis=0).astype(np.float64), g.means.max(axis=0).astype(np.float64)
         self._center = 0.5 * (lo + hi)
@@ -362,23 +363,27 @@ class SplatRenderer:
         set_uniforms(self._chunker, u_chunks=chunks, u_chunk_growth=chunk_growth(chunks), u_parts=DRAW_PARTS)
         self._chunker.run(1)
 
-    def _gather_sorted(self, reverse: bool) -> None:
-        """Copy the prepared splats into draw order (far to near with `reverse`)."""
-        self._buffers["prepared"].bind_to_storage_buffer(2)
-        self._buffers["values"].bind_to_storage_buffer(4)
+    def _write_quads(self, camera: Camera, reverse: bool) -> None:
+        """Write the visible splats' quad vertices in draw order (far to near with `reverse`)."""
+        self._bind_sorted()
         self._command.bind_to_storage_buffer(5)
-        self._buffers["sorted"].bind_to_storage_buffer(6)
-        self._gather["u_reverse"] = reverse
-        self._gather.run(max(1, -(-self.count // PREPARE_GROUP)))
+        set_uniforms(self._corners, u_reverse=reverse, u_viewport=(float(camera.width), float(camera.height)))
+        self._corners.run(max(1, -(-self.count // PREPARE_GROUP)))
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
+    def _bind_sorted(self) -> None:
+        """Bind the prepared splats (2), their sorted order (4) and the quad vertices (6)."""
+        self._buffers["prepared"].bind_to_storage_buffer(2)
+        self._buffers["values"].bind_to_storage_buffer(4)
+        self._buffers["vertices"].bind_to_storage_buffer(6)
+
     def _cull_chunk(self, chunk: int) -> None:
-        """Write the indices of a chunk after the first, culled against the opaque tiles."""
-        self._buffers["sorted"].bind_to_storage_buffer(6)
+        """Write the indices of a chunk after the first, culled against the opaque tiles, and
+        the vertices of its quads clipped to the tiles that are not opaque."""
+        self._bind_sorted()
         self._chunk_commands.bind_to_storage_buffer(7)
         self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
         self._buffers["culled_indices"].bind_to_storage_buffer(12)
-        self._buffers["clips"].bind_to_storage_buffer(13)
         self._cull["u_chunk"] = chunk
         self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
@@ -386,9 +391,7 @@ class SplatRenderer:
     def _draw_back_to_front(self, camera: Camera, visible: int) -> None:
         """The `visible` sorted splats far to near, blended onto the bound framebuffer, in
         DRAW_PARTS consecutive draws."""
-        self._gather_sorted(reverse=True)
-        self._draw["u_viewport"] = (float(camera.width), float(camera.height))
-        self._buffers["sorted"].bind_to_storage_buffer(6)
+        self._write_quads(camera, reverse=True)
         self.ctx.enable_only(moderngl.BLEND)
         self.ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         edges = np.linspace(0, visible, DRAW_PARTS + 1).astype(np.int64)
@@ -400,16 +403,14 @@ class SplatRenderer:
     def _draw_front_to_back(self, camera: Camera, chunks: int) -> None:
         """The sorted list in `chunks` chunks into the accumulation target, marking opaque pixels
         and tiles between them."""
-        self._gather_sorted(reverse=False)
+        self._write_quads(camera, reverse=False)
         viewport = (float(camera.width), float(camera.height))
-        self._draw["u_viewport"] = self._draw_clipped["u_viewport"] = viewport
         set_uniforms(self._cull, u_viewport=viewport, u_tiles=self._accumulation.tile_grid)
         for chunk in range(chunks):
             if chunk:
                 self._accumulation.mark_opaque(self._bounds)
                 self._cull_chunk(chunk)
             self._accumulation.use_for_splats()
-            self._buffers["sorted"].bind_to_storage_buffer(6)
             quads = self._culled_quads if chunk else self._quads
             for part in range(chunk * DRAW_PARTS, (chunk + 1) * DRAW_PARTS):
                 quads.render_indirect(self._part_commands, mode=moderngl.TRIANGLES, count=1, first=part)
@@ -423,7 +424,7 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._draw_clipped, self._cull, self._chunker, self._gather, self._quads,
+        for obj in (self._prepare, self._draw, self._cull, self._chunker, self._corners, self._quads,
                     self._culled_quads, self._command,
                     self._chunk_commands, self._part_commands, self._chunk_groups, self._bounds, self._bones):
             if obj is not None:
