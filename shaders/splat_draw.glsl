@@ -13,7 +13,7 @@
 layout(location = 0) in vec4 in_position_axes;  // QuadVertex (splat_layout.glsl)
 layout(location = 1) in vec4 in_color;
 
-out vec2 v_axes;            // offset from the centre in standard deviations along the principal axes
+noperspective out vec2 v_axes;  // offset from the centre in σ along the principal axes (w = 1: linear)
 flat out vec4 v_color;      // rgb, opacity
 
 void main() {
@@ -26,7 +26,7 @@ void main() {
 
 #ifdef FRAGMENT_SHADER
 #include "splat_layout.glsl"
-in vec2 v_axes;
+noperspective in vec2 v_axes;
 flat in vec4 v_color;
 out vec4 frag_color;
 
