@@ -2,10 +2,10 @@
 // Before each draw chunk after the first: write the chunk's indices, two triangles of each sorted
 // splat's 4 vertices, or for a splat whose drawn ellipse lies on opaque tiles only
 // (opaque_tiles.comp: nothing behind them shows) six copies of one vertex, a degenerate triangle
-// pair the rasteriser drops at once; and where the tiles the drawn splat reaches that are not
-// opaque make a rectangle smaller than its quad, rewrite the quad's vertices (quad_vertices.comp)
-// as that rectangle (splat_draw.glsl drops what lies outside the quad). Dispatched indirectly
-// with the chunk's group count (draw_chunks.comp).
+// pair the rasteriser drops at once; and the vertices of each splat kept: its quad's corners, or
+// where the tiles it reaches that are not opaque make a smaller rectangle, that rectangle's
+// (splat_draw.glsl drops what lies outside the quad). Dispatched indirectly with the chunk's
+// group count (draw_chunks.comp).
 
 layout(local_size_x = 128) in;
 
@@ -53,21 +53,24 @@ void main() {
     PreparedSplat p = prepared[order[i]];
     vec2 center = p.center_depth_radius.xy, major = p.major_axis.xy;
     vec4 clip = open_rect(center, length(major));
-    if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden
-        for (uint k = 0u; k < 6u; ++k) indices[base + k] = 4u * first;
+    if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden: vertex 0 is the first chunk's, written
+        for (uint k = 0u; k < 6u; ++k) indices[base + k] = 0u;
         return;
     }
     uint v = 4u * i;
     vec2 clip_size = clip.zw - clip.xy;
     if (clip_size.x * clip_size.y < 4.0 * length(major) * p.color_minor.w) {
         // the part of the quad not behind opaque tiles, as an axis-aligned rectangle
-        vec2 minor = normalize(vec2(-major.y, major.x)) * p.color_minor.w;
+        vec2 minor = minor_axis(p);
+        vec4 color = vec4(p.color_minor.rgb, p.conic_opacity.w);
         for (uint c = 0u; c < 4u; ++c) {
             vec2 pixel = mix(clip.xy, clip.zw, vec2(float(c & 1u), float(c >> 1u)));
             vec2 offset = pixel - center;
             vec2 axes = vec2(dot(offset, major) / dot(major, major), dot(offset, minor) / dot(minor, minor));
-            vertices[v + c].position_axes = vec4(clip_position(pixel, u_viewport), axes * p.major_axis.z);
+            vertices[v + c] = QuadVertex(vec4(clip_position(pixel, u_viewport), axes * p.major_axis.z), color);
         }
+    } else {
+        for (uint c = 0u; c < 4u; ++c) vertices[v + c] = quad_corner(p, c, u_viewport);
     }
     indices[base] = v; indices[base + 1u] = v + 1u; indices[base + 2u] = v + 2u;
     indices[base + 3u] = v + 2u; indices[base + 4u] = v + 1u; indices[base + 5u] = v + 3u;

@@ -24,6 +24,21 @@ vec2 clip_position(vec2 pixel, vec2 viewport) {
     return vec2(2.0 * pixel.x / viewport.x - 1.0, 1.0 - 2.0 * pixel.y / viewport.y);
 }
 
+// The minor axis of a prepared splat's quad: perpendicular to the major one, times its extent (px).
+vec2 minor_axis(PreparedSplat p) {
+    return normalize(vec2(-p.major_axis.y, p.major_axis.x)) * p.color_minor.w;
+}
+
+// Corner c (0..3: x = c & 1, y = c >> 1, 0 the low end) of a prepared splat's quad. The quad
+// spans k standard deviations along each principal axis of the 2D covariance, where the conic is
+// diagonal: dᵀ C d = |(u/σ_major, v/σ_minor)|² (k from prepare.comp).
+QuadVertex quad_corner(PreparedSplat p, uint c, vec2 viewport) {
+    vec2 corner = vec2(float(c & 1u), float(c >> 1u)) * 2.0 - 1.0;
+    vec2 pixel = p.center_depth_radius.xy + corner.x * p.major_axis.xy + corner.y * minor_axis(p);
+    return QuadVertex(vec4(clip_position(pixel, viewport), corner * p.major_axis.z),
+                      vec4(p.color_minor.rgb, p.conic_opacity.w));
+}
+
 // Draw command for glDrawArraysIndirect; prepare.comp counts visible splats into instance_count.
 #define DRAW_COMMAND_BUFFER(binding_point) \
     layout(std430, binding = binding_point) buffer DrawCommand { \

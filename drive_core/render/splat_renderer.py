@@ -364,10 +364,14 @@ class SplatRenderer:
         self._chunker.run(1)
 
     def _write_quads(self, camera: Camera, reverse: bool) -> None:
-        """Write the visible splats' quad vertices in draw order (far to near with `reverse`)."""
+        """Write the visible splats' quad vertices in draw order: all of them far to near with
+        `reverse` (one back-to-front draw), else near to far those of the first draw chunk (the
+        culling writes the others')."""
         self._bind_sorted()
         self._command.bind_to_storage_buffer(5)
-        set_uniforms(self._corners, u_reverse=reverse, u_viewport=(float(camera.width), float(camera.height)))
+        self._chunk_commands.bind_to_storage_buffer(7)
+        set_uniforms(self._corners, u_reverse=reverse, u_first_chunk=not reverse,
+                     u_viewport=(float(camera.width), float(camera.height)))
         self._corners.run(max(1, -(-self.count // PREPARE_GROUP)))
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
