@@ -42,6 +42,53 @@ def test_interrupted_video_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_an_encoder_that_fails_midway_is_a_drive_error_and_leaves_no_file(tmp_path, monkeypatch):
+    """Frames go to ffmpeg from a thread: a write failing there (ffmpeg gone) comes back to the
+    caller as one error naming the file, the rest of the frames are not waited for, and the
+    temporary file is removed."""
+    import imageio_ffmpeg
+
+    taken = []
+
+    def failing_writer(path, size, **options):
+        open(path, "wb").close()  # ffmpeg has created its output
+        while True:  # imageio-ffmpeg's writer: primed with send(None), then a frame per send
+            frame = yield
+            taken.append(frame.shape)
+            if len(taken) == 2:
+                raise OSError("[Errno 32] Broken pipe")
+
+    monkeypatch.setattr(imageio_ffmpeg, "write_frames", failing_writer)
+    with pytest.raises(DriveError, match=r"clip\.mp4: video encoding failed: .*Broken pipe"):
+        write_video(tmp_path / "clip.mp4", (np.zeros((16, 16, 3), np.uint8) for _ in range(50)))
+    assert 2 <= len(taken) < 50
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_video_frames_are_copied_before_they_are_queued(tmp_path, monkeypatch):
+    """The caller may reuse its frame array: each queued frame is its own copy."""
+    import imageio_ffmpeg
+
+    seen = []
+
+    def recording_writer(path, size, **options):
+        open(path, "wb").close()
+        while True:
+            frame = yield
+            seen.append(frame.copy())
+
+    monkeypatch.setattr(imageio_ffmpeg, "write_frames", recording_writer)
+    buffer = np.zeros((8, 8, 3), np.uint8)
+
+    def frames():
+        for value in range(5):
+            buffer[:] = value
+            yield buffer
+
+    assert write_video(tmp_path / "clip.mp4", frames()) == 5
+    assert [int(f[0, 0, 0]) for f in seen] == [0, 1, 2, 3, 4]
+
+
 def test_a_signal_during_a_hold_arrives_on_leaving_it():
     # Ctrl-C's usual handler, also where the tests run in a background job (SIGINT ignored there)
     original = signal.signal(signal.SIGINT, signal.default_int_handler)
