@@ -1,4 +1,4 @@
-"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> draw (quads).
+"""The one splat renderer: prepare (compute) -> sort (GPU radix or CPU argsort) -> quad corners -> draw.
 
 Where many splats pile up on few pixels the draw goes front to back into the renderer's own
 accumulation target in chunks, the following chunks skipping pixels and splats that became
@@ -141,7 +141,7 @@ class SplatRenderer:
         self._draw = program(ctx, "splat_draw.glsl")
         self._cull = compute_shader(ctx, "cull_chunk.comp", {"TILE": OPAQUE_TILE, "MAX_CULL_TILES": MAX_CULL_TILES})
         self._chunker = compute_shader(ctx, "draw_chunks.comp")
-        self._corners = compute_shader(ctx, "quad_vertices.comp")
+        self._quad_vertices = compute_shader(ctx, "quad_vertices.comp")
         self._quads: moderngl.VertexArray | None = None         # fixed indices: every sorted splat
         self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
@@ -367,15 +367,15 @@ class SplatRenderer:
         """Write the visible splats' quad vertices in draw order: all of them far to near with
         `reverse` (one back-to-front draw), else near to far those of the first draw chunk (the
         culling writes the others')."""
-        self._bind_sorted()
+        self._bind_quad_inputs()
         self._command.bind_to_storage_buffer(5)
         self._chunk_commands.bind_to_storage_buffer(7)
-        set_uniforms(self._corners, u_reverse=reverse, u_first_chunk=not reverse,
+        set_uniforms(self._quad_vertices, u_reverse=reverse, u_first_chunk=not reverse,
                      u_viewport=(float(camera.width), float(camera.height)))
-        self._corners.run(max(1, -(-self.count // PREPARE_GROUP)))
+        self._quad_vertices.run(max(1, -(-self.count // PREPARE_GROUP)))
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
-    def _bind_sorted(self) -> None:
+    def _bind_quad_inputs(self) -> None:
         """Bind the prepared splats (2), their sorted order (4) and the quad vertices (6)."""
         self._buffers["prepared"].bind_to_storage_buffer(2)
         self._buffers["values"].bind_to_storage_buffer(4)
@@ -384,7 +384,7 @@ class SplatRenderer:
     def _cull_chunk(self, chunk: int) -> None:
         """Write the indices of a chunk after the first, culled against the opaque tiles, and
         the vertices of its quads clipped to the tiles that are not opaque."""
-        self._bind_sorted()
+        self._bind_quad_inputs()
         self._chunk_commands.bind_to_storage_buffer(7)
         self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
         self._buffers["culled_indices"].bind_to_storage_buffer(12)
@@ -428,7 +428,7 @@ class SplatRenderer:
 
     def release(self) -> None:
         self._release_buffers()
-        for obj in (self._prepare, self._draw, self._cull, self._chunker, self._corners, self._quads,
+        for obj in (self._prepare, self._draw, self._cull, self._chunker, self._quad_vertices, self._quads,
                     self._culled_quads, self._command,
                     self._chunk_commands, self._part_commands, self._chunk_groups, self._bounds, self._bones):
             if obj is not None:
