@@ -70,8 +70,8 @@ def pack_splats(g: Gaussians) -> np.ndarray:
     return out
 
 
-DRAW_INPUT_BARRIER = (moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT | moderngl.ELEMENT_ARRAY_BARRIER_BIT
-                      | moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT)
+DRAW_INPUT_BARRIER = (moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.COMMAND_BARRIER_BIT
+                      | moderngl.ELEMENT_ARRAY_BARRIER_BIT | moderngl.VERTEX_ATTRIB_ARRAY_BARRIER_BIT)
 EMPTY_BOUNDS = np.array([2**31 - 1, 2**31 - 1, -(2**31), -(2**31), 0], dtype=np.int32).tobytes()
 
 
