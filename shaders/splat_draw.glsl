@@ -1,6 +1,6 @@
 #version 430
 // Stage 3: one quad (4 vertices, 6 indices) per sorted splat, its corners written by
-// quad_vertices.comp (cull_chunk.comp rewrites those of a clipped quad); one indexed draw a
+// quad_vertices.comp (cull_chunk.comp those of the chunks after the first); one indexed draw a
 // chunk (draw_chunks.comp wrote the chunks' commands; cull_chunk.comp the indices of the chunks
 // after the first, fixed quads otherwise); premultiplied front-to-back blending
 // (C += (1 - A)·α·c, A += (1 - A)·α) into the accumulation target, whose depth buffer rejects

@@ -13,7 +13,7 @@ struct PreparedSplat {
 #define MAX_EXTENT 3.0
 
 // A corner of a splat's quad, 4 a sorted splat in draw order: written by quad_vertices.comp (and
-// cull_chunk.comp for a clipped quad), read by splat_draw.glsl as vertex attributes.
+// by cull_chunk.comp for the chunks after the first), read by splat_draw.glsl as vertex attributes.
 struct QuadVertex {
     vec4 position_axes;  // clip-space xy; offset from the splat's centre in σ along its principal axes
     vec4 color;          // rgb, opacity

@@ -383,7 +383,7 @@ class SplatRenderer:
 
     def _cull_chunk(self, chunk: int) -> None:
         """Write the indices of a chunk after the first, culled against the opaque tiles, and
-        the vertices of its quads clipped to the tiles that are not opaque."""
+        the vertices of the quads it keeps (clipped to the tiles that are not opaque)."""
         self._bind_quad_inputs()
         self._chunk_commands.bind_to_storage_buffer(7)
         self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
