@@ -11,10 +11,6 @@ layout(local_size_x = 128) in;
 
 #include "splat_layout.glsl"
 
-struct DrawElementsCommand {
-    uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
-};
-
 layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
 layout(std430, binding = 4) readonly buffer Order { uint order[]; };                   // near to far
 layout(std430, binding = 6) writeonly buffer Vertices { QuadVertex vertices[]; };      // 4 a sorted splat

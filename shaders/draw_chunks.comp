@@ -9,10 +9,6 @@ layout(local_size_x = 64) in;
 
 #include "splat_layout.glsl"
 
-struct DrawElementsCommand {  // glDrawElementsIndirect
-    uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
-};
-
 DRAW_COMMAND_BUFFER(5);  // instance_count = visible
 layout(std430, binding = 7) writeonly buffer Chunks { DrawElementsCommand chunks[]; };
 layout(std430, binding = 8) writeonly buffer ChunkGroups { uvec4 chunk_groups[]; };

@@ -10,10 +10,6 @@ layout(local_size_x = 128) in;
 
 #include "splat_layout.glsl"
 
-struct DrawElementsCommand {
-    uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
-};
-
 layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
 layout(std430, binding = 4) readonly buffer Order { uint order[]; };  // sorted splat indices, near to far
 DRAW_COMMAND_BUFFER(5);                                                // instance_count = visible

@@ -39,6 +39,11 @@ QuadVertex quad_corner(PreparedSplat p, uint c, vec2 viewport) {
                       vec4(p.color_minor.rgb, p.conic_opacity.w));
 }
 
+// Draw command for glDrawElementsIndirect: the draw chunks and their parts (draw_chunks.comp).
+struct DrawElementsCommand {
+    uint count; uint instances; uint first_index; int base_vertex; uint base_instance;
+};
+
 // Draw command for glDrawArraysIndirect; prepare.comp counts visible splats into instance_count.
 #define DRAW_COMMAND_BUFFER(binding_point) \
     layout(std430, binding = binding_point) buffer DrawCommand { \

@@ -70,8 +70,7 @@ class _Encoder:
 
     def close(self) -> None:
         """End the thread (if `finish` was not reached) and the ffmpeg process."""
-        if self._thread.is_alive():
-            self._error = self._error or DriveError("stopped")  # drop the frames still queued
+        if self._thread.is_alive():  # stopped before `finish`: the few frames queued go out first
             self._frames.put(None)
             self._thread.join()
         self._writer.close()
