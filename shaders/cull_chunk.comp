@@ -10,14 +10,14 @@
 layout(local_size_x = 128) in;
 
 #include "splat_layout.glsl"
+#include "prepared_rows.glsl"
 
-layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
 layout(std430, binding = 4) readonly buffer Order { uint order[]; };                   // near to far
 layout(std430, binding = 6) writeonly buffer Vertices { QuadVertex vertices[]; };      // 4 a sorted splat
 layout(std430, binding = 7) readonly buffer Chunks { DrawElementsCommand chunks[]; };
-layout(std430, binding = 11) readonly buffer OpaqueTiles { uint opaque_tiles[]; };     // (rows, columns)
 layout(std430, binding = 12) writeonly buffer Indices { uint indices[]; };             // 6 a sorted splat
 
+uniform usampler2D u_opaque_tiles;  // a texel a tile, 1 where opaque (opaque_tiles.comp)
 uniform uint u_chunk;
 uniform vec2 u_viewport;
 uniform ivec2 u_tiles;    // columns, rows of TILE x TILE pixels
@@ -35,7 +35,7 @@ vec4 open_rect(vec2 center, float reach) {
     for (int y = lo.y; y <= hi.y; ++y)
         for (int x = lo.x; x <= hi.x; ++x) {
             vec2 tile_lo = vec2(x, y) * float(TILE), tile_hi = tile_lo + float(TILE);
-            if (distance(clamp(center, tile_lo, tile_hi), center) <= reach && opaque_tiles[y * u_tiles.x + x] == 0u)
+            if (distance(clamp(center, tile_lo, tile_hi), center) <= reach && texelFetch(u_opaque_tiles, ivec2(x, y), 0).r == 0u)
                 rect = vec4(min(rect.xy, tile_lo), max(rect.zw, tile_hi));
         }
     return vec4(max(rect.xy, square_lo), min(rect.zw, square_hi));
@@ -46,7 +46,7 @@ void main() {
     uint i = first + gl_GlobalInvocationID.x;
     if (gl_GlobalInvocationID.x >= chunks[u_chunk].count / 6u) return;
     uint base = 6u * i;
-    PreparedSplat p = prepared[order[i]];
+    PreparedSplat p = prepared_splat(order[i]);
     vec2 center = p.center_depth_radius.xy, major = p.major_axis.xy;
     vec4 clip = open_rect(center, length(major));
     if (!(clip.x < clip.z && clip.y < clip.w)) {  // hidden: vertex 0 is the first chunk's, written

@@ -8,7 +8,7 @@ layout(local_size_x = 8, local_size_y = 8) in;
 
 #include "splat_layout.glsl"
 SCREEN_BOUNDS_BUFFER(9);
-layout(std430, binding = 11) writeonly buffer OpaqueTiles { uint opaque_tiles[]; };  // (rows, columns)
+layout(r8ui, binding = 0) writeonly uniform uimage2D u_opaque_tiles;  // a texel a tile: 1 opaque, 0 not
 
 uniform sampler2D u_accumulation;
 uniform ivec2 u_tiles;   // columns, rows
@@ -23,5 +23,5 @@ void main() {
     for (int y = lo.y; opaque && y < hi.y; ++y)
         for (int x = lo.x; opaque && x < hi.x; ++x)
             opaque = texelFetch(u_accumulation, ivec2(x, size.y - 1 - y), 0).a >= u_opaque;
-    opaque_tiles[tile.y * u_tiles.x + tile.x] = opaque ? 1u : 0u;
+    imageStore(u_opaque_tiles, tile, uvec4(opaque ? 1u : 0u));
 }

@@ -8,22 +8,22 @@
 layout(local_size_x = 128) in;
 
 #include "splat_layout.glsl"
+#include "texel_rows.glsl"
 
-struct Splat {
-    vec4 mean_opacity;  // rest-pose mean, activated opacity
-    vec4 cov_a;         // Σ00 Σ01 Σ02 Σ11
-    vec4 cov_b;         // Σ12 Σ22 - -
-};
-
-layout(std430, binding = 0) readonly buffer Splats { Splat splats[]; };
-layout(std430, binding = 1) readonly buffer SH { float sh[]; };           // (N, SH_COEFFS, 3)
+// Inputs as texel rows (texel_rows.glsl, read with texelFetch: faster than storage buffers on CPU
+// rasterisers): the splats' [mean xyz, opacity | Σ00 Σ01 Σ02 Σ11 | Σ12 Σ22 - -] (rest pose,
+// activated opacity), their SH coefficients (SH_COEFFS, 3), with u_use_lbs their skins
+// [4 joint indices (as floats), 4 weights] and the skinning matrices (16 floats, column-major).
+uniform sampler2D u_splats;
+uniform sampler2D u_sh;
+uniform sampler2D u_skin;
+uniform sampler2D u_bones;
+#define SH_TEXELS ((SH_COEFFS * 3 + 3) / 4)
+// The renderer copies them into texel rows for the passes after the sort (prepared_rows.glsl).
 layout(std430, binding = 2) writeonly buffer Prepared { PreparedSplat prepared[]; };
 layout(std430, binding = 3) writeonly buffer Keys { uint keys[]; };
 layout(std430, binding = 4) writeonly buffer Values { uint values[]; };
 DRAW_COMMAND_BUFFER(5);
-layout(std430, binding = 6) readonly buffer Bones { mat4 bones[]; };       // skinning matrices
-layout(std430, binding = 7) readonly buffer SkinIndex { ivec4 skin_index[]; };
-layout(std430, binding = 8) readonly buffer SkinWeight { vec4 skin_weight[]; };
 SCREEN_BOUNDS_BUFFER(9);
 layout(std430, binding = 10) readonly buffer LodRank { uint lod_rank[]; };  // (N,) a permutation
 
@@ -40,12 +40,25 @@ uniform bool u_use_lbs;
 uniform uint u_budget;         // splats with lod_rank < u_budget are drawn (u_count: all)
 uniform float u_lod_scale;     // standard deviations times this (1 without a budget)
 
-vec3 sh_coeff(uint splat, uint k) {
-    uint base = (splat * uint(SH_COEFFS) + k) * 3u;
-    return vec3(sh[base], sh[base + 1u], sh[base + 2u]);
+float sh_values[4 * SH_TEXELS];  // this invocation's splat's coefficients, load_sh fills them
+
+void load_sh(uint splat) {
+    for (uint k = 0u; k < uint(SH_TEXELS); ++k) {
+        vec4 texel = row_texel(u_sh, splat, uint(SH_TEXELS), k);
+        for (uint c = 0u; c < 4u; ++c) sh_values[4u * k + c] = texel[c];
+    }
+}
+
+vec3 sh_coeff(uint splat, uint k) {  // of the splat load_sh read
+    return vec3(sh_values[3u * k], sh_values[3u * k + 1u], sh_values[3u * k + 2u]);
 }
 
 #include "sh.glsl"
+
+mat4 bone(int b) {
+    return mat4(row_texel(u_bones, uint(b), 4u, 0u), row_texel(u_bones, uint(b), 4u, 1u),
+                row_texel(u_bones, uint(b), 4u, 2u), row_texel(u_bones, uint(b), 4u, 3u));
+}
 
 uint depth_key(float depth) {
 #if KEY_BITS == 32
@@ -61,17 +74,18 @@ void main() {
     uint i = gl_GlobalInvocationID.x;
     if (i >= u_count) return;
     if (u_budget < u_count && lod_rank[i] >= u_budget) return;
-    Splat s = splats[i];
-    vec3 mean = s.mean_opacity.xyz;
-    float opacity = s.mean_opacity.w;
-    mat3 cov = mat3(s.cov_a.x, s.cov_a.y, s.cov_a.z,
-                    s.cov_a.y, s.cov_a.w, s.cov_b.x,
-                    s.cov_a.z, s.cov_b.x, s.cov_b.y) * (u_lod_scale * u_lod_scale);
+    vec4 mean_opacity = row_texel(u_splats, i, 3u, 0u);
+    vec4 cov_a = row_texel(u_splats, i, 3u, 1u), cov_b = row_texel(u_splats, i, 3u, 2u);
+    vec3 mean = mean_opacity.xyz;
+    float opacity = mean_opacity.w;
+    mat3 cov = mat3(cov_a.x, cov_a.y, cov_a.z,
+                    cov_a.y, cov_a.w, cov_b.x,
+                    cov_a.z, cov_b.x, cov_b.y) * (u_lod_scale * u_lod_scale);
     mat3 a3 = mat3(1.0);
     if (u_use_lbs) {  // the LBS hook: A = Σ w_k M_k; identity when no rig is bound
-        ivec4 bi = skin_index[i];
-        vec4 bw = skin_weight[i];
-        mat4 a = bw.x * bones[bi.x] + bw.y * bones[bi.y] + bw.z * bones[bi.z] + bw.w * bones[bi.w];
+        ivec4 bi = ivec4(row_texel(u_skin, i, 2u, 0u));
+        vec4 bw = row_texel(u_skin, i, 2u, 1u);
+        mat4 a = bw.x * bone(bi.x) + bw.y * bone(bi.y) + bw.z * bone(bi.z) + bw.w * bone(bi.w);
         a3 = mat3(a);
         mean = (a * vec4(mean, 1.0)).xyz;
         cov = a3 * cov * transpose(a3);
@@ -113,6 +127,7 @@ void main() {
     PreparedSplat p;
     p.center_depth_radius = vec4(center, depth, radius);
     p.conic_opacity = vec4(cc / det, -cb / det, ca / det, opacity);
+    load_sh(i);
     p.color_minor = vec4(sh_color(i, dir), k * sqrt(lambda_minor));
     p.major_axis = vec4(axis * k * sqrt(lambda_major), k, 0.0);
     prepared[i] = p;

@@ -9,8 +9,8 @@
 layout(local_size_x = 128) in;
 
 #include "splat_layout.glsl"
+#include "prepared_rows.glsl"
 
-layout(std430, binding = 2) readonly buffer Prepared { PreparedSplat prepared[]; };
 layout(std430, binding = 4) readonly buffer Order { uint order[]; };  // sorted splat indices, near to far
 DRAW_COMMAND_BUFFER(5);                                                // instance_count = visible
 layout(std430, binding = 6) writeonly buffer Vertices { QuadVertex vertices[]; };  // 4 a sorted splat
@@ -23,7 +23,7 @@ uniform vec2 u_viewport;
 void main() {
     uint i = gl_GlobalInvocationID.x;
     if (i >= instance_count || (u_first_chunk && i >= chunks[0].count / 6u)) return;
-    PreparedSplat p = prepared[order[i]];
+    PreparedSplat p = prepared_splat(order[i]);
     uint base = 4u * (u_reverse ? instance_count - 1u - i : i);
     for (uint c = 0u; c < 4u; ++c) vertices[base + c] = quad_corner(p, c, u_viewport);
 }

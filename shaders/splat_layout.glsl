@@ -1,7 +1,7 @@
 // Buffer layouts shared by the prepare, sort and draw stages. Python packs the same layout in
 // drive_core/render/splat_renderer.py (pack_splats).
 
-// A prepared (projected) splat: written by prepare.comp, read by splat_draw.glsl.
+// A prepared (projected) splat: written by prepare.comp, read through prepared_rows.glsl.
 struct PreparedSplat {
     vec4 center_depth_radius;  // pixel centre (x right, y down), view depth, 3-sigma radius (px)
     vec4 conic_opacity;        // inverse 2D covariance (a, b, c) as [[a, b], [b, c]], opacity

@@ -1,6 +1,6 @@
 """The renderer's own front-to-back accumulation target and the passes that read it: between
 draw chunks, marking opaque pixels in its depth buffer (shaders/splat_resolve.glsl) and opaque
-tiles in a buffer the draw culls splats with (shaders/opaque_tiles.comp); at the end,
+tiles in a texture the draw culls splats with (shaders/opaque_tiles.comp); at the end,
 compositing the result over the caller's framebuffer."""
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ class AccumulationTarget:
         self._tiles = compute_shader(ctx, "opaque_tiles.comp", {"TILE": OPAQUE_TILE})
         self._mark["u_opaque"] = OPAQUE_ALPHA
         self._tiles["u_opaque"] = OPAQUE_ALPHA
-        self.opaque_tiles: moderngl.Buffer | None = None
+        self.opaque_tiles: moderngl.Texture | None = None  # R8UI, a texel a tile
         self.tile_grid = (0, 0)  # columns, rows
         self._quads = [ctx.vertex_array(p, []) for p in (self._mark, self._composite, self._clear)]
         self._color: moderngl.Texture | None = None
@@ -51,7 +51,8 @@ class AccumulationTarget:
             self._mark_fbo = self.ctx.framebuffer(depth_attachment=self._depth)
             self.size = (width, height)
             self.tile_grid = (-(-width // OPAQUE_TILE), -(-height // OPAQUE_TILE))
-            self.opaque_tiles = self.ctx.buffer(reserve=4 * self.tile_grid[0] * self.tile_grid[1])
+            self.opaque_tiles = self.ctx.texture(self.tile_grid, 1, dtype="u1")
+            self.opaque_tiles.filter = (moderngl.NEAREST, moderngl.NEAREST)  # an integer texture's must be
             self._tiles["u_tiles"] = self.tile_grid
             for p in (self._clear, self._mark, self._composite):
                 set_uniforms(p, u_viewport=(float(width), float(height)))
@@ -74,14 +75,14 @@ class AccumulationTarget:
 
     def mark_opaque(self, bounds: moderngl.Buffer) -> None:
         """Write depth 0 where the accumulated alpha reached OPAQUE_ALPHA, and `opaque_tiles`
-        (columns x rows uint32, 1 where every pixel of the tile did)."""
+        (a texel a tile, 1 where every pixel of the tile did)."""
         self._mark_fbo.use()
         self.ctx.enable_only(moderngl.DEPTH_TEST)
         self.ctx.depth_func = "1"
         self._draw_resolve(0, bounds)
-        self.opaque_tiles.bind_to_storage_buffer(11)
+        self.opaque_tiles.bind_to_image(0, read=False, write=True)
         self._tiles.run(-(-self.tile_grid[0] // 8), -(-self.tile_grid[1] // 8))
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        self.ctx.memory_barrier(moderngl.TEXTURE_FETCH_BARRIER_BIT)
 
     def composite(self, framebuffer: moderngl.Framebuffer, viewport: tuple[int, int, int, int],
                   bounds: moderngl.Buffer) -> None:

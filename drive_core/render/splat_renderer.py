@@ -25,6 +25,7 @@ from drive_core.render.camera import Camera
 from drive_core.render.gl_flush import gl_flush
 from drive_core.render.gpu_sort import GpuRadixSort, sort_pairs_on_cpu
 from drive_core.render.shader_loader import compute_shader, program, set_uniforms
+from drive_core.render.texel_rows import TexelRows
 
 PREPARED_FLOATS = 16  # floats in a PreparedSplat (shaders/splat_layout.glsl)
 VERTEX_FLOATS = 8     # floats in a QuadVertex (shaders/splat_layout.glsl), 4 a splat
@@ -34,6 +35,10 @@ MIN_CHUNKS = 4           # fewer would not pay for the accumulation target: one 
 MAX_CHUNKS = 32          # at most the local size of draw_chunks.comp
 CHUNK_PIXELS = 300_000  # pixels the passes between chunks may read a frame (covered rectangle x chunks)
 CHUNK_DEPTH = 100        # quad pixels per covered pixel below which skipping does not pay (surfaces)
+#: texture units of prepare.comp's texel rows (the accumulation's target is on unit 0)
+SPLATS_UNIT, SH_UNIT, SKIN_UNIT, BONES_UNIT = 1, 2, 3, 4
+PREPARED_UNIT = 5  # the quad and cull passes' prepared splats (shaders/prepared_rows.glsl)
+OPAQUE_TILES_UNIT = 6  # the cull pass's opaque tiles (accumulation.py)
 LOD_SEED = 0          # the level-of-detail ranking is a seeded permutation: same set, same subsets
 #: The back-to-front draw is issued as this many consecutive draws, each followed by a glFlush:
 #: Mesa's llvmpipe bins a draw's triangles on the calling thread and rasterises them on its own
@@ -142,6 +147,9 @@ class SplatRenderer:
         self._cull = compute_shader(ctx, "cull_chunk.comp", {"TILE": OPAQUE_TILE, "MAX_CULL_TILES": MAX_CULL_TILES})
         self._chunker = compute_shader(ctx, "draw_chunks.comp")
         self._quad_vertices = compute_shader(ctx, "quad_vertices.comp")
+        for shader in (self._cull, self._quad_vertices):
+            shader["u_prepared"] = PREPARED_UNIT
+        self._cull["u_opaque_tiles"] = OPAQUE_TILES_UNIT
         self._quads: moderngl.VertexArray | None = None         # fixed indices: every sorted splat
         self._culled_quads: moderngl.VertexArray | None = None  # cull_chunk.comp's indices
         self._chunk_commands = ctx.buffer(reserve=20 * MAX_CHUNKS)
@@ -152,7 +160,8 @@ class SplatRenderer:
         self._sorter = GpuRadixSort(ctx, 1, key_bits)
         self._command = ctx.buffer(reserve=16)
         self._buffers: dict[str, moderngl.Buffer] = {}
-        self._bones = ctx.buffer(np.eye(4, dtype=np.float32).tobytes())
+        self._tables: dict[str, TexelRows] = {}  # "splats" (pack_splats rows), "sh", "prepared", "skin"
+        self._bones = TexelRows.of(ctx, np.eye(4, dtype=np.float32).reshape(1, 16))
         self._bone_count = 1
         self._skinned = False
         self._center = np.zeros(3)
@@ -171,16 +180,16 @@ class SplatRenderer:
                 self._prepare.release()
             self.sh_coeffs = g.sh.shape[1]
             self._prepare = compute_shader(self.ctx, "prepare.comp", {"SH_COEFFS": self.sh_coeffs, "KEY_BITS": self.key_bits})
+            set_uniforms(self._prepare, u_splats=SPLATS_UNIT, u_sh=SH_UNIT, u_skin=SKIN_UNIT, u_bones=BONES_UNIT)
         self.count = n
+        self._tables = {"splats": TexelRows.of(self.ctx, pack_splats(g)),
+                        "sh": TexelRows.of(self.ctx, g.sh.reshape(n, -1)),
+                        "prepared": TexelRows(self.ctx, n, PREPARED_FLOATS)}
         self._buffers = {
-            "splats": self.ctx.buffer(pack_splats(g).tobytes()),
-            "sh": self.ctx.buffer(np.ascontiguousarray(g.sh, dtype=np.float32).tobytes()),
-            "prepared": self.ctx.buffer(reserve=4 * PREPARED_FLOATS * n),
+            "prepared": self.ctx.buffer(reserve=self._tables["prepared"].nbytes),  # prepare.comp writes, copied to the table
             "vertices": self.ctx.buffer(reserve=4 * 4 * VERTEX_FLOATS * n),  # quad_vertices.comp writes them
             "keys": self.ctx.buffer(reserve=4 * n),
             "values": self.ctx.buffer(reserve=4 * n),
-            "skin_index": self.ctx.buffer(reserve=16),
-            "skin_weight": self.ctx.buffer(reserve=16),
             "lod_rank": self.ctx.buffer(lod_ranks(n).tobytes()),
         }
         self._sorter.reserve(n)
@@ -207,7 +216,7 @@ class SplatRenderer:
         sh = np.ascontiguousarray(sh, dtype=np.float32)
         if self.count == 0 or sh.shape != (self.count, self.sh_coeffs, 3):
             raise DriveValueError(f"colours must be ({self.count}, {self.sh_coeffs}, 3), got {sh.shape}")
-        self._buffers["sh"].write(sh.tobytes())
+        self._tables["sh"].write(sh.reshape(self.count, -1))
 
     def set_skin(self, joint_index: np.ndarray, joint_weight: np.ndarray) -> None:
         """Bind top-4 skinning: joint_index (N, 4) int, joint_weight (N, 4) float (rows sum to 1)."""
@@ -217,9 +226,9 @@ class SplatRenderer:
             raise DriveValueError(f"skin arrays must be ({self.count}, 4), got {joint_index.shape} and {joint_weight.shape}")
         if joint_index.min() < 0:
             raise DriveValueError("skin joint indices must be >= 0")
-        for name, data in (("skin_index", joint_index), ("skin_weight", joint_weight)):
-            self._buffers[name].release()
-            self._buffers[name] = self.ctx.buffer(data.tobytes())
+        if "skin" in self._tables:
+            self._tables.pop("skin").release()
+        self._tables["skin"] = TexelRows.of(self.ctx, np.concatenate([joint_index.astype(np.float32), joint_weight], axis=1))
         self._skinned = True
         self._max_joint = int(joint_index.max())
 
@@ -231,16 +240,16 @@ class SplatRenderer:
         m = np.asarray(matrices, dtype=np.float32)
         if m.ndim != 3 or m.shape[1:] != (4, 4):
             raise DriveValueError(f"bone matrices must be (B, 4, 4), got {m.shape}")
-        data = np.ascontiguousarray(m.transpose(0, 2, 1)).tobytes()  # GLSL mat4 is column-major
+        rows = m.transpose(0, 2, 1).reshape(len(m), 16)  # GLSL mat4 is column-major
         moved = m[:, :3, :3].astype(np.float64) @ self._center + m[:, :3, 3] - self._center
         self._pose_reach = float(np.linalg.norm(moved, axis=1).max()) + self._radius * (
             float(np.linalg.norm(m[:, :3, :3], ord=2, axis=(1, 2)).max()) - 1.0)
         if len(m) != self._bone_count:
             self._bones.release()
-            self._bones = self.ctx.buffer(data)
+            self._bones = TexelRows.of(self.ctx, rows)
             self._bone_count = len(m)
         else:
-            self._bones.write(data)
+            self._bones.write(rows)
 
     # ------------------------------------------------------------------ frame
     def render(self, camera: Camera, measure: bool = False, budget: int | None = None) -> FrameTimings:
@@ -292,7 +301,8 @@ class SplatRenderer:
         Returns center (N, 2) px, depth (N,), radius (N,), conic (N, 3), opacity (N,),
         color (N, 3), visible (N,) bool (drawn), and the sorted draw order (visible,) of splat
         indices, near to far."""
-        raw = np.frombuffer(self._buffers["prepared"].read(), dtype=np.float32).reshape(self.count, PREPARED_FLOATS)
+        raw = np.frombuffer(self._buffers["prepared"].read(size=4 * PREPARED_FLOATS * self.count),
+                            dtype=np.float32).reshape(self.count, PREPARED_FLOATS)
         visible = self.visible_count()
         order = np.frombuffer(self._buffers["values"].read(size=4 * visible), dtype=np.uint32).copy()
         mask = np.zeros(self.count, dtype=bool)
@@ -312,12 +322,14 @@ class SplatRenderer:
         b = self._buffers
         self._command.write(np.array([4, 0, 0, 0], dtype=np.uint32).tobytes())
         self._bounds.write(EMPTY_BOUNDS)
-        for slot, name in enumerate(("splats", "sh", "prepared", "keys", "values")):
+        self._tables["splats"].use(SPLATS_UNIT)
+        self._tables["sh"].use(SH_UNIT)
+        for slot, name in ((2, "prepared"), (3, "keys"), (4, "values")):
             b[name].bind_to_storage_buffer(slot)
         self._command.bind_to_storage_buffer(5)
-        self._bones.bind_to_storage_buffer(6)
-        b["skin_index"].bind_to_storage_buffer(7)
-        b["skin_weight"].bind_to_storage_buffer(8)
+        if self._skinned:
+            self._tables["skin"].use(SKIN_UNIT)
+            self._bones.use(BONES_UNIT)
         self._bounds.bind_to_storage_buffer(9)
         b["lod_rank"].bind_to_storage_buffer(10)
         p = self._prepare
@@ -341,7 +353,8 @@ class SplatRenderer:
         }
         set_uniforms(p, **uniforms)
         p.run(-(-self.count // PREPARE_GROUP))
-        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT)
+        self.ctx.memory_barrier(moderngl.SHADER_STORAGE_BARRIER_BIT | moderngl.PIXEL_BUFFER_BARRIER_BIT)
+        self._tables["prepared"].copy_from(b["prepared"])
 
     def _chunk_count(self, visible: int) -> int:
         """Chunks for this frame, from the `visible` count and the covered pixels (20 bytes read back)."""
@@ -376,8 +389,9 @@ class SplatRenderer:
         self.ctx.memory_barrier(DRAW_INPUT_BARRIER)
 
     def _bind_quad_inputs(self) -> None:
-        """Bind the prepared splats (2), their sorted order (4) and the quad vertices (6)."""
-        self._buffers["prepared"].bind_to_storage_buffer(2)
+        """Bind the prepared splats (texture unit PREPARED_UNIT), their sorted order (4) and the
+        quad vertices (6)."""
+        self._tables["prepared"].use(PREPARED_UNIT)
         self._buffers["values"].bind_to_storage_buffer(4)
         self._buffers["vertices"].bind_to_storage_buffer(6)
 
@@ -386,7 +400,7 @@ class SplatRenderer:
         the vertices of the quads it keeps (clipped to the tiles that are not opaque)."""
         self._bind_quad_inputs()
         self._chunk_commands.bind_to_storage_buffer(7)
-        self._accumulation.opaque_tiles.bind_to_storage_buffer(11)
+        self._accumulation.opaque_tiles.use(location=OPAQUE_TILES_UNIT)
         self._buffers["culled_indices"].bind_to_storage_buffer(12)
         self._cull["u_chunk"] = chunk
         self._cull.run_indirect(self._chunk_groups, offset=16 * chunk)
@@ -422,9 +436,9 @@ class SplatRenderer:
 
     # ------------------------------------------------------------------ cleanup
     def _release_buffers(self) -> None:
-        for buf in self._buffers.values():
+        for buf in (*self._buffers.values(), *self._tables.values()):
             buf.release()
-        self._buffers = {}
+        self._buffers, self._tables = {}, {}
 
     def release(self) -> None:
         self._release_buffers()
