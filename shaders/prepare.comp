@@ -40,17 +40,14 @@ uniform bool u_use_lbs;
 uniform uint u_budget;         // splats with lod_rank < u_budget are drawn (u_count: all)
 uniform float u_lod_scale;     // standard deviations times this (1 without a budget)
 
-float sh_values[4 * SH_TEXELS];  // this invocation's splat's coefficients, load_sh fills them
-
-void load_sh(uint splat) {
+// A splat's SH coefficients (SH_COEFFS, 3), from its texel row.
+void splat_sh(uint splat, out vec3 coeffs[SH_COEFFS]) {
+    float f[4 * SH_TEXELS];
     for (uint k = 0u; k < uint(SH_TEXELS); ++k) {
         vec4 texel = row_texel(u_sh, splat, uint(SH_TEXELS), k);
-        for (uint c = 0u; c < 4u; ++c) sh_values[4u * k + c] = texel[c];
+        for (uint c = 0u; c < 4u; ++c) f[4u * k + c] = texel[c];
     }
-}
-
-vec3 sh_coeff(uint splat, uint k) {  // of the splat load_sh read
-    return vec3(sh_values[3u * k], sh_values[3u * k + 1u], sh_values[3u * k + 2u]);
+    for (uint k = 0u; k < uint(SH_COEFFS); ++k) coeffs[k] = vec3(f[3u * k], f[3u * k + 1u], f[3u * k + 2u]);
 }
 
 #include "sh.glsl"
@@ -127,8 +124,9 @@ void main() {
     PreparedSplat p;
     p.center_depth_radius = vec4(center, depth, radius);
     p.conic_opacity = vec4(cc / det, -cb / det, ca / det, opacity);
-    load_sh(i);
-    p.color_minor = vec4(sh_color(i, dir), k * sqrt(lambda_minor));
+    vec3 coeffs[SH_COEFFS];
+    splat_sh(i, coeffs);
+    p.color_minor = vec4(sh_color(coeffs, dir), k * sqrt(lambda_minor));
     p.major_axis = vec4(axis * k * sqrt(lambda_major), k, 0.0);
     prepared[i] = p;
 
