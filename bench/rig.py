@@ -231,8 +231,11 @@ def main() -> None:
 
     import torch
 
+    from drive_core.rigging.precision import native_bfloat16, precision_mode
+
     result = {"machine": platform.machine(), "processor": platform.processor(), "python": platform.python_version(),
-              "torch": torch.__version__, "threads": args.threads, "models": args.models or "shipped", "sizes": []}
+              "torch": torch.__version__, "threads": args.threads, "models": args.models or "shipped",
+              "precision": {"mode": precision_mode(), "native_bfloat16": native_bfloat16()}, "sizes": []}
     with tempfile.TemporaryDirectory() as tmp:
         against = exported_revision(args.against, Path(tmp)) if args.against else None
         for n in args.sizes:

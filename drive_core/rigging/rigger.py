@@ -27,6 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
+from drive_core.rigging.precision import sampler_products
 from drive_core.rigging.parts import interior_points, segment_vote, surface_neighbours
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.symmetry import symmetric_body
@@ -367,7 +368,10 @@ class Rigger:
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
         """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
         so (with `self.symmetric`; no pull)."""
-        body = self.stages["body"].predict(self.models["body"], enc["body"], steps, gen)[0].numpy()
+        encoded = enc["body"]
+        with sampler_products():
+            body = self.stages["body"].predict(self.models["body"], encoded, steps, gen)[0]
+        body = body.float().numpy()
         return symmetric_body(body) if self.symmetric else body
 
     # -- prediction -----------------------------------------------------------------------------
@@ -482,8 +486,9 @@ class Rigger:
                                 np.ones(len(centres), dtype=bool))
             return x[0].numpy()[None], logits[0].argmax(-1).numpy()[None], clusters
         fixed_t = None if fixed is None or len(fixed) == 0 else torch.from_numpy(np.asarray(fixed, np.float32))
-        x, groups = stage.sample(model, enc, steps, gen, fixed_t, INPAINT_MODE)
-        x, groups = x[0], groups[0]
+        with sampler_products():
+            x, groups = stage.sample(model, enc, steps, gen, fixed_t, INPAINT_MODE)
+        x, groups = x[0].float(), groups[0]
         free = x[..., 3] > 0
         if fixed_t is not None:
             free[:, :len(fixed_t)] = False
