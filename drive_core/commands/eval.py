@@ -185,7 +185,8 @@ def cmd_benchmark(args) -> int:
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-                                    symmetric=not args.no_symmetry, fingertips=not args.no_fingertips))
+                                    symmetric=not args.no_symmetry, fingertips=not args.no_fingertips,
+                                    neck=not args.no_neck))
         for line in format_report(report):
             print(line)
     if args.rigged is not None or args.real is not None:
@@ -199,7 +200,7 @@ def cmd_benchmark(args) -> int:
             limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
             n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside,
             observe=collector.observe if collector else None, symmetric=not args.no_symmetry,
-            fingertips=not args.no_fingertips)
+            fingertips=not args.no_fingertips, neck=not args.no_neck)
         for line in format_real(report["real_characters"]):
             print(line)
         if collector is not None:
@@ -333,4 +334,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--no-fingertips", action="store_true",
                    help="leave the hand tips where the model puts them, not at the ends of the hands "
                         "(drive_core/rigging/tips.py)")
+    b.add_argument("--no-neck", action="store_true",
+                   help="leave the head and neck joints where the model puts them, not lowered onto the "
+                        "character's neck (drive_core/rigging/neck.py)")
     p.set_defaults(func=cmd_eval)

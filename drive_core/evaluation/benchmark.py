@@ -288,17 +288,17 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
 def run_benchmark(models: str | Path | None = None, data: str | Path | None = None, split: str = "test",
                   limit: int = 0, steps: int | None = None, seed: int = 0, tolerance: float = JOINT_TOLERANCE,
                   threads: int | None = None, progress: bool = True, symmetric: bool = True,
-                  fingertips: bool = True) -> dict:
+                  fingertips: bool = True, neck: bool = True) -> dict:
     """Load the models in `models` (default: the shipped ones) and score the synthetic split of
-    `data`; symmetric, fingertips: see Rigger. Returns the report (NaN where undefined)."""
+    `data`; symmetric, fingertips, neck: see Rigger. Returns the report (NaN where undefined)."""
 
     models = Path(models) if models else default_model_dir()
     t0 = time.perf_counter()
     rigger = Rigger.from_pretrained(models, threads=threads, symmetric=symmetric, pull_inside=False,
-                                    fingertips=fingertips)
+                                    fingertips=fingertips, neck=neck)
     report = {"format": "drive-rig-benchmark", "version": 2, "models": str(models), "tolerance": tolerance,
               "steps": steps, "seed": seed, "symmetric": symmetric, "fingertips": fingertips,
-              "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
+              "neck": neck, "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
     if data is not None:
         report["synthetic"] = evaluate_synthetic(rigger, models, Path(data), split, limit, steps, seed, tolerance,
                                                  progress)

@@ -337,10 +337,10 @@ def evaluate_set(riggers: dict, entries: list[Entry], template: np.ndarray, labe
 
 
 def load_riggers(models: Path | None, threads: int | None, pull_inside: bool = True,
-                 symmetric: bool = True, fingertips: bool = True) -> tuple[dict, list[str]]:
+                 symmetric: bool = True, fingertips: bool = True, neck: bool = True) -> tuple[dict, list[str]]:
     """({"gsdiff": Rigger, "regression": Rigger or None}, notes); pull_inside, symmetric,
-    fingertips: see Rigger."""
-    geometry = dict(pull_inside=pull_inside, symmetric=symmetric, fingertips=fingertips)
+    fingertips, neck: see Rigger."""
+    geometry = dict(pull_inside=pull_inside, symmetric=symmetric, fingertips=fingertips, neck=neck)
     gsdiff = Rigger.from_pretrained(models, threads=threads, **geometry)
     try:
         return {"gsdiff": gsdiff, "regression": Rigger.from_pretrained(models, joints="regression", **geometry)}, []
@@ -353,7 +353,7 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
              tolerance: float = JOINT_TOLERANCE, threads: int | None = None, n_splats: int = 100_000,
              skin_points: int = SKIN_POINTS, progress: bool = True, template_seeds=None,
              pull_inside: bool = True, observe: Callable | None = None, symmetric: bool = True,
-             fingertips: bool = True) -> dict:
+             fingertips: bool = True, neck: bool = True) -> dict:
     """Score the files of a `rigged` folder and/or the `split` of the index under `real`:
     {"models", "template_seeds", "tolerance", "splats", "skin_points", "notes", "rigged": set or
     None, "real": set or None}; a set is evaluate_set's dict plus "source" (and "split",
@@ -362,7 +362,7 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
     if bad:
         raise DriveError(f"unknown categories {', '.join(sorted(bad))}: use {', '.join(CATEGORIES)}")
     models = Path(models) if models else default_model_dir()
-    riggers, notes = load_riggers(models, threads, pull_inside, symmetric, fingertips)
+    riggers, notes = load_riggers(models, threads, pull_inside, symmetric, fingertips, neck)
     template_seeds = tuple(TEMPLATE_SEEDS if template_seeds is None else template_seeds)
     template = template_body(template_seeds)
     options = dict(n_splats=n_splats, steps=steps, seed=seed, tolerance=tolerance, skin_points=skin_points,
@@ -370,7 +370,7 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
     report = {"models": str(models), "template_seeds": list(template_seeds), "tolerance": tolerance,
               "splats": n_splats, "skin_points": skin_points, "steps": steps, "seed": seed, "notes": notes,
               "pull_inside": pull_inside, "symmetric": symmetric, "fingertips": fingertips,
-              "rigged": None, "real": None}
+              "neck": neck, "rigged": None, "real": None}
     if rigged is not None:
         report["rigged"] = {"source": str(rigged), **evaluate_set(riggers, folder_entries(Path(rigged)), template,
                                                                   "rigged files", progress, **options)}

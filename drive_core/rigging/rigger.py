@@ -27,6 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
+from drive_core.rigging.neck import head_onto_neck
 from drive_core.rigging.precision import sampler_products
 from drive_core.rigging.parts import interior_points, segment_vote, surface_neighbours
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
@@ -238,20 +239,22 @@ class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
     def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True,
-                 fingertips: bool = True):
+                 fingertips: bool = True, neck: bool = True):
         """pull_inside: move body joints that land outside the character into it (`rig`);
         symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py);
-        fingertips: move the hand tips to the ends of the hands' Gaussians (tips.py)."""
+        fingertips: move the hand tips to the ends of the hands' Gaussians (tips.py);
+        neck: lower a head joint that lies above the character's neck onto it (neck.py)."""
         self.stages, self.models, self.cards = stages, models, cards
         self.pull_inside, self.symmetric, self.fingertips = pull_inside, symmetric, fingertips
+        self.neck = neck
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
                         joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None,
-                        symmetric: bool = True, fingertips: bool = True) -> "Rigger":
+                        symmetric: bool = True, fingertips: bool = True, neck: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
-        alone (default: as `joints`); pull_inside, symmetric, fingertips: see Rigger."""
+        alone (default: as `joints`); pull_inside, symmetric, fingertips, neck: see Rigger."""
         for choice in (joints, secondary or joints):
             if choice not in JOINT_MODELS:
                 raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
@@ -270,7 +273,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards, pull_inside, symmetric, fingertips)
+        return cls(stages, models, cards, pull_inside, symmetric, fingertips, neck)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -414,6 +417,7 @@ class Rigger:
         """The body joints and the secondary samples of one character (canonical frame), and the
         encodings. canonical: the character in the canonical frame: with `self.pull_inside` body
         joints outside its opaque Gaussians are pulled into them (drive_core.rigging.refine), with
+        `self.neck` a head joint above the neck is lowered onto it (drive_core.rigging.neck), with
         `self.fingertips` the hand tips go to the ends of the hands (drive_core.rigging.tips), and
         the part classifier labels PART_POINTS of them (without it, the sampled points).
         kept: joints to keep (canonical; all 25 body joints and any secondary ones):
@@ -437,6 +441,8 @@ class Rigger:
             # a draw whose joints the up check found all inside has nothing to pull (the same test)
             if opaque is not None and self.pull_inside and not (drawn is not None and drawn.inside.all()):
                 body = pull_inside(body, opaque).astype(np.float32)
+            if opaque is not None and self.neck:
+                body = head_onto_neck(body, opaque)
             if opaque is not None and self.fingertips:
                 body = hand_tips_to_fingertips(body, opaque)
         else:
