@@ -371,7 +371,7 @@ class Rigger:
     def _predict_body(self, enc: Encodings, steps: int, gen: torch.Generator) -> np.ndarray:
         """(25, 3) float32 canonical body joints of the body model, made symmetric where nearly
         so (with `self.symmetric`; no pull)."""
-        encoded = enc["body"]
+        encoded = enc["body"]  # the encoders run (once, lazily) in float32, outside the samplers' format
         with sampler_products():
             body = self.stages["body"].predict(self.models["body"], encoded, steps, gen)[0]
         body = body.float().numpy()
