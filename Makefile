@@ -159,8 +159,8 @@ models: setup
 	$(DRIVE) train --data "data/posed500,data/tpose300,data/chibi600" --stage parts --out runs/parts2 \
 	  --encoder assets/models/other.pt --epochs 8 --threads 2
 	$(DRIVE) publish runs/parts2 --to assets/models/parts.pt --title "Part classifier (body, hair, cloth, accessory)"
-	# The stylised real rigs shown 16x an epoch: at 8x their hips and shoulders still came out 0.04-0.05 H
-	# high on the training files themselves.
+	# The stylised real rigs shown 16x an epoch: at 8x their hips and shoulders still came out 0.05 and
+	# 0.035 H high on the training files themselves.
 	$(DRIVE) train --data "data/real_humanoid*3,data/real_stylised*16,data/posed500,data/tpose300,data/chibi600*2" --stage body --out runs/body_sty16 \
 	  --encoder assets/models/baselines/regression.pt --init assets/models/body.pt --epochs 4 --lr 0.0001 --threads 2
 	$(DRIVE) publish runs/body_sty16 --to assets/models/body.pt --title "GSDiff body joints"

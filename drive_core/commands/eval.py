@@ -182,11 +182,11 @@ def cmd_benchmark(args) -> int:
     _check_benchmark_options(args)
     categories = _categories(args.categories)
     report = {"format": "drive-rig-benchmark", "version": 2, "synthetic": None, "real_characters": None}
+    geometry = {"symmetric": not args.no_symmetry, "fingertips": not args.no_fingertips, "neck": not args.no_neck}
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-                                    symmetric=not args.no_symmetry, fingertips=not args.no_fingertips,
-                                    neck=not args.no_neck))
+                                    geometry=geometry))
         for line in format_report(report):
             print(line)
     if args.rigged is not None or args.real is not None:
@@ -198,9 +198,8 @@ def cmd_benchmark(args) -> int:
         report["real_characters"] = run_real(
             models=args.models, rigged=args.rigged, real=args.real, split=args.split or "val", categories=categories,
             limit=args.limit, steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
-            n_splats=args.splats, skin_points=args.skin_points, pull_inside=not args.no_pull_inside,
-            observe=collector.observe if collector else None, symmetric=not args.no_symmetry,
-            fingertips=not args.no_fingertips, neck=not args.no_neck)
+            n_splats=args.splats, skin_points=args.skin_points, observe=collector.observe if collector else None,
+            geometry={**geometry, "pull_inside": not args.no_pull_inside})
         for line in format_real(report["real_characters"]):
             print(line)
         if collector is not None:

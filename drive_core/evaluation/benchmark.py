@@ -287,18 +287,18 @@ def evaluate_synthetic(rigger, models: Path, data: Path, split: str = "test", li
 # ----------------------------------------------------------------------------- the whole report
 def run_benchmark(models: str | Path | None = None, data: str | Path | None = None, split: str = "test",
                   limit: int = 0, steps: int | None = None, seed: int = 0, tolerance: float = JOINT_TOLERANCE,
-                  threads: int | None = None, progress: bool = True, symmetric: bool = True,
-                  fingertips: bool = True, neck: bool = True) -> dict:
+                  threads: int | None = None, progress: bool = True, geometry: dict | None = None) -> dict:
     """Load the models in `models` (default: the shipped ones) and score the synthetic split of
-    `data`; symmetric, fingertips, neck: see Rigger. Returns the report (NaN where undefined)."""
+    `data`; geometry: Rigger's steps after learning to turn off ({"symmetric": False, ...};
+    the pull inside stays off for the synthetic rows). Returns the report (NaN where undefined)."""
 
     models = Path(models) if models else default_model_dir()
+    steps_on = {**(geometry or {}), "pull_inside": False}
     t0 = time.perf_counter()
-    rigger = Rigger.from_pretrained(models, threads=threads, symmetric=symmetric, pull_inside=False,
-                                    fingertips=fingertips, neck=neck)
+    rigger = Rigger.from_pretrained(models, threads=threads, **steps_on)
     report = {"format": "drive-rig-benchmark", "version": 2, "models": str(models), "tolerance": tolerance,
-              "steps": steps, "seed": seed, "symmetric": symmetric, "fingertips": fingertips,
-              "neck": neck, "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
+              "steps": steps, "seed": seed, **rigger.geometry(exclude=("pull_inside",)),
+              "model_load_seconds": time.perf_counter() - t0, "synthetic": None}
     if data is not None:
         report["synthetic"] = evaluate_synthetic(rigger, models, Path(data), split, limit, steps, seed, tolerance,
                                                  progress)

@@ -336,11 +336,10 @@ def evaluate_set(riggers: dict, entries: list[Entry], template: np.ndarray, labe
     return {"rows": rows, "means": set_means(rows), "counts": counts, "seconds": time.perf_counter() - t0}
 
 
-def load_riggers(models: Path | None, threads: int | None, pull_inside: bool = True,
-                 symmetric: bool = True, fingertips: bool = True, neck: bool = True) -> tuple[dict, list[str]]:
-    """({"gsdiff": Rigger, "regression": Rigger or None}, notes); pull_inside, symmetric,
-    fingertips, neck: see Rigger."""
-    geometry = dict(pull_inside=pull_inside, symmetric=symmetric, fingertips=fingertips, neck=neck)
+def load_riggers(models: Path | None, threads: int | None, geometry: dict | None = None) -> tuple[dict, list[str]]:
+    """({"gsdiff": Rigger, "regression": Rigger or None}, notes); geometry: Rigger's steps after
+    learning to turn off, as its keyword arguments ({"neck": False, ...}; all on by default)."""
+    geometry = geometry or {}
     gsdiff = Rigger.from_pretrained(models, threads=threads, **geometry)
     try:
         return {"gsdiff": gsdiff, "regression": Rigger.from_pretrained(models, joints="regression", **geometry)}, []
@@ -352,25 +351,23 @@ def run_real(models: str | Path | None = None, rigged: str | Path | None = None,
              split: str = "val", categories=CATEGORIES, limit: int = 0, steps: int | None = None, seed: int = 0,
              tolerance: float = JOINT_TOLERANCE, threads: int | None = None, n_splats: int = 100_000,
              skin_points: int = SKIN_POINTS, progress: bool = True, template_seeds=None,
-             pull_inside: bool = True, observe: Callable | None = None, symmetric: bool = True,
-             fingertips: bool = True, neck: bool = True) -> dict:
+             observe: Callable | None = None, geometry: dict | None = None) -> dict:
     """Score the files of a `rigged` folder and/or the `split` of the index under `real`:
     {"models", "template_seeds", "tolerance", "splats", "skin_points", "notes", "rigged": set or
     None, "real": set or None}; a set is evaluate_set's dict plus "source" (and "split",
-    "categories")."""
+    "categories"). geometry: see load_riggers."""
     bad = set(categories) - set(CATEGORIES)
     if bad:
         raise DriveError(f"unknown categories {', '.join(sorted(bad))}: use {', '.join(CATEGORIES)}")
     models = Path(models) if models else default_model_dir()
-    riggers, notes = load_riggers(models, threads, pull_inside, symmetric, fingertips, neck)
+    riggers, notes = load_riggers(models, threads, geometry)
     template_seeds = tuple(TEMPLATE_SEEDS if template_seeds is None else template_seeds)
     template = template_body(template_seeds)
     options = dict(n_splats=n_splats, steps=steps, seed=seed, tolerance=tolerance, skin_points=skin_points,
                    observe=observe)
     report = {"models": str(models), "template_seeds": list(template_seeds), "tolerance": tolerance,
               "splats": n_splats, "skin_points": skin_points, "steps": steps, "seed": seed, "notes": notes,
-              "pull_inside": pull_inside, "symmetric": symmetric, "fingertips": fingertips,
-              "neck": neck, "rigged": None, "real": None}
+              **riggers["gsdiff"].geometry(), "rigged": None, "real": None}
     if rigged is not None:
         report["rigged"] = {"source": str(rigged), **evaluate_set(riggers, folder_entries(Path(rigged)), template,
                                                                   "rigged files", progress, **options)}

@@ -1,17 +1,17 @@
 """Geometry after learning: a head joint placed above the character's neck is lowered onto it.
 
 On big-headed characters (chibi figures, hats) the body model puts the head and neck joints too
-high: on the unseen stylised files by 0.05-0.15 of the height H, where realistic humans are
-within 0.01. The neck itself shows in the splats: going down from the top of the character
-along its centre line (the Gaussians within COLUMN of the median x), the width of thin slices
-grows through the head, then narrows to the neck before the shoulders widen again.
+high: on the unseen stylised files by 0.05-0.15 of the height H, where no realistic val file's
+head or neck is off by 0.03 H. The neck itself shows in the splats: going down from the top of
+the character along its centre line (the Gaussians within COLUMN of the median x), the width of
+thin slices grows through the head, then narrows to the neck before the shoulders widen again.
 `neck_height` finds that narrowest slice; `head_onto_neck` moves the head and neck joints down
 together when the head joint lies more than MIN_DROP above it (never up, and never by more than
-MAX_DROP: a narrowing that far down is the waist or the gap under long hair, not the neck).
+MAX_DROP: on the training rigs where the first narrowing was not the neck, it lay farther down).
 
-On the real training rigs the reference head joint lies 0.007 H (median) above the narrowest
-slice on the stylised files and 0.014-0.032 H above it on the realistic ones where the slice is
-the neck.
+On the real training rigs the reference head joint lies within 0.03 H of the narrowest slice on
+12 of 16 stylised files (median 0.009 H above it) and 0.015-0.032 H above it on 34 of 61 realistic
+ones; on the others the slice lies 0.18-0.30 H lower, beyond MAX_DROP.
 """
 
 from __future__ import annotations
@@ -46,10 +46,10 @@ def slice_widths(points: np.ndarray, height: float = 1.0) -> tuple[np.ndarray, n
     SLICE·H, widths (S,)): the x extent of the means within COLUMN·H of their median x and within
     SLICE·H of each height (0 where fewer than 4 means), over SEARCH·H below the top."""
     points = np.asarray(points, np.float64).reshape(-1, 3)
-    column = points[np.abs(points[:, 0] - np.median(points[:, 0])) < COLUMN * height] if len(points) else points
-    count = int(SEARCH / SLICE)
-    if len(column) == 0:
+    if len(points) == 0:
         return np.zeros(0), np.zeros(0)
+    column = points[np.abs(points[:, 0] - np.median(points[:, 0])) < COLUMN * height]
+    count = int(SEARCH / SLICE)
     top, step = column[:, 1].max(), SLICE * height
     heights = top - step * np.arange(count)
     bins = np.floor((top - column[:, 1]) / step + 0.5).astype(np.int64)
@@ -75,19 +75,14 @@ def neck_height(points: np.ndarray, height: float = 1.0) -> float | None:
     window = np.ones(SMOOTHING)
     # a running mean over the slices there are (the ends average fewer, not zeros past the ends)
     smooth = np.convolve(widths, window, mode="same") / np.convolve(np.ones_like(widths), window, mode="same")
-    widest = 0.0
-    for i, w in enumerate(smooth):
-        if w > widest:
-            widest = w
-        elif w < HEAD_DROP * widest:
-            narrowest, at = w, i
-            for j in range(i, len(smooth)):
-                if smooth[j] >= max(narrowest * NECK_GROWTH, narrowest + NECK_GROWTH_MIN * height):
-                    break
-                if smooth[j] < narrowest:
-                    narrowest, at = smooth[j], j
-            return float(heights[at])
-    return None
+    below_head = np.flatnonzero(smooth < HEAD_DROP * np.maximum.accumulate(smooth))
+    if len(below_head) == 0:
+        return None
+    rest = smooth[below_head[0]:]  # from the first slice narrower than the head, downwards
+    narrowest = np.minimum.accumulate(rest)
+    grown = np.flatnonzero(rest >= np.maximum(narrowest * NECK_GROWTH, narrowest + NECK_GROWTH_MIN * height))
+    end = grown[0] if len(grown) else len(rest)
+    return float(heights[below_head[0] + int(np.argmin(rest[:end]))])
 
 
 def head_onto_neck(body: np.ndarray, points: np.ndarray, height: float = 1.0) -> np.ndarray:
@@ -95,11 +90,9 @@ def head_onto_neck(body: np.ndarray, points: np.ndarray, height: float = 1.0) ->
     head and neck joints lowered together so that the head lies HEAD_ABOVE_NECK·H above the
     narrowest slice of `neck_height`, when it lay between MIN_DROP and MAX_DROP (fractions of H)
     above that place; otherwise unchanged."""
-    out = np.array(body, dtype=np.float64)
+    out = np.array(body)
     neck = neck_height(points, height)
-    if neck is None:
-        return out.astype(np.asarray(body).dtype)
-    drop = out[_HEAD, 1] - (neck + HEAD_ABOVE_NECK * height)
-    if MIN_DROP * height < drop < MAX_DROP * height:
+    drop = None if neck is None else out[_HEAD, 1] - (neck + HEAD_ABOVE_NECK * height)
+    if drop is not None and MIN_DROP * height < drop < MAX_DROP * height:
         out[[_NECK, _HEAD], 1] -= drop
-    return out.astype(np.asarray(body).dtype)
+    return out

@@ -97,6 +97,8 @@ ORIENTATION_DRAWS = 4
 MIN_ORIENTATION_CONFIDENCE = 0.5
 MAX_BONE_GAP = 0.1
 _BODY_NAMES = frozenset(BODY_JOINTS)
+#: Rigger's switches for the geometry after learning (keyword arguments and attributes).
+GEOMETRY_STEPS = ("pull_inside", "symmetric", "fingertips", "neck")
 #: The up axis second in the classifier's probability (summed over its four facings) is checked
 #: against the first when it holds at least UP_CHECK_SHARE: the body model is run under the best
 #: rotation of each (one sample, `Rigger.body_inside`), and the second wins when a larger share
@@ -247,6 +249,11 @@ class Rigger:
         self.stages, self.models, self.cards = stages, models, cards
         self.pull_inside, self.symmetric, self.fingertips = pull_inside, symmetric, fingertips
         self.neck = neck
+
+    def geometry(self, exclude: tuple[str, ...] = ()) -> dict[str, bool]:
+        """Which steps after learning are on, by their keyword argument names (GEOMETRY_STEPS),
+        less `exclude`."""
+        return {name: getattr(self, name) for name in GEOMETRY_STEPS if name not in exclude}
 
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
