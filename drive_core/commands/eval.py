@@ -182,7 +182,8 @@ def cmd_benchmark(args) -> int:
     _check_benchmark_options(args)
     categories = _categories(args.categories)
     report = {"format": "drive-rig-benchmark", "version": 2, "synthetic": None, "real_characters": None}
-    geometry = {"symmetric": not args.no_symmetry, "fingertips": not args.no_fingertips, "neck": not args.no_neck}
+    geometry = {"symmetric": not args.no_symmetry, "fingertips": not args.no_fingertips, "neck": not args.no_neck,
+                "wrists": not args.no_wrists}
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
@@ -336,4 +337,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--no-neck", action="store_true",
                    help="leave the head and neck joints where the model puts them, not lowered onto the "
                         "character's neck (drive_core/rigging/neck.py)")
+    b.add_argument("--no-wrists", action="store_true",
+                   help="leave the wrists and elbows where the model puts them, not slid along the arms to "
+                        "the arms' narrowest slice (drive_core/rigging/wrist.py)")
     p.set_defaults(func=cmd_eval)

@@ -33,6 +33,7 @@ from drive_core.rigging.parts import interior_points, segment_vote, surface_neig
 from drive_core.rigging.refine import PULLED, inside_mask, pull_inside, tested_points
 from drive_core.rigging.symmetry import symmetric_body
 from drive_core.rigging.tips import hand_tips_to_fingertips
+from drive_core.rigging.wrist import wrists_to_narrowest
 from drive_core.rigging.inputs import MIN_OPACITY, RigInputs, opaque_sample, view_coordinates
 from drive_core.skeleton import BODY_JOINTS, GROUPS, Skeleton
 from drive_core.axes import AXES, axes_rotation, axis_vector
@@ -98,7 +99,7 @@ MIN_ORIENTATION_CONFIDENCE = 0.5
 MAX_BONE_GAP = 0.1
 _BODY_NAMES = frozenset(BODY_JOINTS)
 #: Rigger's switches for the geometry after learning (keyword arguments and attributes).
-GEOMETRY_STEPS = ("pull_inside", "symmetric", "fingertips", "neck")
+GEOMETRY_STEPS = ("pull_inside", "symmetric", "fingertips", "neck", "wrists")
 #: The up axis second in the classifier's probability (summed over its four facings) is checked
 #: against the first when it holds at least UP_CHECK_SHARE: the body model is run under the best
 #: rotation of each (one sample, `Rigger.body_inside`), and the second wins when a larger share
@@ -241,14 +242,15 @@ class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
     def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True,
-                 fingertips: bool = True, neck: bool = True):
+                 fingertips: bool = True, neck: bool = True, wrists: bool = True):
         """pull_inside: move body joints that land outside the character into it (`rig`);
         symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py);
         fingertips: move the hand tips to the ends of the hands' Gaussians (tips.py);
-        neck: lower a head joint that lies above the character's neck onto it (neck.py)."""
+        neck: lower a head joint that lies above the character's neck onto it (neck.py);
+        wrists: slide the wrists (and elbows) along the arms to their narrowest slice (wrist.py)."""
         self.stages, self.models, self.cards = stages, models, cards
         self.pull_inside, self.symmetric, self.fingertips = pull_inside, symmetric, fingertips
-        self.neck = neck
+        self.neck, self.wrists = neck, wrists
 
     def geometry(self, exclude: tuple[str, ...] = ()) -> dict[str, bool]:
         """Which steps after learning are on, by their keyword argument names (GEOMETRY_STEPS),
@@ -258,10 +260,11 @@ class Rigger:
     @classmethod
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
                         joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None,
-                        symmetric: bool = True, fingertips: bool = True, neck: bool = True) -> "Rigger":
+                        symmetric: bool = True, fingertips: bool = True, neck: bool = True,
+                        wrists: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
-        alone (default: as `joints`); pull_inside, symmetric, fingertips, neck: see Rigger."""
+        alone (default: as `joints`); pull_inside, symmetric, fingertips, neck, wrists: see Rigger."""
         for choice in (joints, secondary or joints):
             if choice not in JOINT_MODELS:
                 raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
@@ -280,7 +283,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards, pull_inside, symmetric, fingertips, neck)
+        return cls(stages, models, cards, pull_inside, symmetric, fingertips, neck, wrists)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -425,7 +428,9 @@ class Rigger:
         encodings. canonical: the character in the canonical frame: with `self.pull_inside` body
         joints outside its opaque Gaussians are pulled into them (drive_core.rigging.refine), with
         `self.neck` a head joint above the neck is lowered onto it (drive_core.rigging.neck), with
-        `self.fingertips` the hand tips go to the ends of the hands (drive_core.rigging.tips), and
+        `self.fingertips` the hand tips go to the ends of the hands (drive_core.rigging.tips), with
+        `self.wrists` the wrists and elbows slide along the arms to the wrists' narrowest slice
+        (drive_core.rigging.wrist), and
         the part classifier labels PART_POINTS of them (without it, the sampled points).
         kept: joints to keep (canonical; all 25 body joints and any secondary ones):
         the body is not sampled, only clusters of the `resample` groups become new joints (the
@@ -452,6 +457,8 @@ class Rigger:
                 body = head_onto_neck(body, opaque)
             if opaque is not None and self.fingertips:
                 body = hand_tips_to_fingertips(body, opaque)
+            if opaque is not None and self.wrists:
+                body = wrists_to_narrowest(body, opaque)
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")
