@@ -40,7 +40,7 @@ def _body(wrist_x: float, elbow_x: float = 0.3) -> np.ndarray:
     """Body joints: the centre line at x = 0, the legs below the torso, the arms along ±x."""
     body = np.zeros((len(BODY_JOINTS), 3), np.float32)
     for name, y in (("Hips", 0.45), ("Spine", 0.55), ("Chest", 0.62), ("UpperChest", 0.7), ("Neck", 0.85),
-                    ("Head", 0.92)):
+                    ("Head", 0.92), ("HeadTop_End", 1.0)):
         body[J[f"J_Bip_C_{name}"]] = (0.0, y, 0.0)
     for side, sign in (("L", 1.0), ("R", -1.0)):
         for name, x in (("Shoulder", 0.05), ("UpperArm", SHOULDER_X), ("LowerArm", elbow_x), ("Hand", wrist_x),

@@ -183,7 +183,7 @@ def cmd_benchmark(args) -> int:
     categories = _categories(args.categories)
     report = {"format": "drive-rig-benchmark", "version": 2, "synthetic": None, "real_characters": None}
     geometry = {"symmetric": not args.no_symmetry, "fingertips": not args.no_fingertips, "neck": not args.no_neck,
-                "wrists": not args.no_wrists}
+                "wrists": not args.no_wrists, "knees": not args.no_knees}
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
@@ -340,4 +340,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--no-wrists", action="store_true",
                    help="leave the wrists and elbows where the model puts them, not slid along the arms to "
                         "the arms' narrowest slice (drive_core/rigging/wrist.py)")
+    b.add_argument("--no-knees", action="store_true",
+                   help="leave the knees where the model puts them, not centred across the legs "
+                        "(drive_core/rigging/knees.py)")
     p.set_defaults(func=cmd_eval)

@@ -27,6 +27,7 @@ from drive_core.rigging.features import Encoded, Encoders
 from drive_core.rigging.gsdiff import SECONDARY_GROUPS, to_canonical as slots_to_canonical
 from drive_core.rigging.predictors import (CONSENSUS_MERGE, SURFACE_GAP, OtherRegressionPredictor, predictor_registry,
                                           slots_to_joints)
+from drive_core.rigging.knees import knees_to_leg_centre
 from drive_core.rigging.neck import head_onto_neck
 from drive_core.rigging.precision import sampler_products
 from drive_core.rigging.parts import interior_points, segment_vote, surface_neighbours
@@ -99,7 +100,7 @@ MIN_ORIENTATION_CONFIDENCE = 0.5
 MAX_BONE_GAP = 0.1
 _BODY_NAMES = frozenset(BODY_JOINTS)
 #: Rigger's switches for the geometry after learning (keyword arguments and attributes).
-GEOMETRY_STEPS = ("pull_inside", "symmetric", "fingertips", "neck", "wrists")
+GEOMETRY_STEPS = ("pull_inside", "symmetric", "fingertips", "neck", "wrists", "knees")
 #: The up axis second in the classifier's probability (summed over its four facings) is checked
 #: against the first when it holds at least UP_CHECK_SHARE: the body model is run under the best
 #: rotation of each (one sample, `Rigger.body_inside`), and the second wins when a larger share
@@ -242,15 +243,16 @@ class Rigger:
     """Holds the trained stages. `Rigger.from_pretrained()` loads the shipped ones."""
 
     def __init__(self, stages: dict, models: dict, cards: dict, pull_inside: bool = True, symmetric: bool = True,
-                 fingertips: bool = True, neck: bool = True, wrists: bool = True):
+                 fingertips: bool = True, neck: bool = True, wrists: bool = True, knees: bool = True):
         """pull_inside: move body joints that land outside the character into it (`rig`);
         symmetric: make nearly mirrored left/right body joints mirror exactly (symmetry.py);
         fingertips: move the hand tips to the ends of the hands' Gaussians (tips.py);
         neck: lower a head joint that lies above the character's neck onto it (neck.py);
-        wrists: slide the wrists (and elbows) along the arms to their narrowest slice (wrist.py)."""
+        wrists: slide the wrists (and elbows) along the arms to their narrowest slice (wrist.py);
+        knees: centre the knees across their legs' slices (knees.py)."""
         self.stages, self.models, self.cards = stages, models, cards
         self.pull_inside, self.symmetric, self.fingertips = pull_inside, symmetric, fingertips
-        self.neck, self.wrists = neck, wrists
+        self.neck, self.wrists, self.knees = neck, wrists, knees
 
     def geometry(self, exclude: tuple[str, ...] = ()) -> dict[str, bool]:
         """Which steps after learning are on, by their keyword argument names (GEOMETRY_STEPS),
@@ -261,10 +263,11 @@ class Rigger:
     def from_pretrained(cls, directory: str | Path | None = None, threads: int | None = None,
                         joints: str = "gsdiff", pull_inside: bool = True, secondary: str | None = None,
                         symmetric: bool = True, fingertips: bool = True, neck: bool = True,
-                        wrists: bool = True) -> "Rigger":
+                        wrists: bool = True, knees: bool = True) -> "Rigger":
         """Load the models in `directory` (default: the shipped ones); `joints` picks the joint
         predictors (JOINT_MODELS: "gsdiff" or "regression"), `secondary` the secondary-joint one
-        alone (default: as `joints`); pull_inside, symmetric, fingertips, neck, wrists: see Rigger."""
+        alone (default: as `joints`); pull_inside, symmetric, fingertips, neck, wrists, knees: see
+        Rigger."""
         for choice in (joints, secondary or joints):
             if choice not in JOINT_MODELS:
                 raise DriveValueError(f"unknown joint predictor {choice!r}: use one of {', '.join(JOINT_MODELS)}")
@@ -283,7 +286,7 @@ class Rigger:
                 raise DriveValueError(f"{path}: missing model file (train it with `drive train --stage {stage}`)")
             stages[name], models[name], payload = _load_stage(registry, path, stage, known)
             cards[name] = payload.get("metrics", {})
-        return cls(stages, models, cards, pull_inside, symmetric, fingertips, neck, wrists)
+        return cls(stages, models, cards, pull_inside, symmetric, fingertips, neck, wrists, knees)
 
     # -- frames ---------------------------------------------------------------------------------
 
@@ -430,7 +433,8 @@ class Rigger:
         `self.neck` a head joint above the neck is lowered onto it (drive_core.rigging.neck), with
         `self.fingertips` the hand tips go to the ends of the hands (drive_core.rigging.tips), with
         `self.wrists` the wrists and elbows slide along the arms to the wrists' narrowest slice
-        (drive_core.rigging.wrist), and
+        (drive_core.rigging.wrist), with `self.knees` the knees are centred across their legs
+        (drive_core.rigging.knees), and
         the part classifier labels PART_POINTS of them (without it, the sampled points).
         kept: joints to keep (canonical; all 25 body joints and any secondary ones):
         the body is not sampled, only clusters of the `resample` groups become new joints (the
@@ -459,6 +463,8 @@ class Rigger:
                 body = hand_tips_to_fingertips(body, opaque)
             if opaque is not None and self.wrists:
                 body = wrists_to_narrowest(body, opaque)
+            if opaque is not None and self.knees:
+                body = knees_to_leg_centre(body, opaque)
         else:
             body = np.zeros((len(BODY_JOINTS), 3), np.float32)  # replaced by the kept ones below
         clock.lap("body joints")

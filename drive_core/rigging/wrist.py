@@ -48,6 +48,8 @@ MAX_MOVE = 0.08
 #: Indices into BODY_JOINTS of (upper arm, elbow, wrist, hand tip) for each side.
 ARMS = tuple(tuple(BODY_JOINTS.index(f"J_Bip_{s}_{n}") for n in ("UpperArm", "LowerArm", "Hand", "HandTip_End"))
              for s in "LR")
+#: Extra reach (fraction of H) of the cheap float32 pre-selection of Gaussians.
+MARGIN = 1e-3
 _PARENTS = torch.tensor(BODY_PARENTS)
 
 
@@ -102,14 +104,21 @@ def wrists_to_narrowest(body: np.ndarray, points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, np.float32).reshape(-1, 3)
     if len(points) == 0:
         return out.astype(np.float32)
-    nearest = bone_distances(torch.from_numpy(points), torch.from_numpy(out), _PARENTS).argmin(dim=1).numpy()
+    joints = torch.from_numpy(out.copy())  # each point's nearest bone: of the joints as predicted
     for upper, elbow, wrist, tip in ARMS:
         forearm, upper_arm = out[wrist] - out[elbow], out[elbow] - out[upper]
         length, upper_length = float(np.linalg.norm(forearm)), float(np.linalg.norm(upper_arm))
         if length < 1e-6 or upper_length < 1e-6:
             continue
         axis = forearm / length
-        own = points[np.isin(nearest, (upper, elbow, wrist, tip))].astype(np.float64)
+        # only the Gaussians narrowest_along can keep need their nearest bone (the cost); a
+        # margin keeps those float32 rounding would drop
+        offset = points - out[elbow].astype(np.float32)
+        along = offset @ axis.astype(np.float32)
+        reach = np.linalg.norm(offset - along[:, None] * axis.astype(np.float32), axis=1) < REACH + MARGIN
+        candidates = points[(along > -MARGIN) & reach]
+        nearest = bone_distances(torch.from_numpy(candidates), joints, _PARENTS).argmin(dim=1).numpy()
+        own = candidates[np.isin(nearest, (upper, elbow, wrist, tip))].astype(np.float64)
         found = narrowest_along(own, out[elbow], axis)
         if found is None or not MIN_MOVE <= abs(found - length) <= MAX_MOVE:
             continue
