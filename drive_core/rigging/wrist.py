@@ -40,7 +40,9 @@ EXTENT_QUANTILE = 0.995
 #: either side of it (the forearm within the search, the hand beyond).
 NARROWING = 0.8
 MIN_ARM_POINTS = 50
-MIN_SLICE_POINTS = 4
+#: Every slice the wrist is looked for in must hold this many Gaussians (one synthetic
+#: character's forearm: a median of 15 a slice at 8,000 splats, 38 at 20,000, 200 at 100,000).
+MIN_SLICE_POINTS = 16
 #: Moves (fractions of H) smaller than MIN_MOVE are left to the model (on the synthetic rigs the
 #: reference wrist lies up to 0.02 H out from the narrowest slice); the wrist moves at most MAX_MOVE.
 MIN_MOVE = 0.025
@@ -57,7 +59,7 @@ def narrowest_along(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) ->
     """The arm's Gaussian means (M, 3), the elbow (3,) and the unit direction (3,) out along the
     forearm -> distance along it from `origin` of the middle of the narrowest slice
     between SEARCH_FROM and SEARCH_TO of the extent, or None where the arm has too few points
-    or no such narrowing (NARROWING).
+    or no such narrowing (NARROWING), or a slice of the search with fewer than MIN_SLICE_POINTS.
     A slice's width is the larger extent of its means across the axis, along the two directions
     perpendicular to it (one of them horizontal)."""
     offset = points - origin
@@ -81,12 +83,12 @@ def narrowest_along(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) ->
     np.minimum.at(low, bins, across)
     np.maximum.at(high, bins, across)
     filled = np.bincount(bins, minlength=count) >= MIN_SLICE_POINTS
-    if not filled.any():
+    first, last = int(SEARCH_FROM * count), int(SEARCH_TO * count)
+    if not filled[first:last].all():  # too few Gaussians to tell a wrist from sampling noise
         return None
     widths = np.where(filled, (high - low).max(axis=1), -np.inf)
-    widths[~filled] = widths.max()  # a gap in the arm is not its narrowest place
+    widths[~filled] = widths.max()  # a gap in the hand is not the arm's narrowest place
     smooth = np.convolve(widths, np.ones(SMOOTHING) / SMOOTHING, mode="same")
-    first, last = int(SEARCH_FROM * count), int(SEARCH_TO * count)
     best = first + int(np.argmin(smooth[first:last]))
     if best == first or best == count - 1:
         return None
