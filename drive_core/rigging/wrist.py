@@ -25,7 +25,7 @@ import torch
 from drive_core.rigging.skinning import bone_distances
 from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
 
-#: Slice spacing and the largest distance from the upper-arm-to-wrist line of the arm's
+#: Slice spacing and the largest distance from the elbow-to-wrist line of the arm's
 #: Gaussians (fractions of H).
 SLICE = 0.005
 REACH = 0.08
