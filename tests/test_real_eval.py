@@ -225,3 +225,10 @@ def test_shared_real_file_uses_the_importer_names(untrained_models):
     body = row["methods"]["gsdiff"]["body"]
     assert body["ref_joints"] == body["pred_joints"] == len(row["body_names"])
     assert row["height"] > 0 and row["skin"]["learned"]["points"] == 1500 and row["methods"]["regression"] is None
+
+
+def test_drive_eval_has_a_switch_for_every_geometry_step():
+    from drive_core.commands.eval import GEOMETRY_FLAGS
+    from drive_core.rigging.rigger import GEOMETRY_STEPS
+
+    assert set(GEOMETRY_FLAGS) | {"pull_inside"} == set(GEOMETRY_STEPS)

@@ -175,6 +175,22 @@ def _write_sheet(path: str, entries: list) -> None:
     print(f"wrote {png} and {page} ({len(entries)} characters, worst first)")
 
 
+#: Rigger's geometry steps after learning (GEOMETRY_STEPS but the pull inside, which only the
+#: real files take: --no-pull-inside) -> the flag that turns each off and its help.
+GEOMETRY_FLAGS = {
+    "symmetric": ("no-symmetry", "leave nearly mirrored left/right body joints as the model puts them "
+                                 "(drive_core/rigging/symmetry.py)"),
+    "fingertips": ("no-fingertips", "leave the hand tips where the model puts them, not at the ends of the hands "
+                                    "(drive_core/rigging/tips.py)"),
+    "neck": ("no-neck", "leave the head and neck joints where the model puts them, not lowered onto the "
+                        "character's neck (drive_core/rigging/neck.py)"),
+    "wrists": ("no-wrists", "leave the wrists and elbows where the model puts them, not slid along the arms to "
+                            "the arms' narrowest slice (drive_core/rigging/wrist.py)"),
+    "knees": ("no-knees", "leave the knees where the model puts them, not centred across the legs "
+                          "(drive_core/rigging/knees.py)"),
+}
+
+
 def cmd_benchmark(args) -> int:
     from drive_core.evaluation.benchmark import format_report, run_benchmark, write_report
     from drive_core.evaluation.real import format_real, run_real
@@ -182,8 +198,7 @@ def cmd_benchmark(args) -> int:
     _check_benchmark_options(args)
     categories = _categories(args.categories)
     report = {"format": "drive-rig-benchmark", "version": 2, "synthetic": None, "real_characters": None}
-    geometry = {"symmetric": not args.no_symmetry, "fingertips": not args.no_fingertips, "neck": not args.no_neck,
-                "wrists": not args.no_wrists, "knees": not args.no_knees}
+    geometry = {step: not getattr(args, f"no_{step}") for step in GEOMETRY_FLAGS}
     if args.data is not None:
         report.update(run_benchmark(models=args.models, data=args.data, split=args.split or "test", limit=args.limit,
                                     steps=args.steps, seed=args.seed, tolerance=args.tolerance, threads=args.threads,
@@ -328,19 +343,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     b.add_argument("--no-pull-inside", action="store_true",
                    help="real files: score body joints as the model puts them (no pull into the character)")
-    b.add_argument("--no-symmetry", action="store_true",
-                   help="leave nearly mirrored left/right body joints as the model puts them "
-                        "(drive_core/rigging/symmetry.py)")
-    b.add_argument("--no-fingertips", action="store_true",
-                   help="leave the hand tips where the model puts them, not at the ends of the hands "
-                        "(drive_core/rigging/tips.py)")
-    b.add_argument("--no-neck", action="store_true",
-                   help="leave the head and neck joints where the model puts them, not lowered onto the "
-                        "character's neck (drive_core/rigging/neck.py)")
-    b.add_argument("--no-wrists", action="store_true",
-                   help="leave the wrists and elbows where the model puts them, not slid along the arms to "
-                        "the arms' narrowest slice (drive_core/rigging/wrist.py)")
-    b.add_argument("--no-knees", action="store_true",
-                   help="leave the knees where the model puts them, not centred across the legs "
-                        "(drive_core/rigging/knees.py)")
+    for step, (flag, what) in GEOMETRY_FLAGS.items():
+        b.add_argument(f"--{flag}", dest=f"no_{step}", action="store_true", help=what)
     p.set_defaults(func=cmd_eval)

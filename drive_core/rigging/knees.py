@@ -19,10 +19,9 @@ Shapes: body (25, 3) in BODY_JOINTS order; points (N, 3); canonical units (heigh
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from drive_core.rigging.skinning import bone_distances
-from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
+from drive_core.rigging.skinning import nearest_body_bones
+from drive_core.skeleton import BODY_JOINTS
 
 #: Half-thickness of the slice through the knee and the reach of its centroid (fractions of H).
 SLICE = 0.01
@@ -38,7 +37,6 @@ MAX_OFFSET = 0.05
 LEGS = tuple(tuple(BODY_JOINTS.index(f"J_Bip_{s}_{n}") for n in ("UpperLeg", "LowerLeg", "Foot")) for s in "LR")
 #: Extra thickness (fraction of H) of the cheap float32 pre-selection of the slice.
 MARGIN = 1e-3
-_PARENTS = torch.tensor(BODY_PARENTS)
 
 
 def knees_to_leg_centre(body: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -49,7 +47,7 @@ def knees_to_leg_centre(body: np.ndarray, points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, np.float32).reshape(-1, 3)
     if len(points) == 0:
         return out.astype(np.float32)
-    joints = torch.from_numpy(out.copy())  # each point's nearest bone: of the joints as predicted
+    predicted = out.copy()  # each point's nearest bone: of the joints as predicted
     for hip, knee, ankle in LEGS:
         leg = out[ankle] - out[hip]
         if np.linalg.norm(leg) < 1e-6:
@@ -62,7 +60,7 @@ def knees_to_leg_centre(body: np.ndarray, points: np.ndarray) -> np.ndarray:
         # the slice first: only its Gaussians need their nearest bone (the cost)
         candidates = points[np.abs((points - out[knee].astype(np.float32)) @ along.astype(np.float32)) < SLICE + MARGIN]
         candidates = candidates[np.abs((candidates.astype(np.float64) - out[knee]) @ along) < SLICE]
-        nearest = bone_distances(torch.from_numpy(candidates), joints, _PARENTS).argmin(dim=1).numpy()
+        nearest = nearest_body_bones(candidates, predicted)
         in_slice = candidates[np.isin(nearest, (hip, knee, ankle))].astype(np.float64)
         shift, found = 0.0, True
         for _ in range(MEAN_SHIFT_STEPS):  # a knee off the centre sees its side of the leg most

@@ -22,7 +22,7 @@ from torch import nn
 
 from drive_core.rigging.features import (Encoded, inverse_distance_features, inverse_distance_weights, mlp_in_place,
                                         sample_view_features)
-from drive_core.skeleton import GROUPS
+from drive_core.skeleton import BODY_PARENTS, GROUPS
 
 #: Candidate bones per point. Over 64 val rows of anime2400 the 8 nearest bones (by the
 #: skinning distance below) hold 98.3% of the ground-truth weight mass (4: 93.1%, 16: 99.7%).
@@ -132,6 +132,14 @@ def bone_distances(points: torch.Tensor, joints: torch.Tensor, parents: torch.Te
     start, end = bone_segments(parents)
     distance, _ = _segment_distances(points, joints, start, end, overshoot)
     return _per_joint_nearest(start, distance, len(joints))[0]
+
+
+def nearest_body_bones(points: np.ndarray, body: np.ndarray) -> np.ndarray:
+    """points (N, 3), body joints (25, 3) in BODY_JOINTS order -> (N,) int64: the body joint whose
+    bone (to its children; a leaf: its own point) each point is nearest to."""
+    distances = bone_distances(torch.as_tensor(np.asarray(points, np.float32)), torch.as_tensor(body),
+                               torch.tensor(BODY_PARENTS))
+    return distances.argmin(dim=1).numpy()
 
 
 def nearest_bones(points: torch.Tensor, joints: torch.Tensor, parents: torch.Tensor,

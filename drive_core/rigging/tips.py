@@ -15,10 +15,9 @@ Shapes: body (25, 3) in BODY_JOINTS order; points (N, 3); canonical units (heigh
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from drive_core.rigging.skinning import bone_distances
-from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
+from drive_core.rigging.skinning import nearest_body_bones
+from drive_core.skeleton import BODY_JOINTS
 
 #: Band (canonical units) below the hand's farthest extent whose Gaussians' mean is the new tip.
 TIP_BAND = 0.005
@@ -31,7 +30,6 @@ HAND_REACH = 1.5
 MAX_TIP_MOVE = 0.5
 #: Indices into BODY_JOINTS of (hand, its tip) for each side.
 HAND_TIPS = tuple((BODY_JOINTS.index(f"J_Bip_{s}_Hand"), BODY_JOINTS.index(f"J_Bip_{s}_HandTip_End")) for s in "LR")
-_PARENTS = torch.tensor(BODY_PARENTS)
 
 
 def hand_tips_to_fingertips(body: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -53,7 +51,7 @@ def hand_tips_to_fingertips(body: np.ndarray, points: np.ndarray) -> np.ndarray:
             continue
         # the hand's bone is the hand joint's (to the tip); the tip, a leaf, owns only its own
         # point, which lies on that bone, so a point nearest to it is the hand's too
-        nearest = bone_distances(torch.from_numpy(near), torch.from_numpy(out), _PARENTS).argmin(dim=1).numpy()
+        nearest = nearest_body_bones(near, out)
         own = near[(nearest == hand) | (nearest == tip)]
         if len(own) < MIN_HAND_POINTS:
             continue

@@ -20,10 +20,9 @@ Shapes: body (25, 3) in BODY_JOINTS order; points (N, 3); canonical units (heigh
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from drive_core.rigging.skinning import bone_distances
-from drive_core.skeleton import BODY_JOINTS, BODY_PARENTS
+from drive_core.rigging.skinning import nearest_body_bones
+from drive_core.skeleton import BODY_JOINTS
 
 #: Slice spacing and the largest distance from the elbow-to-wrist line of the arm's
 #: Gaussians (fractions of H).
@@ -52,7 +51,6 @@ ARMS = tuple(tuple(BODY_JOINTS.index(f"J_Bip_{s}_{n}") for n in ("UpperArm", "Lo
              for s in "LR")
 #: Extra reach (fraction of H) of the cheap float32 pre-selection of Gaussians.
 MARGIN = 1e-3
-_PARENTS = torch.tensor(BODY_PARENTS)
 
 
 def narrowest_along(points: np.ndarray, origin: np.ndarray, axis: np.ndarray) -> float | None:
@@ -106,7 +104,7 @@ def wrists_to_narrowest(body: np.ndarray, points: np.ndarray) -> np.ndarray:
     points = np.asarray(points, np.float32).reshape(-1, 3)
     if len(points) == 0:
         return out.astype(np.float32)
-    joints = torch.from_numpy(out.copy())  # each point's nearest bone: of the joints as predicted
+    predicted = out.copy()  # each point's nearest bone: of the joints as predicted
     for upper, elbow, wrist, tip in ARMS:
         forearm, upper_arm = out[wrist] - out[elbow], out[elbow] - out[upper]
         length, upper_length = float(np.linalg.norm(forearm)), float(np.linalg.norm(upper_arm))
@@ -119,7 +117,7 @@ def wrists_to_narrowest(body: np.ndarray, points: np.ndarray) -> np.ndarray:
         along = offset @ axis.astype(np.float32)
         reach = np.linalg.norm(offset - along[:, None] * axis.astype(np.float32), axis=1) < REACH + MARGIN
         candidates = points[(along > -MARGIN) & reach]
-        nearest = bone_distances(torch.from_numpy(candidates), joints, _PARENTS).argmin(dim=1).numpy()
+        nearest = nearest_body_bones(candidates, predicted)
         own = candidates[np.isin(nearest, (upper, elbow, wrist, tip))].astype(np.float64)
         found = narrowest_along(own, out[elbow], axis)
         if found is None or not MIN_MOVE <= abs(found - length) <= MAX_MOVE:
